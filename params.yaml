@@ -1,0 +1,46 @@
+# Every knob of the study, one section per stage. Validated by uniclothdiff/config.py.
+seed: 0
+garments: [cloth, tshirt]
+compute:
+  workers: 2
+  dask_address: null   # e.g. tcp://scheduler:8786 to fan simulation out over a Dask cluster
+  retries: 2
+assets:
+  n_patches: 32
+  density_kg_m3: 1000.0
+  thickness_m: 0.001
+  specs:
+    cloth: {kind: square, resolution: 25, side_m: 0.3}
+    tshirt: {kind: tshirt, resolution: 13, body_width_m: 0.4, body_length_m: 0.5,
+             sleeve_length_m: 0.12, sleeve_width_m: 0.14, neck_width_m: 0.12, layer_gap_m: 0.012}
+    longsleeve: {kind: longsleeve, resolution: 13, body_width_m: 0.4, body_length_m: 0.55,
+                 sleeve_length_m: 0.45, sleeve_width_m: 0.1, neck_width_m: 0.12, layer_gap_m: 0.012}
+simulate:
+  dt_s: 0.02
+  substeps: 5
+  pd_iterations: 6
+  stretch_stiffness: 1000.0
+  bend_stiffness: 0.001
+  damping: 0.01
+  gravity_m_s2: -9.81
+  friction: 0.5
+  collision_margin_m: 0.001
+  collision_radius_m: 0.008
+  self_collision: true
+  embodiment: gripper
+  hand_radius_m: 0.02
+  episodes: 48
+  steps_min: 10
+  steps_max: 15
+  action_min_m: 0.02
+  action_max_m: 0.05
+  strategy_mix: {directional: 0.4, lift_relocate: 0.3, pair_fold: 0.3}
+  obstacle_probability: 0.25
+  test_fraction: 0.2
+  perception_states: 48
+  drop_height_m: [0.1, 0.3]
+  settle_s: 1.0
+  episodes_per_shard: 16
+  max_strain: 0.35
+  max_attempts: 8
+  table_half_size_m: [0.6, 0.4]

@@ -1,0 +1,100 @@
+"""`uniclothdiff VERB ...`: one verb per pipeline stage (the DVC stage scripts call these)."""
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+import time
+from pathlib import Path
+
+from .config import ConfigError, load_params
+
+
+def _fail(msg: str) -> int:
+    print(f"error: {msg}", file=sys.stderr)
+    return 2
+
+
+def cmd_assets(args) -> int:
+    """Build the garment templates named in params into data/assets/."""
+    from .assets import build_template, save_template
+    from .data.npz import sha256_file, write_json
+
+    params = load_params(args.params)
+    a = params.assets
+    for g in params.garments:
+        spec = a.specs[g]
+        if spec.kind == "mesh" and not Path(spec.path).exists():
+            raise ConfigError(f"{args.params}: assets.specs.{g}.path = {spec.path!r}: file not found")
+    t0 = time.time()
+    templates = {g: build_template(g, a.specs[g], a.n_patches, a.density_kg_m3, a.thickness_m, params.seed)
+                 for g in params.garments}
+    out = Path(args.out)
+    tmp = out.with_name(out.name + ".partial")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir(parents=True)
+    manifest = {"garments": {}, "sha256": {}}
+    for g, t in templates.items():
+        save_template(t, tmp / f"{g}.npz")
+        manifest["sha256"][f"{g}.npz"] = sha256_file(tmp / f"{g}.npz")
+        manifest["garments"][g] = {"kind": t.kind, "vertices": t.n_vertices, "faces": int(len(t.faces)),
+                                   "patches": t.n_patches, "report": list(t.report)}
+    write_json(tmp / "manifest.json", manifest)
+    shutil.rmtree(out, ignore_errors=True)
+    tmp.rename(out)
+    for g, t in templates.items():
+        for line in t.report:
+            print(f"assets {g}: {line}")
+    sizes = ", ".join(f"{g} {t.n_vertices} vertices" for g, t in templates.items())
+    print(f"assets: {len(templates)} templates ({sizes}) in {time.time() - t0:.1f} s -> {out}")
+    return 0
+
+
+def cmd_simulate(args) -> int:
+    """Simulate dynamics episodes and perception states for one garment."""
+    from .assets import load_template
+    from .sim.dataset import simulate_garment
+
+    params = load_params(args.params)
+    if args.garment not in params.garments:
+        raise ConfigError(f"--garment {args.garment!r}: not in garments = {params.garments}")
+    path = Path(args.assets) / f"{args.garment}.npz"
+    if not path.exists():
+        return _fail(f"{path}: no template (run `dvc repro assets` first)")
+    template = load_template(path)
+    m = simulate_garment(params, args.garment, template, path, Path(args.out) / args.garment)
+    c = m["counts"]
+    print(f"simulate {args.garment}: {c['episodes']} episodes ({c['transitions']} transitions, "
+          f"{c['test_episodes']} held out), {c['perception_states']} perception states, "
+          f"{c['rejected_attempts']} rejected attempts, {len(m['failed'])} given up, {m['wall_s']:.1f} s")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="uniclothdiff", description=__doc__)
+    sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
+    s = sub.add_parser("assets", help=cmd_assets.__doc__)
+    s.add_argument("--params", default="params.yaml")
+    s.add_argument("--out", default="data/assets")
+    s.set_defaults(func=cmd_assets)
+    s = sub.add_parser("simulate", help=cmd_simulate.__doc__)
+    s.add_argument("--garment", required=True)
+    s.add_argument("--params", default="params.yaml")
+    s.add_argument("--assets", default="data/assets")
+    s.add_argument("--out", default="data/simulate")
+    s.set_defaults(func=cmd_simulate)
+    return p
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, ValueError, FileNotFoundError) as err:
+        return _fail(str(err).splitlines()[0] if str(err) else type(err).__name__)
+    except KeyboardInterrupt:
+        return _fail("interrupted; outputs of this run were not written")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,188 @@
+"""Typed schema of params.yaml: one section per stage plus seed, garments and compute.
+
+Every stage validates the whole file before doing anything. A bad key, type or range
+raises ConfigError with one line naming the key, the value and what is allowed.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+
+class ConfigError(ValueError):
+    """A params file that does not match the schema (message is one line)."""
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class ComputeParams(_Section):
+    workers: int = Field(2, ge=1, le=256, description="local worker processes for fan-out")
+    dask_address: str | None = Field(None, description="Dask scheduler address (tcp://host:port); local if null")
+    retries: int = Field(2, ge=0, le=10)
+
+
+class SquareSpec(_Section):
+    kind: Literal["square"]
+    resolution: int = Field(25, ge=3, le=200, description="vertices per side")
+    side_m: float = Field(0.3, gt=0.02, le=3.0)
+
+
+class ShirtSpec(_Section):
+    kind: Literal["tshirt", "longsleeve"]
+    resolution: int = Field(13, ge=5, le=100, description="vertices across the body width")
+    body_width_m: float = Field(0.4, gt=0.05, le=2.0)
+    body_length_m: float = Field(0.5, gt=0.05, le=2.0)
+    sleeve_length_m: float = Field(0.12, gt=0.0, le=2.0)
+    sleeve_width_m: float = Field(0.14, gt=0.0, le=2.0)
+    neck_width_m: float = Field(0.12, gt=0.0, le=1.0)
+    layer_gap_m: float = Field(0.012, gt=0.0, le=0.1)
+
+    @model_validator(mode="after")
+    def _neck_fits(self):
+        if self.neck_width_m >= self.body_width_m:
+            raise ValueError(f"neck_width_m = {self.neck_width_m} must be below body_width_m = {self.body_width_m}")
+        return self
+
+
+class MeshSpec(_Section):
+    kind: Literal["mesh"]
+    path: str = Field(..., min_length=1, description="OBJ or PLY file, relative to the project root")
+    target_vertices: int | None = Field(None, ge=16, le=100_000)
+    scale: float = Field(1.0, gt=0.0, le=100.0)
+
+
+GarmentSpec = Annotated[Union[SquareSpec, ShirtSpec, MeshSpec], Field(discriminator="kind")]
+
+
+class AssetsParams(_Section):
+    n_patches: int = Field(32, ge=1, le=4096, description="FPS patch centres per template")
+    density_kg_m3: float = Field(1e3, gt=0.0, le=1e5)
+    thickness_m: float = Field(1e-3, gt=0.0, le=0.05)
+    specs: dict[str, GarmentSpec]
+
+
+class StrategyMix(_Section):
+    directional: float = Field(0.4, ge=0.0, le=1.0)
+    lift_relocate: float = Field(0.3, ge=0.0, le=1.0)
+    pair_fold: float = Field(0.3, ge=0.0, le=1.0)
+
+    @model_validator(mode="after")
+    def _some_strategy(self):
+        if self.directional + self.lift_relocate + self.pair_fold <= 0:
+            raise ValueError("at least one strategy weight must be > 0")
+        return self
+
+
+class SimulateParams(_Section):
+    # Physics (the paper's table where it gives a value).
+    dt_s: float = Field(0.02, gt=1e-4, le=0.05)
+    substeps: int = Field(5, ge=1, le=100, description="time steps per recorded action step")
+    pd_iterations: int = Field(6, ge=1, le=200)
+    stretch_stiffness: float = Field(1e3, gt=0.0, le=1e7)
+    bend_stiffness: float = Field(1e-3, ge=0.0, le=10.0)
+    damping: float = Field(1e-2, ge=0.0, lt=1.0)
+    gravity_m_s2: float = Field(-9.81, ge=-50.0, le=0.0)
+    friction: float = Field(0.5, ge=0.0, le=5.0)
+    collision_margin_m: float = Field(1e-3, ge=0.0, le=0.05)
+    collision_radius_m: float = Field(8e-3, gt=0.0, le=0.1)
+    self_collision: bool = True
+    # Embodiment.
+    embodiment: Literal["gripper", "hand"] = "gripper"
+    hand_radius_m: float = Field(0.02, gt=0.0, le=0.2)
+    # Dynamics episodes.
+    episodes: int = Field(48, ge=1, le=10_000_000)
+    steps_min: int = Field(10, ge=1, le=1000)
+    steps_max: int = Field(15, ge=1, le=1000)
+    action_min_m: float = Field(0.02, gt=0.0, le=0.5)
+    action_max_m: float = Field(0.05, gt=0.0, le=0.5)
+    strategy_mix: StrategyMix = StrategyMix()
+    obstacle_probability: float = Field(0.25, ge=0.0, le=1.0)
+    test_fraction: float = Field(0.2, ge=0.0, lt=1.0, description="share of episodes held out")
+    # Perception states.
+    perception_states: int = Field(48, ge=0, le=10_000_000)
+    drop_height_m: tuple[float, float] = (0.1, 0.3)
+    settle_s: float = Field(1.0, ge=0.0, le=30.0)
+    # Output and rejection.
+    episodes_per_shard: int = Field(16, ge=1, le=100_000)
+    max_strain: float = Field(0.35, gt=0.0, le=10.0, description="reject an episode above this edge strain")
+    max_attempts: int = Field(8, ge=1, le=100, description="redraws before an item is given up")
+    table_half_size_m: tuple[float, float] = (0.6, 0.4)
+
+    @model_validator(mode="after")
+    def _ranges(self):
+        if self.steps_min > self.steps_max:
+            raise ValueError(f"steps_min = {self.steps_min} must be <= steps_max = {self.steps_max}")
+        if self.action_min_m > self.action_max_m:
+            raise ValueError(f"action_min_m = {self.action_min_m} must be <= action_max_m = {self.action_max_m}")
+        lo, hi = self.drop_height_m
+        if not 0.0 < lo <= hi <= 2.0:
+            raise ValueError(f"drop_height_m = {list(self.drop_height_m)} must satisfy 0 < low <= high <= 2")
+        if min(self.table_half_size_m) <= 0.05:
+            raise ValueError(f"table_half_size_m = {list(self.table_half_size_m)} must be > 0.05 m each")
+        return self
+
+
+class Params(_Section):
+    seed: int = Field(0, ge=0, le=2**31 - 1)
+    garments: list[str] = Field(..., min_length=1)
+    compute: ComputeParams = ComputeParams()
+    assets: AssetsParams
+    simulate: SimulateParams = SimulateParams()
+
+    @model_validator(mode="after")
+    def _garments_have_specs(self):
+        for g in self.garments:
+            if g not in self.assets.specs:
+                raise ValueError(f"garment {g!r} has no entry in assets.specs (known: {sorted(self.assets.specs)})")
+        if len(set(self.garments)) != len(self.garments):
+            raise ValueError(f"garments = {self.garments} lists a garment twice")
+        return self
+
+
+_GARMENT_KINDS = ("square", "tshirt", "longsleeve", "mesh")
+
+
+def _format(err: ValidationError, source: str) -> str:
+    e = err.errors()[0]
+    # Pydantic puts the discriminator tag of a union member into the location; it is not a key.
+    parts = [str(p) for p in e["loc"]]
+    loc = ".".join(p for k, p in enumerate(parts) if not (p in _GARMENT_KINDS and k < len(parts) - 1))
+    msg = e["msg"].removeprefix("Value error, ")
+    if e["type"] == "extra_forbidden":
+        msg = "unknown key"
+    if e["type"] == "missing":
+        return f"{source}: {loc}: required key is missing"
+    value = e.get("input")
+    shown = repr(value) if not isinstance(value, dict) else "{...}"
+    if len(shown) > 60:
+        shown = shown[:57] + "..."
+    where = f"{loc} = {shown}" if loc else shown
+    return f"{source}: {where}: {msg}"
+
+
+def parse_params(data: dict, source: str = "params") -> Params:
+    """Validate a params mapping; raises ConfigError with a one-line message."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{source}: top level must be a mapping of sections, got {type(data).__name__}")
+    try:
+        return Params.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(_format(err, source)) from None
+
+
+def load_params(path: str | Path = "params.yaml") -> Params:
+    """Read and validate a params.yaml file."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: file not found") from None
+    except yaml.YAMLError as err:
+        line = getattr(getattr(err, "problem_mark", None), "line", None)
+        raise ConfigError(f"{path}: not valid YAML" + (f" (line {line + 1})" if line is not None else "")) from None
+    return parse_params(data, str(path))

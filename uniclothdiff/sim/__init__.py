@@ -1,0 +1,1 @@
+"""Cloth physics: projective dynamics, contact, self-collision, SAPIEN rigid world, episodes."""

@@ -1,0 +1,124 @@
+"""Rigid shapes the cloth collides with (table, obstacles), and their contact forces.
+
+Each step a collider linearises its surface at the start-of-step positions of the
+nodes that could reach it, then a projected Jacobi update (Ly et al. 2020) finds
+per-node forces that satisfy non-penetration and Coulomb friction.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import kernels
+
+
+def quat_to_matrix(q) -> np.ndarray:
+    """Rotation matrix of a unit quaternion (w, x, y, z)."""
+    w, x, y, z = np.asarray(q, dtype=np.float64) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+@dataclass
+class Collider:
+    """A box (half extents) or sphere (radius) with a pose and rigid velocity."""
+
+    kind: str  # "box" | "sphere"
+    position: np.ndarray
+    quaternion: np.ndarray = field(default_factory=lambda: np.array([1.0, 0, 0, 0]))
+    half_size: np.ndarray | None = None
+    radius: float = 0.0
+    linear_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    angular_velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def signed_distance(self, x: np.ndarray):
+        """Signed distance (m), outward normal and closest surface point for each row of x."""
+        pos = np.asarray(self.position, dtype=np.float64)
+        if self.kind == "sphere":
+            d = x - pos
+            r = np.linalg.norm(d, axis=1, keepdims=True)
+            n = d / np.maximum(r, 1e-12)
+            return r[:, 0] - self.radius, n, pos + n * self.radius
+        R = quat_to_matrix(self.quaternion)
+        hs = np.asarray(self.half_size, dtype=np.float64)
+        local = (x - pos) @ R
+        q = np.abs(local) - hs
+        outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
+        inside = np.minimum(q.max(axis=1), 0.0)
+        phi = outside + inside
+        closest = np.clip(local, -hs, hs)
+        n_local = local - closest
+        is_in = outside <= 1e-12
+        if np.any(is_in):
+            axis = np.argmax(q[is_in], axis=1)
+            sign = np.sign(local[is_in, axis])
+            sign[sign == 0] = 1.0
+            n_in = np.zeros((int(is_in.sum()), 3))
+            n_in[np.arange(len(axis)), axis] = sign
+            n_local[is_in] = n_in
+            c_in = local[is_in].copy()
+            c_in[np.arange(len(axis)), axis] = sign * hs[axis]
+            closest[is_in] = c_in
+        n_local /= np.maximum(np.linalg.norm(n_local, axis=1, keepdims=True), 1e-12)
+        return phi, n_local @ R.T, closest @ R.T + pos
+
+    def point_velocity(self, points: np.ndarray) -> np.ndarray:
+        """Rigid velocity (m/s) of the collider at world points."""
+        r = points - np.asarray(self.position, dtype=np.float64)
+        return np.asarray(self.linear_velocity) + np.cross(np.asarray(self.angular_velocity), r)
+
+    def detect(self, x0: np.ndarray, slack_m: float, dt_s: float) -> "Contacts":
+        """Nodes that may touch this collider during the step, with their linearised surface."""
+        phi, n, c = self.signed_distance(x0)
+        idx = np.flatnonzero(phi < slack_m)
+        return Contacts(idx, n[idx], c[idx], self.point_velocity(c[idx]), dt_s, len(x0))
+
+    def as_array(self) -> np.ndarray:
+        """Geometry as 11 floats: kind (0 box, 1 sphere), position, quaternion, half size or radius."""
+        size = np.asarray(self.half_size) if self.kind == "box" else np.array([self.radius, 0, 0])
+        return np.r_[0.0 if self.kind == "box" else 1.0, self.position, self.quaternion, size].astype(np.float64)
+
+    @staticmethod
+    def from_array(a) -> "Collider":
+        """Inverse of as_array."""
+        a = np.asarray(a, dtype=np.float64)
+        if a[0] == 0:
+            return Collider("box", a[1:4], a[4:8], half_size=a[8:11])
+        return Collider("sphere", a[1:4], a[4:8], radius=float(a[8]))
+
+
+class Contacts:
+    """Contact forces between the cloth nodes idx and one collider during one step."""
+
+    def __init__(self, idx, normals, points, surface_velocity, dt_s, n_vertices):
+        self.idx, self.n, self.vs, self.dt_s = idx, normals, surface_velocity, dt_s
+        self.surface = np.ascontiguousarray(points + surface_velocity * dt_s)  # surface at the end of the step
+        self.slide = np.ascontiguousarray(surface_velocity * dt_s)
+        self.n = np.ascontiguousarray(normals)
+        self.n_vertices = n_vertices
+        self.lam = np.zeros(len(idx))
+        self.tangential = np.zeros((len(idx), 3))
+
+    def update(self, x, x0, stiffness, friction, force):
+        """One projected Jacobi update of normal and friction forces, added to force (V,3)."""
+        if len(self.idx):
+            kernels.contact_update(x, x0, self.idx, self.n, self.surface, self.slide, stiffness, friction,
+                                   self.lam, self.tangential, force)
+
+    def project(self, x):
+        """Move any node still inside the collider back onto its surface (in place)."""
+        if len(self.idx) == 0:
+            return
+        gap = np.einsum("ij,ij->i", x[self.idx] - self.surface, self.n)
+        inside = gap < 0
+        x[self.idx[inside]] -= gap[inside, None] * self.n[inside]
+
+    def total_force(self) -> np.ndarray:
+        """Total force (N) the collider exerts on the cloth."""
+        if len(self.idx) == 0:
+            return np.zeros(3)
+        return (self.lam[:, None] * self.n + self.tangential).sum(axis=0)

@@ -1,0 +1,173 @@
+"""Compiled inner loops of the cloth step (numba): local projections, contact updates, broad phase.
+
+These run several times per time step over every edge, contact and pair; written as
+plain loops they avoid the per-call overhead that dominates numpy at cloth sizes.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def stretch_rhs(x, e0, e1, rest_length, weight, base, out):
+    """out = base + sum_e w_e S_e^T p_e with p_e the edge projected to its rest length."""
+    out[:] = base
+    for e in range(e0.shape[0]):
+        i, j = e0[e], e1[e]
+        dx = x[i, 0] - x[j, 0]
+        dy = x[i, 1] - x[j, 1]
+        dz = x[i, 2] - x[j, 2]
+        length = np.sqrt(dx * dx + dy * dy + dz * dz)
+        s = weight[e] * rest_length[e] / max(length, 1e-12)
+        out[i, 0] += s * dx
+        out[i, 1] += s * dy
+        out[i, 2] += s * dz
+        out[j, 0] -= s * dx
+        out[j, 1] -= s * dy
+        out[j, 2] -= s * dz
+
+
+@njit(cache=True)
+def contact_update(x, x0, idx, normal, surface, slide, stiffness, friction, lam, tangential, force):
+    """Projected Jacobi update of normal (Signorini) and Coulomb friction forces; adds them to force."""
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        d = stiffness[i]
+        nx, ny, nz = normal[k, 0], normal[k, 1], normal[k, 2]
+        gap = (x[i, 0] - surface[k, 0]) * nx + (x[i, 1] - surface[k, 1]) * ny + (x[i, 2] - surface[k, 2]) * nz
+        lk = max(0.0, lam[k] - d * gap)
+        lam[k] = lk
+        # Slip: motion relative to the surface; only its tangential part meets friction.
+        sx = x[i, 0] - x0[i, 0] - slide[k, 0]
+        sy = x[i, 1] - x0[i, 1] - slide[k, 1]
+        sz = x[i, 2] - x0[i, 2] - slide[k, 2]
+        sn = sx * nx + sy * ny + sz * nz
+        tx = tangential[k, 0] - d * (sx - sn * nx)
+        ty = tangential[k, 1] - d * (sy - sn * ny)
+        tz = tangential[k, 2] - d * (sz - sn * nz)
+        tn = np.sqrt(tx * tx + ty * ty + tz * tz)
+        limit = friction * lk
+        scale = 1.0 if tn <= limit else limit / max(tn, 1e-12)
+        if lk <= 0.0:
+            scale = 0.0
+        tangential[k, 0] = tx * scale
+        tangential[k, 1] = ty * scale
+        tangential[k, 2] = tz * scale
+        force[i, 0] += lk * nx + tx * scale
+        force[i, 1] += lk * ny + ty * scale
+        force[i, 2] += lk * nz + tz * scale
+
+
+@njit(cache=True)
+def pair_update(x, pi, pj, normal, relax, stiffness, radius, lam, force):
+    """Projected Jacobi update of self-collision pair forces; adds them to force."""
+    for k in range(pi.shape[0]):
+        i, j = pi[k], pj[k]
+        gap = -radius
+        for c in range(3):
+            gap += (x[i, c] - x[j, c]) * normal[k, c]
+        compliance = 1.0 / stiffness[i] + 1.0 / stiffness[j]
+        lk = max(0.0, lam[k] - relax[k] * gap / compliance)
+        lam[k] = lk
+        for c in range(3):
+            force[i, c] += lk * normal[k, c]
+            force[j, c] -= lk * normal[k, c]
+
+
+@njit(cache=True)
+def pair_project(x, pi, pj, normal, relax, inv_mass, radius, sweeps):
+    """Separate pairs still closer than the radius by moving positions; returns the worst gap left."""
+    n = x.shape[0]
+    delta = np.zeros((n, 3))
+    worst = 0.0
+    for _ in range(sweeps):
+        worst = 0.0
+        delta[:] = 0.0
+        for k in range(pi.shape[0]):
+            i, j = pi[k], pj[k]
+            gap = -radius
+            for c in range(3):
+                gap += (x[i, c] - x[j, c]) * normal[k, c]
+            if gap < 0.0:
+                worst = min(worst, gap)
+                wi = inv_mass[i] / (inv_mass[i] + inv_mass[j])
+                for c in range(3):
+                    delta[i, c] -= relax[k] * gap * wi * normal[k, c]
+                    delta[j, c] += relax[k] * gap * (1.0 - wi) * normal[k, c]
+        if worst >= 0.0:
+            break
+        for i in range(n):
+            for c in range(3):
+                x[i, c] += delta[i, c]
+    return worst
+
+
+@njit(cache=True)
+def _is_excluded(excl_ptr, excl_idx, i, j):
+    lo, hi = excl_ptr[i], excl_ptr[i + 1]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        v = excl_idx[mid]
+        if v == j:
+            return True
+        if v < j:
+            lo = mid + 1
+        else:
+            hi = mid
+    return False
+
+
+@njit(cache=True)
+def close_pairs(x, cutoff, excl_ptr, excl_idx):
+    """Pairs (i < j) closer than cutoff that are not in the sorted per-vertex exclusion lists.
+
+    Broad phase on a uniform hash grid with cell size = cutoff.
+    """
+    n = x.shape[0]
+    table = 2 * n + 1
+    cell = np.empty((n, 3), dtype=np.int64)
+    keys = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        for c in range(3):
+            cell[i, c] = np.int64(np.floor(x[i, c] / cutoff))
+        keys[i] = ((cell[i, 0] * 73856093) ^ (cell[i, 1] * 19349663) ^ (cell[i, 2] * 83492791)) % table
+    order = np.argsort(keys)
+    start = np.full(table + 1, -1, dtype=np.int64)
+    sorted_keys = keys[order]
+    for k in range(n - 1, -1, -1):
+        start[sorted_keys[k]] = k
+    cap = 4 * n + 16
+    out = np.empty((cap, 2), dtype=np.int64)
+    m = 0
+    c2 = cutoff * cutoff
+    for i in range(n):
+        for dx in range(-1, 2):
+            for dy in range(-1, 2):
+                for dz in range(-1, 2):
+                    key = (((cell[i, 0] + dx) * 73856093) ^ ((cell[i, 1] + dy) * 19349663)
+                           ^ ((cell[i, 2] + dz) * 83492791)) % table
+                    k = start[key]
+                    if k < 0:
+                        continue
+                    while k < n and sorted_keys[k] == key:
+                        j = order[k]
+                        k += 1
+                        if j <= i:
+                            continue
+                        if (cell[j, 0] != cell[i, 0] + dx or cell[j, 1] != cell[i, 1] + dy
+                                or cell[j, 2] != cell[i, 2] + dz):
+                            continue
+                        d2 = 0.0
+                        for c in range(3):
+                            d2 += (x[i, c] - x[j, c]) ** 2
+                        if d2 < c2 and not _is_excluded(excl_ptr, excl_idx, i, j):
+                            if m == cap:
+                                grown = np.empty((2 * cap, 2), dtype=np.int64)
+                                grown[:cap] = out
+                                out = grown
+                                cap *= 2
+                            out[m, 0] = i
+                            out[m, 1] = j
+                            m += 1
+    return out[:m].copy()

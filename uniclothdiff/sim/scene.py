@@ -1,0 +1,79 @@
+"""A cloth on the table in a SAPIEN rigid world, grasped and moved by an end effector.
+
+Each time step alternates the two solvers: the cloth takes the rigid bodies' poses and
+velocities as boundary conditions, then PhysX takes the cloth's contact forces.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .cloth import ClothParams, ClothSolver
+from .rigid import ObstacleSpec, RigidWorld
+
+
+def cloth_params(sim) -> ClothParams:
+    """ClothParams from the simulate section of the params."""
+    return ClothParams(dt_s=sim.dt_s, pd_iterations=sim.pd_iterations, stretch_stiffness=sim.stretch_stiffness,
+                       bend_stiffness=sim.bend_stiffness, damping=sim.damping, gravity_m_s2=sim.gravity_m_s2,
+                       friction=sim.friction, collision_margin_m=sim.collision_margin_m,
+                       collision_radius_m=sim.collision_radius_m, self_collision=sim.self_collision)
+
+
+class ClothScene:
+    """Coupled cloth + rigid world with a grasp that pins one vertex (gripper) or a patch (hand)."""
+
+    def __init__(self, solver: ClothSolver, positions, *, table_half_size_m=(0.6, 0.4),
+                 obstacles: list[ObstacleSpec] = (), embodiment: str = "gripper", hand_radius_m: float = 0.02):
+        self.solver = solver
+        self.x = np.array(positions, dtype=np.float64)
+        self.v = np.zeros_like(self.x)
+        self.world = RigidWorld(solver.params.dt_s, table_half_size_m, obstacles, solver.params.friction)
+        self.embodiment = embodiment
+        self.hand_radius_m = hand_radius_m
+        self.grasped: np.ndarray | None = None
+        self._offsets = None
+        self.time_s = 0.0
+
+    @property
+    def ee_position(self) -> np.ndarray:
+        return self.world.end_effector_position()
+
+    def grasp(self, vertex: int) -> None:
+        """Close the end effector on a vertex (and, for a hand, every vertex within the hand radius)."""
+        centre = self.x[vertex].copy()
+        if self.embodiment == "hand":
+            idx = np.flatnonzero(np.linalg.norm(self.x - centre, axis=1) <= self.hand_radius_m)
+        else:
+            idx = np.array([vertex])
+        self.grasped = idx.astype(np.int64)
+        self._offsets = self.x[self.grasped] - centre
+        self.world.place_end_effector(centre)
+
+    def release(self) -> None:
+        """Open the end effector: grasped vertices fall freely from now on."""
+        self.grasped = None
+        self._offsets = None
+
+    def step(self, ee_target=None) -> None:
+        """One coupled time step; the end effector reaches ee_target (m) at its end."""
+        if ee_target is None:
+            ee_target = self.ee_position
+        self.world.move_end_effector(ee_target)
+        targets = None if self.grasped is None else np.asarray(ee_target) + self._offsets
+        colliders = self.world.colliders()
+        self.x, self.v, forces = self.solver.step(self.x, self.v, colliders, self.grasped, targets)
+        self.world.apply_cloth_forces(forces)
+        self.world.step()
+        self.time_s += self.solver.params.dt_s
+
+    def move(self, displacement_m, substeps: int) -> None:
+        """Move the end effector by a displacement in a straight line over substeps time steps."""
+        start = self.ee_position
+        d = np.asarray(displacement_m, dtype=np.float64)
+        for k in range(1, substeps + 1):
+            self.step(start + d * (k / substeps))
+
+    def settle(self, seconds: float) -> None:
+        """Let the cloth come to rest with the end effector where it is."""
+        for _ in range(int(round(seconds / self.solver.params.dt_s))):
+            self.step()
