@@ -1,29 +1,9 @@
 """Shared fixtures: small templates and params built in memory."""
-from pathlib import Path
-
 import pytest
-import yaml
+from helpers import default_params_dict
 
 from uniclothdiff.assets import build_template
-from uniclothdiff.config import SquareSpec, ShirtSpec, parse_params
-
-ROOT = Path(__file__).resolve().parents[1]
-
-
-def default_params_dict() -> dict:
-    return yaml.safe_load((ROOT / "params.yaml").read_text())
-
-
-def tiny_params_dict() -> dict:
-    """The default params shrunk to a study that simulates in seconds."""
-    d = default_params_dict()
-    d["compute"]["workers"] = 1
-    d["assets"]["specs"]["cloth"]["resolution"] = 12
-    d["assets"]["specs"]["tshirt"]["resolution"] = 7
-    d["assets"]["n_patches"] = 8
-    d["simulate"].update(episodes=4, perception_states=2, episodes_per_shard=2, steps_min=3, steps_max=4,
-                         settle_s=0.3)
-    return d
+from uniclothdiff.config import ShirtSpec, SquareSpec, parse_params
 
 
 @pytest.fixture(scope="session")

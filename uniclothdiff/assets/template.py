@@ -5,13 +5,12 @@ identical templates give byte-identical files (and so stable content hashes).
 """
 from __future__ import annotations
 
-import io
 import os
-import zipfile
 from dataclasses import dataclass, fields
 
 import numpy as np
 
+from ..data.npz import write_npz
 from .patches import patch_partition
 
 _ARRAYS = {  # field -> (dtype, trailing shape)
@@ -166,37 +165,12 @@ def make_template(name: str, kind: str, vertices, faces, density_kg_m3: float, t
                     patch_of_vertex=assignment, layer=layer, report=tuple(report))
 
 
-def _member(zf: zipfile.ZipFile, key: str, arr: np.ndarray) -> None:
-    buf = io.BytesIO()
-    # Not ascontiguousarray: it would turn the 0-d name/kind scalars into 1-element vectors.
-    arr = np.asarray(arr)
-    np.lib.format.write_array(buf, arr if arr.flags.c_contiguous else arr.copy(order="C"),
-                              allow_pickle=False)
-    info = zipfile.ZipInfo(key + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
-    info.compress_type = zipfile.ZIP_DEFLATED
-    info.external_attr = 0o644 << 16  # fixed permissions; the umask must not leak into the bytes
-    zf.writestr(info, buf.getvalue())
-
-
 def save_template(t: Template, path) -> None:
     """Write the template to one deterministic .npz file, atomically."""
-    path = os.fspath(path)
-    tmp = path + ".tmp"
     members = {"name": np.array(t.name), "kind": np.array(t.kind),
                "report": np.array(list(t.report), dtype=str).reshape(-1)}
     members.update({key: getattr(t, key) for key in _ARRAYS})
-    try:
-        with open(tmp, "wb") as fh:
-            with zipfile.ZipFile(fh, "w") as zf:
-                for key in sorted(members):
-                    _member(zf, key, members[key])
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+    write_npz(path, members)
 
 
 def load_template(path) -> Template:

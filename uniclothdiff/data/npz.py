@@ -21,16 +21,26 @@ def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> str:
     """
     path = Path(path)
     tmp = path.with_name(path.name + ".tmp")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        for name in sorted(arrays):
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.ascontiguousarray(arrays[name]), allow_pickle=False)
-            info = zipfile.ZipInfo(name + ".npy", date_time=_EPOCH)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, buf.getvalue())
-    digest = sha256_file(tmp)
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            with zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+                for name in sorted(arrays):
+                    # Not ascontiguousarray: it would turn 0-d string scalars into 1-element vectors.
+                    arr = np.asarray(arrays[name])
+                    buf = io.BytesIO()
+                    np.lib.format.write_array(buf, arr if arr.flags.c_contiguous else arr.copy(order="C"),
+                                              allow_pickle=False)
+                    info = zipfile.ZipInfo(name + ".npy", date_time=_EPOCH)
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    info.external_attr = 0o644 << 16  # fixed permissions: the umask must not reach the bytes
+                    zf.writestr(info, buf.getvalue())
+            fh.flush()
+            os.fsync(fh.fileno())
+        digest = sha256_file(tmp)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
     return digest
 
 

@@ -122,52 +122,74 @@ def _is_excluded(excl_ptr, excl_idx, i, j):
 def close_pairs(x, cutoff, excl_ptr, excl_idx):
     """Pairs (i < j) closer than cutoff that are not in the sorted per-vertex exclusion lists.
 
-    Broad phase on a uniform hash grid with cell size = cutoff.
+    Broad phase on a uniform grid of cell size = cutoff: cells get collision-free linear ids
+    over the bounding box and vertices are sorted by cell; the 27 neighbour cells of a vertex
+    are found in a dense cell table (or by binary search when the box is mostly empty).
     """
     n = x.shape[0]
-    table = 2 * n + 1
+    lo = np.empty(3)
+    for c in range(3):
+        lo[c] = x[:, c].min()
     cell = np.empty((n, 3), dtype=np.int64)
-    keys = np.empty(n, dtype=np.int64)
+    dims = np.zeros(3, dtype=np.int64)
     for i in range(n):
         for c in range(3):
-            cell[i, c] = np.int64(np.floor(x[i, c] / cutoff))
-        keys[i] = ((cell[i, 0] * 73856093) ^ (cell[i, 1] * 19349663) ^ (cell[i, 2] * 83492791)) % table
+            cell[i, c] = np.int64((x[i, c] - lo[c]) / cutoff)
+            dims[c] = max(dims[c], cell[i, c] + 2)
+    keys = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
     order = np.argsort(keys)
-    start = np.full(table + 1, -1, dtype=np.int64)
     sorted_keys = keys[order]
-    for k in range(n - 1, -1, -1):
-        start[sorted_keys[k]] = k
+    # A dense table of where each cell starts, unless the bounding box holds far more cells than vertices.
+    n_cells = dims[0] * dims[1] * dims[2]
+    dense = n_cells <= 16 * n + 4096
+    start = np.zeros(n_cells + 1 if dense else 1, dtype=np.int64)
+    if dense:
+        for k in range(n):
+            start[sorted_keys[k] + 1] += 1
+        for c in range(n_cells):
+            start[c + 1] += start[c]
     cap = 4 * n + 16
     out = np.empty((cap, 2), dtype=np.int64)
     m = 0
     c2 = cutoff * cutoff
     for i in range(n):
         for dx in range(-1, 2):
+            cx = cell[i, 0] + dx
+            if cx < 0:
+                continue
             for dy in range(-1, 2):
-                for dz in range(-1, 2):
-                    key = (((cell[i, 0] + dx) * 73856093) ^ ((cell[i, 1] + dy) * 19349663)
-                           ^ ((cell[i, 2] + dz) * 83492791)) % table
-                    k = start[key]
-                    if k < 0:
+                cy = cell[i, 1] + dy
+                if cy < 0:
+                    continue
+                # The three cells (cx, cy, cz-1..cz+1) have consecutive ids: one lookup, one scan.
+                first = (cx * dims[1] + cy) * dims[2] + max(cell[i, 2] - 1, 0)
+                last = (cx * dims[1] + cy) * dims[2] + cell[i, 2] + 1
+                if dense:
+                    k = start[first]
+                else:
+                    a, b = 0, n
+                    while a < b:
+                        mid = (a + b) // 2
+                        if sorted_keys[mid] < first:
+                            a = mid + 1
+                        else:
+                            b = mid
+                    k = a
+                while k < n and sorted_keys[k] <= last:
+                    j = order[k]
+                    k += 1
+                    if j <= i:
                         continue
-                    while k < n and sorted_keys[k] == key:
-                        j = order[k]
-                        k += 1
-                        if j <= i:
-                            continue
-                        if (cell[j, 0] != cell[i, 0] + dx or cell[j, 1] != cell[i, 1] + dy
-                                or cell[j, 2] != cell[i, 2] + dz):
-                            continue
-                        d2 = 0.0
-                        for c in range(3):
-                            d2 += (x[i, c] - x[j, c]) ** 2
-                        if d2 < c2 and not _is_excluded(excl_ptr, excl_idx, i, j):
-                            if m == cap:
-                                grown = np.empty((2 * cap, 2), dtype=np.int64)
-                                grown[:cap] = out
-                                out = grown
-                                cap *= 2
-                            out[m, 0] = i
-                            out[m, 1] = j
-                            m += 1
+                    d2 = 0.0
+                    for c in range(3):
+                        d2 += (x[i, c] - x[j, c]) ** 2
+                    if d2 < c2 and not _is_excluded(excl_ptr, excl_idx, i, j):
+                        if m == cap:
+                            grown = np.empty((2 * cap, 2), dtype=np.int64)
+                            grown[:cap] = out
+                            out = grown
+                            cap *= 2
+                        out[m, 0] = i
+                        out[m, 1] = j
+                        m += 1
     return out[:m].copy()

@@ -1,0 +1,22 @@
+"""Plain helpers shared by the tests (importable as `helpers`: tests/ is on pytest's pythonpath)."""
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def default_params_dict() -> dict:
+    return yaml.safe_load((ROOT / "params.yaml").read_text())
+
+
+def tiny_params_dict() -> dict:
+    """The default params shrunk to a study that simulates in seconds."""
+    d = default_params_dict()
+    d["compute"]["workers"] = 1
+    d["assets"]["specs"]["cloth"]["resolution"] = 12
+    d["assets"]["specs"]["tshirt"]["resolution"] = 7
+    d["assets"]["n_patches"] = 8
+    d["simulate"].update(episodes=4, perception_states=2, episodes_per_shard=2, steps_min=3, steps_max=4,
+                         settle_s=0.3)
+    return d

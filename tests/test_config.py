@@ -1,0 +1,97 @@
+"""Bad params: a one-line error naming the key, the value and what is allowed; nothing written."""
+import copy
+
+import pytest
+import yaml
+
+from uniclothdiff.cli import main
+from uniclothdiff.config import ConfigError, load_params, parse_params
+
+from helpers import ROOT, default_params_dict
+
+
+def _set(d, dotted, value):
+    *path, last = dotted.split(".")
+    for p in path:
+        d = d[p]
+    if value is _DELETE:
+        del d[last]
+    else:
+        d[last] = value
+
+
+_DELETE = object()
+
+BAD = [
+    ("simulate.episodes", -3, "greater than or equal to 1"),
+    ("simulate.episodes", "many", "valid integer"),
+    ("simulate.dt_s", 0.5, "less than or equal to 0.05"),
+    ("simulate.episdoes", 4, "unknown key"),
+    ("simulate.friction", -0.1, "greater than or equal to 0"),
+    ("simulate.steps_min", 40, "steps_min = 40 must be <= steps_max = 15"),
+    ("simulate.action_max_m", 0.01, "action_min_m = 0.02 must be <= action_max_m = 0.01"),
+    ("simulate.embodiment", "tentacle", "'gripper' or 'hand'"),
+    ("simulate.strategy_mix", {"directional": 0, "lift_relocate": 0, "pair_fold": 0}, "at least one strategy"),
+    ("assets.specs.cloth.resolution", 2, "greater than or equal to 3"),
+    ("assets.specs.cloth.kind", "circle", "does not match any of the expected tags"),
+    ("assets.specs.tshirt.neck_width_m", 0.9, "must be below body_width_m"),
+    ("assets.n_patches", 0, "greater than or equal to 1"),
+    ("garments", ["cloth", "sock"], "garment 'sock' has no entry in assets.specs"),
+    ("garments", [], "at least 1 item"),
+    ("seed", -1, "greater than or equal to 0"),
+    ("compute.workers", 0, "greater than or equal to 1"),
+    ("simulate.drop_height_m", [0.3, 0.1], "0 < low <= high <= 2"),
+    ("assets", _DELETE, "required key is missing"),
+]
+
+
+@pytest.mark.parametrize("key,value,expect", BAD, ids=[f"{k}={v!r}"[:40] for k, v, _ in BAD])
+def test_a_bad_param_is_a_one_line_error_naming_it_and_nothing_is_written(tmp_path, capsys, key, value, expect):
+    d = default_params_dict()
+    _set(d, key, value if value is _DELETE else copy.deepcopy(value))
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(d))
+    out = tmp_path / "out"
+    rc = main(["simulate", "--garment", "cloth", "--params", str(params), "--assets", str(tmp_path / "assets"),
+               "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert expect in err
+    assert key.split(".")[-1] in err or key == "garments"
+    assert not out.exists()
+
+
+def test_the_assets_stage_validates_before_writing(tmp_path, capsys):
+    d = default_params_dict()
+    d["assets"]["specs"]["cloth"] = {"kind": "mesh", "path": str(tmp_path / "missing.obj")}
+    (tmp_path / "params.yaml").write_text(yaml.safe_dump(d))
+    out = tmp_path / "assets"
+    assert main(["assets", "--params", str(tmp_path / "params.yaml"), "--out", str(out)]) == 2
+    assert "assets.specs.cloth.path" in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_not_yaml_and_missing_files_are_one_line_errors(tmp_path):
+    bad = tmp_path / "p.yaml"
+    bad.write_text("seed: [1,\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load_params(bad)
+    with pytest.raises(ConfigError, match="file not found"):
+        load_params(tmp_path / "nope.yaml")
+
+
+def test_the_default_and_paper_params_are_valid():
+    default = load_params(ROOT / "params.yaml")
+    paper = load_params(ROOT / "params" / "paper.yaml")
+    assert default.assets.specs["cloth"].resolution == 25
+    assert paper.assets.specs["cloth"].resolution == 50
+    assert (paper.simulate.steps_min, paper.simulate.steps_max) == (15, 35)
+
+
+def test_every_section_rejects_unknown_keys():
+    for section in ("compute", "assets", "simulate"):
+        d = default_params_dict()
+        d[section]["bogus"] = 1
+        with pytest.raises(ConfigError, match=rf"{section}\.bogus = 1: unknown key"):
+            parse_params(d)
