@@ -5,6 +5,7 @@ stages:
     deps:
       - stages/assets.py
       - uniclothdiff/assets
+      - uniclothdiff/data/npz.py
     params:
       - seed
       - garments
@@ -21,6 +22,7 @@ stages:
         - uniclothdiff/sim
         - uniclothdiff/data
         - uniclothdiff/flows.py
+        - uniclothdiff/assets/template.py
         - data/assets/${item}.npz
       params:
         - seed

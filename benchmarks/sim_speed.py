@@ -48,6 +48,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--episodes", type=int, default=8)
+    ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
     params = load_params(args.params)
     sim = params.simulate.model_copy(update={"self_collision": True})
@@ -56,9 +57,12 @@ def main() -> None:
     for res in (25, 50):
         t = build_template(f"cloth{res}", SquareSpec(kind="square", resolution=res, side_m=0.3), 32,
                            params.assets.density_kg_m3, params.assets.thickness_m, 0)
-        sim_s, wall_s = drop_and_fold(t, sim)
+        # Best of a few repeats: on a shared machine the slowest runs measure the neighbours.
+        runs = [drop_and_fold(t, sim) for _ in range(args.repeats)]
+        rates = sorted(s / w for s, w in runs)
         print(f"drop-and-fold {res}x{res} ({t.n_vertices} vertices, self-collision on): "
-              f"{sim_s / wall_s:.2f} simulated s per wall s ({sim_s:.1f} s in {wall_s:.1f} s)")
+              f"{rates[-1]:.2f} simulated s per wall s (best of {args.repeats}; median {rates[len(rates) // 2]:.2f}, "
+              f"{runs[0][0]:.1f} simulated s per run)")
     g = params.garments[0]
     a = params.assets
     t = build_template(g, a.specs[g], a.n_patches, a.density_kg_m3, a.thickness_m, params.seed)

@@ -39,3 +39,11 @@ def crash_once(arg):
         marker.write_text("crashed once")
         os._exit(13)
     return x + 100
+
+
+def flaky(arg):
+    """arg = (marker_dir, x): x == 1 crashes its worker once, x == 2 raises once; returns 10 * x."""
+    marker_dir, x = arg
+    if x == 1:
+        crash_once(arg)
+    return fail_once(arg)

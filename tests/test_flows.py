@@ -38,35 +38,41 @@ def test_results_in_order_independent_of_workers():
     assert map_items(h.describe, [], workers=2) == []
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_transient_failure_is_retried(tmp_path, workers):
+def test_transient_failure_is_retried_in_process(tmp_path):
     items = [(str(tmp_path), x) for x in range(4)]
-    assert map_items(h.fail_once, items, workers=workers, retries=1) == [0, 10, 20, 30]
+    assert map_items(h.fail_once, items, workers=1, retries=1) == [0, 10, 20, 30]
     assert (tmp_path / "failed-2").exists()
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_persistent_failure_names_the_item(workers):
-    with pytest.raises(MapItemError) as info:
-        map_items(h.always_fail_on_three, range(5), workers=workers, retries=1, desc="jobs")
-    message = str(info.value)
-    assert "\n" not in message
-    assert "item 3" in message and "bad item 3" in message and "ValueError" in message
-    assert "2 attempt" in message
-
-
-def test_crashed_worker_is_retried(tmp_path):
+def test_transient_failure_and_worker_crash_are_retried(tmp_path):
+    # item 2 raises once (Prefect task retry); item 1 kills its worker once
+    # (the broken process pool is replaced by a fresh flow run for unfinished items)
     items = [(str(tmp_path), x) for x in range(4)]
-    assert map_items(h.crash_once, items, workers=2) == [100, 101, 102, 103]
-    assert (tmp_path / "crashed-1").exists()
+    assert map_items(h.flaky, items, workers=2, retries=1) == [0, 10, 20, 30]
+    assert (tmp_path / "failed-2").exists() and (tmp_path / "crashed-1").exists()
 
 
-def test_dask_cluster_matches_local():
+@pytest.fixture(scope="module")
+def dask_address():
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                   dashboard_address=None) as cluster:
-        result = map_items(h.describe, ITEMS, dask_address=cluster.scheduler_address)
-    assert result == EXPECTED
+        yield cluster.scheduler_address
+
+
+def test_dask_cluster_matches_local(dask_address):
+    assert map_items(h.describe, ITEMS, dask_address=dask_address) == EXPECTED
+
+
+@pytest.mark.parametrize("where", ["in-process", "dask"])
+def test_persistent_failure_names_the_item(where, request):
+    address = request.getfixturevalue("dask_address") if where == "dask" else None
+    with pytest.raises(MapItemError) as info:
+        map_items(h.always_fail_on_three, range(5), dask_address=address, retries=1, desc="jobs")
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith("jobs: item 3 (3) failed after 2 attempt(s)")
+    assert "ValueError: bad item 3" in message
 
 
 def test_normal_run_has_clean_stderr(tmp_path):

@@ -1,7 +1,12 @@
-"""`uniclothdiff VERB ...`: one verb per pipeline stage (the DVC stage scripts call these)."""
+"""`uniclothdiff VERB ...`: one verb per pipeline stage (the DVC stage scripts call these).
+
+Errors in params or inputs are one line on stderr (exit code 2); set UNICLOTHDIFF_TRACEBACK=1
+to see the full traceback instead.
+"""
 from __future__ import annotations
 
 import argparse
+import os
 import shutil
 import sys
 import time
@@ -87,10 +92,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    from .flows import MapItemError
+
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ConfigError, ValueError, FileNotFoundError) as err:
+    except (ConfigError, ValueError, FileNotFoundError, MapItemError) as err:
+        if os.environ.get("UNICLOTHDIFF_TRACEBACK"):
+            raise
         return _fail(str(err).splitlines()[0] if str(err) else type(err).__name__)
     except KeyboardInterrupt:
         return _fail("interrupted; outputs of this run were not written")

@@ -1,16 +1,15 @@
 """Parallel map over items as a Prefect flow: the only place Prefect is used.
 
-``map_items(fn, items)`` runs the picklable top-level ``fn(item)`` for every item
-and returns the results in item order.  With ``dask_address`` the tasks run on
-that Dask cluster (``prefect_dask.DaskTaskRunner``); with ``workers > 1`` on a
-local process pool (``prefect.task_runners.ProcessPoolTaskRunner``); with one
-worker in-process, without Prefect (same retry and ordering semantics).
-
-Prefect is imported lazily; its home is the git-ignored ``<repo>/.prefect``,
-telemetry is off and its loggers are silent unless the user's environment says
-otherwise.  Prefect 3 needs an API server: when ``PREFECT_API_URL`` is unset one
-ephemeral server is started per Python process (a few seconds, once) and its
-URL is handed to worker processes so they do not start their own.
+``map_items(fn, items)`` runs a picklable top-level ``fn(item)`` for every item and
+returns the results in item order: on a Dask cluster (``dask_address``, via
+``prefect_dask.DaskTaskRunner``), on a local process pool (``workers > 1``, via
+``ProcessPoolTaskRunner``) or, for one worker, in-process without Prefect (same
+retry and ordering semantics).  Prefect is imported lazily; its home is the
+git-ignored ``<repo>/.prefect``, telemetry is off and its loggers are silent
+unless the user's environment says otherwise.  Prefect 3 needs an API server:
+without ``PREFECT_API_URL`` one ephemeral server (127.0.0.1) is started once per
+process and its URL is handed to the workers; a Dask cluster on other hosts
+needs a reachable server (``prefect server start`` + ``PREFECT_API_URL``).
 """
 
 from __future__ import annotations
@@ -18,6 +17,7 @@ from __future__ import annotations
 import os
 import sys
 import threading
+import warnings
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
@@ -28,10 +28,9 @@ ENV_DEFAULTS = {
     "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
     "DO_NOT_TRACK": "1",
     "PREFECT_LOGGING_LEVEL": "CRITICAL",
-    "PREFECT_LOGGING_SERVER_LEVEL": "CRITICAL",
+    "PREFECT_SERVER_LOGGING_LEVEL": "CRITICAL",
     "PREFECT_LOGGING_TO_API_ENABLED": "false",
     "PREFECT_SERVER_EPHEMERAL_STARTUP_TIMEOUT_SECONDS": "120",
-    "PREFECT_UI_ENABLED": "false",
 }
 
 _LOCK = threading.Lock()
@@ -59,7 +58,6 @@ def _item_error(desc: str, index: int, item: Any, attempts: int, exc: BaseExcept
 
 def _progress(total: int, desc: str):
     from tqdm import tqdm
-
     return tqdm(total=total, desc=desc, file=sys.stderr, dynamic_ncols=True)
 
 
@@ -83,8 +81,9 @@ def _api_url() -> str:
     url = PREFECT_API_URL.value()
     if url:
         return url
-    from prefect.server.api.server import SubprocessASGIServer
-
+    with warnings.catch_warnings():  # third-party deprecation noise on import
+        warnings.simplefilter("ignore", DeprecationWarning)
+        from prefect.server.api.server import SubprocessASGIServer
     with _LOCK:
         server = SubprocessASGIServer()
         server.start()  # no-op when already running; stopped at exit
@@ -92,17 +91,15 @@ def _api_url() -> str:
 
 
 def _make_runner(workers: int, dask_address: str | None, n_items: int):
-    if dask_address:
-        from prefect_dask import DaskTaskRunner
-
-        return DaskTaskRunner(address=dask_address)
     import prefect.task_runners as task_runners
 
     n = max(1, min(workers, n_items))
-    if hasattr(task_runners, "ProcessPoolTaskRunner"):
+    if not dask_address and hasattr(task_runners, "ProcessPoolTaskRunner"):
         return task_runners.ProcessPoolTaskRunner(max_workers=n)
     from prefect_dask import DaskTaskRunner
 
+    if dask_address:
+        return DaskTaskRunner(address=dask_address)
     return DaskTaskRunner(
         cluster_class="distributed.LocalCluster",
         cluster_kwargs={"n_workers": n, "threads_per_worker": 1, "processes": True},

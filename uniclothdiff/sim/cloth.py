@@ -128,7 +128,8 @@ class ClothSolver:
         A = sp.diags(self.M_h2) + self.Dt_w @ self.D + self.Lt_w @ self.L
         self.A = A.tocsc()
         self.diag = self.A.diagonal()
-        self.lu = splu(self.A)
+        # Minimum degree on A + A^T with symmetric pivoting: ~30% less fill than COLAMD on cloth meshes.
+        self.lu = splu(self.A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
         self._pin_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
         exclusion = self_collision_exclusion_m
         if exclusion is None:
@@ -163,9 +164,14 @@ class ClothSolver:
         y[:, 2] += h * h * p.gravity_m_s2
         b_inertia = self.M_h2[:, None] * y
 
-        slack = float(np.max(np.linalg.norm(y - x0, axis=1))) + p.collision_margin_m
+        # How far a node may travel this step: against a still collider its own motion counts,
+        # between two cloth nodes only motion relative to the whole cloth (a falling sheet
+        # does not collide with itself).
+        motion = y - x0
+        slack = float(np.max(np.linalg.norm(motion, axis=1))) + p.collision_margin_m
+        rel_slack = float(np.max(np.linalg.norm(motion - motion.mean(axis=0), axis=1))) + p.collision_margin_m
         contacts = [c.detect(x0, slack, h) for c in colliders]
-        pairs = self.self_collision.detect(x0, slack) if self.self_collision is not None else None
+        pairs = self.self_collision.detect(x0, rel_slack) if self.self_collision is not None else None
 
         pin_cols = pin_inv = None
         if pinned is not None and len(pinned):

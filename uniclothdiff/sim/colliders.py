@@ -43,28 +43,9 @@ class Collider:
             r = np.linalg.norm(d, axis=1, keepdims=True)
             n = d / np.maximum(r, 1e-12)
             return r[:, 0] - self.radius, n, pos + n * self.radius
-        R = quat_to_matrix(self.quaternion)
-        hs = np.asarray(self.half_size, dtype=np.float64)
-        local = (x - pos) @ R
-        q = np.abs(local) - hs
-        outside = np.linalg.norm(np.maximum(q, 0.0), axis=1)
-        inside = np.minimum(q.max(axis=1), 0.0)
-        phi = outside + inside
-        closest = np.clip(local, -hs, hs)
-        n_local = local - closest
-        is_in = outside <= 1e-12
-        if np.any(is_in):
-            axis = np.argmax(q[is_in], axis=1)
-            sign = np.sign(local[is_in, axis])
-            sign[sign == 0] = 1.0
-            n_in = np.zeros((int(is_in.sum()), 3))
-            n_in[np.arange(len(axis)), axis] = sign
-            n_local[is_in] = n_in
-            c_in = local[is_in].copy()
-            c_in[np.arange(len(axis)), axis] = sign * hs[axis]
-            closest[is_in] = c_in
-        n_local /= np.maximum(np.linalg.norm(n_local, axis=1, keepdims=True), 1e-12)
-        return phi, n_local @ R.T, closest @ R.T + pos
+        return kernels.box_signed_distance(np.ascontiguousarray(x, dtype=np.float64), pos,
+                                           quat_to_matrix(self.quaternion),
+                                           np.asarray(self.half_size, dtype=np.float64))
 
     def point_velocity(self, points: np.ndarray) -> np.ndarray:
         """Rigid velocity (m/s) of the collider at world points."""

@@ -123,8 +123,9 @@ def close_pairs(x, cutoff, excl_ptr, excl_idx):
     """Pairs (i < j) closer than cutoff that are not in the sorted per-vertex exclusion lists.
 
     Broad phase on a uniform grid of cell size = cutoff: cells get collision-free linear ids
-    over the bounding box and vertices are sorted by cell; the 27 neighbour cells of a vertex
-    are found in a dense cell table (or by binary search when the box is mostly empty).
+    over the bounding box and the vertices are reordered by cell, so each vertex scans the
+    three columns of cells around it in contiguous memory; a dense table gives where each
+    cell starts (a binary search replaces it when the box is mostly empty).
     """
     n = x.shape[0]
     lo = np.empty(3)
@@ -139,7 +140,10 @@ def close_pairs(x, cutoff, excl_ptr, excl_idx):
     keys = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
     order = np.argsort(keys)
     sorted_keys = keys[order]
-    # A dense table of where each cell starts, unless the bounding box holds far more cells than vertices.
+    xs = np.empty((n, 3))
+    for a in range(n):
+        for c in range(3):
+            xs[a, c] = x[order[a], c]
     n_cells = dims[0] * dims[1] * dims[2]
     dense = n_cells <= 16 * n + 4096
     start = np.zeros(n_cells + 1 if dense else 1, dtype=np.int64)
@@ -152,44 +156,99 @@ def close_pairs(x, cutoff, excl_ptr, excl_idx):
     out = np.empty((cap, 2), dtype=np.int64)
     m = 0
     c2 = cutoff * cutoff
-    for i in range(n):
+    for a in range(n):
+        i = order[a]
+        ci = cell[i]
         for dx in range(-1, 2):
-            cx = cell[i, 0] + dx
+            cx = ci[0] + dx
             if cx < 0:
                 continue
             for dy in range(-1, 2):
-                cy = cell[i, 1] + dy
+                cy = ci[1] + dy
                 if cy < 0:
                     continue
-                # The three cells (cx, cy, cz-1..cz+1) have consecutive ids: one lookup, one scan.
-                first = (cx * dims[1] + cy) * dims[2] + max(cell[i, 2] - 1, 0)
-                last = (cx * dims[1] + cy) * dims[2] + cell[i, 2] + 1
+                # The cells (cx, cy, cz-1..cz+1) have consecutive ids: one lookup, one scan.
+                first = (cx * dims[1] + cy) * dims[2] + max(ci[2] - 1, 0)
+                last = (cx * dims[1] + cy) * dims[2] + ci[2] + 1
                 if dense:
-                    k = start[first]
+                    b = start[first]
                 else:
-                    a, b = 0, n
-                    while a < b:
-                        mid = (a + b) // 2
+                    lo_, hi_ = 0, n
+                    while lo_ < hi_:
+                        mid = (lo_ + hi_) // 2
                         if sorted_keys[mid] < first:
-                            a = mid + 1
+                            lo_ = mid + 1
                         else:
-                            b = mid
-                    k = a
-                while k < n and sorted_keys[k] <= last:
-                    j = order[k]
-                    k += 1
-                    if j <= i:
-                        continue
-                    d2 = 0.0
-                    for c in range(3):
-                        d2 += (x[i, c] - x[j, c]) ** 2
-                    if d2 < c2 and not _is_excluded(excl_ptr, excl_idx, i, j):
-                        if m == cap:
-                            grown = np.empty((2 * cap, 2), dtype=np.int64)
-                            grown[:cap] = out
-                            out = grown
-                            cap *= 2
-                        out[m, 0] = i
-                        out[m, 1] = j
-                        m += 1
+                            hi_ = mid
+                    b = lo_
+                if b <= a:  # each pair once: only partners later in cell order
+                    b = a + 1
+                while b < n and sorted_keys[b] <= last:
+                    d0 = xs[a, 0] - xs[b, 0]
+                    d1 = xs[a, 1] - xs[b, 1]
+                    d2 = xs[a, 2] - xs[b, 2]
+                    if d0 * d0 + d1 * d1 + d2 * d2 < c2:
+                        j = order[b]
+                        lo_i, hi_j = min(i, j), max(i, j)
+                        if not _is_excluded(excl_ptr, excl_idx, lo_i, hi_j):
+                            if m == cap:
+                                grown = np.empty((2 * cap, 2), dtype=np.int64)
+                                grown[:cap] = out
+                                out = grown
+                                cap *= 2
+                            out[m, 0] = lo_i
+                            out[m, 1] = hi_j
+                            m += 1
+                    b += 1
     return out[:m].copy()
+
+
+@njit(cache=True)
+def box_signed_distance(x, position, rotation, half):
+    """Signed distance, outward normal and closest surface point of an oriented box for each row of x."""
+    n = x.shape[0]
+    phi = np.empty(n)
+    normal = np.empty((n, 3))
+    closest = np.empty((n, 3))
+    loc = np.empty(3)
+    q = np.empty(3)
+    nl = np.empty(3)
+    cl = np.empty(3)
+    for i in range(n):
+        for c in range(3):
+            s = 0.0
+            for k in range(3):
+                s += (x[i, k] - position[k]) * rotation[k, c]
+            loc[c] = s
+            q[c] = abs(s) - half[c]
+        out2 = 0.0
+        for c in range(3):
+            if q[c] > 0.0:
+                out2 += q[c] * q[c]
+        if out2 > 0.0:
+            outside = np.sqrt(out2)
+            phi[i] = outside
+            for c in range(3):
+                cl[c] = min(max(loc[c], -half[c]), half[c])
+                nl[c] = (loc[c] - cl[c]) / outside
+        else:
+            axis = 0
+            for c in range(1, 3):
+                if q[c] > q[axis]:
+                    axis = c
+            phi[i] = q[axis]
+            sign = 1.0 if loc[axis] >= 0.0 else -1.0
+            for c in range(3):
+                cl[c] = loc[c]
+                nl[c] = 0.0
+            nl[axis] = sign
+            cl[axis] = sign * half[axis]
+        for c in range(3):
+            sn = 0.0
+            sc = position[c]
+            for k in range(3):
+                sn += rotation[c, k] * nl[k]
+                sc += rotation[c, k] * cl[k]
+            normal[i, c] = sn
+            closest[i, c] = sc
+    return phi, normal, closest

@@ -1,0 +1,56 @@
+"""A tiny end-to-end `dvc repro` in a scratch copy of the project."""
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+from helpers import ROOT, tiny_params_dict
+
+from uniclothdiff.data import read_episodes
+
+
+def _run(cmd, cwd):
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}")
+    r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return r.stdout + r.stderr
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory):
+    dst = tmp_path_factory.mktemp("study")
+    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True,
+                           text=True, check=True).stdout.split()
+    for f in files:
+        if f.startswith(("data/", "reports/")) or f == "dvc.lock" or not (ROOT / f).is_file():
+            continue
+        (dst / f).parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(ROOT / f, dst / f)
+    d = tiny_params_dict()
+    d["garments"] = ["cloth"]
+    (dst / "params.yaml").write_text(yaml.safe_dump(d))
+    _run(["git", "init", "-q"], dst)
+    _run(["dvc", "config", "core.analytics", "false"], dst)
+    return dst
+
+
+def test_dvc_repro_runs_the_study_and_a_second_repro_is_a_no_op(project):
+    out = _run(["dvc", "repro"], project)
+    assert "Traceback" not in out and "ERROR" not in out
+    episodes = list(read_episodes(project / "data" / "simulate" / "cloth"))
+    assert len(episodes) == 4
+    again = _run(["dvc", "repro"], project)
+    assert "Running stage" not in again
+
+
+def test_changing_the_episode_count_reruns_only_simulate(project):
+    p = yaml.safe_load((project / "params.yaml").read_text())
+    p["simulate"]["episodes"] = 5
+    (project / "params.yaml").write_text(yaml.safe_dump(p))
+    out = _run(["dvc", "repro"], project)
+    assert "Running stage 'simulate@cloth'" in out
+    assert "Running stage 'assets'" not in out
+    assert len(list(read_episodes(project / "data" / "simulate" / "cloth"))) == 5
