@@ -29,3 +29,24 @@ stages:
         - simulate
       outs:
         - data/simulate/${item}
+
+  fuse:
+    foreach: ${garments}
+    do:
+      cmd: >-
+        python stages/fuse.py --garment ${item} --assets data/assets --simulate data/simulate
+        --out data/fuse --figure reports/figures/fuse_${item}.png
+      deps:
+        - stages/fuse.py
+        - uniclothdiff/perception
+        - uniclothdiff/data
+        - uniclothdiff/flows.py
+        - data/assets/${item}.npz
+        - data/simulate/${item}
+      params:
+        - seed
+        - fuse
+      outs:
+        - data/fuse/${item}
+        - reports/figures/fuse_${item}.png:
+            cache: false

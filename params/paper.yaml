@@ -46,3 +46,27 @@ simulate:
   max_strain: 0.35
   max_attempts: 8
   table_half_size_m: [0.6, 0.4]
+fuse:
+  camera: d435            # d435 (640x480) or l515 (1024x768)
+  image_scale: 1.0
+  cameras: 4              # views per observation; 1 = the paper's real robots
+  distance_m: [0.6, 1.0]
+  elevation_deg: [35.0, 80.0]
+  azimuth_deg: [0.0, 360.0]
+  noise_base_m: 0.001     # depth noise sigma(z) = base + quad * z^2
+  noise_quad_per_m: 0.0025
+  edge_threshold_m: 0.02
+  edge_dropout: 0.8
+  grazing_deg: 78.0
+  quantisation_m: 0.0
+  calibration_rotation_deg: 1.5
+  calibration_translation_m: 0.005
+  dropout: [0.1, 0.2]
+  jitter_m: 0.002
+  voxel_m: 0.004
+  points: 10000
+  occlusion: {self: 0.4, external: 0.3, combined: 0.3}
+  dynamics_first_frames: 3
+  observations_per_shard: 256
+  workspace_min_m: [-0.6, -0.4, -0.02]
+  workspace_max_m: [0.6, 0.4, 0.8]

@@ -19,4 +19,5 @@ def tiny_params_dict() -> dict:
     d["assets"]["n_patches"] = 8
     d["simulate"].update(episodes=4, perception_states=2, episodes_per_shard=2, steps_min=3, steps_max=4,
                          settle_s=0.3)
+    d["fuse"].update(points=256, image_scale=0.25, dynamics_first_frames=1)
     return d

@@ -40,7 +40,11 @@ BAD = [
     ("garments", [], "at least 1 item"),
     ("seed", -1, "greater than or equal to 0"),
     ("compute.workers", 0, "greater than or equal to 1"),
-    ("simulate.drop_height_m", [0.3, 0.1], "0 < low <= high <= 2"),
+    ("simulate.drop_height_m", [0.3, 0.1], "0.001 <= low <= high <= 2.0"),
+    ("fuse.dropout", [0.3, 0.1], "dropout = [0.3, 0.1] must satisfy"),
+    ("fuse.camera", "kinect", "'d435' or 'l515'"),
+    ("fuse.cameras", 0, "greater than or equal to 1"),
+    ("fuse.occlusion", {"self": 0, "external": 0, "combined": 0}, "at least one occlusion weight"),
     ("assets", _DELETE, "required key is missing"),
 ]
 
@@ -90,7 +94,7 @@ def test_the_default_and_paper_params_are_valid():
 
 
 def test_every_section_rejects_unknown_keys():
-    for section in ("compute", "assets", "simulate"):
+    for section in ("compute", "assets", "simulate", "fuse"):
         d = default_params_dict()
         d[section]["bogus"] = 1
         with pytest.raises(ConfigError, match=rf"{section}\.bogus = 1: unknown key"):

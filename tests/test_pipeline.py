@@ -9,7 +9,7 @@ import pytest
 import yaml
 from helpers import ROOT, tiny_params_dict
 
-from uniclothdiff.data import read_episodes
+from uniclothdiff.data import read_episodes, read_observations
 
 
 def _run(cmd, cwd):
@@ -42,6 +42,7 @@ def test_dvc_repro_runs_the_study_and_a_second_repro_is_a_no_op(project):
     assert "Traceback" not in out and "ERROR" not in out
     episodes = list(read_episodes(project / "data" / "simulate" / "cloth"))
     assert len(episodes) == 4
+    assert len(list(read_observations(project / "data" / "fuse" / "cloth"))) == 2 + 1
     again = _run(["dvc", "repro"], project)
     assert "Running stage" not in again
 
@@ -54,3 +55,15 @@ def test_changing_the_episode_count_reruns_only_simulate(project):
     assert "Running stage 'simulate@cloth'" in out
     assert "Running stage 'assets'" not in out
     assert len(list(read_episodes(project / "data" / "simulate" / "cloth"))) == 5
+
+
+def test_changing_a_camera_parameter_reruns_fuse_and_not_simulate(project):
+    p = yaml.safe_load((project / "params.yaml").read_text())
+    p["fuse"]["cameras"] = 2
+    (project / "params.yaml").write_text(yaml.safe_dump(p))
+    out = _run(["dvc", "repro"], project)
+    assert "Running stage 'fuse@cloth'" in out
+    assert "Running stage 'simulate@cloth'" not in out and "Running stage 'assets'" not in out
+    obs = list(read_observations(project / "data" / "fuse" / "cloth"))
+    assert obs and all(o.cameras.shape[0] == 2 for o in obs)
+    assert (project / "reports" / "figures" / "fuse_cloth.png").stat().st_size > 0

@@ -75,6 +75,43 @@ def cmd_simulate(args) -> int:
     return 0
 
 
+def cmd_fuse(args) -> int:
+    """Render, fuse and augment point clouds of one garment's simulated states."""
+    from .assets import load_template
+    from .perception.dataset import fuse_garment
+    from .perception.figure import example_figure
+
+    params = load_params(args.params)
+    if args.garment not in params.garments:
+        raise ConfigError(f"--garment {args.garment!r}: not in garments = {params.garments}")
+    template_path = Path(args.assets) / f"{args.garment}.npz"
+    sim_dir = Path(args.simulate) / args.garment
+    for need, stage in ((template_path, "assets"), (sim_dir / "manifest.json", f"simulate@{args.garment}")):
+        if not need.exists():
+            return _fail(f"{need}: missing (run `dvc repro {stage}` first)")
+    template = load_template(template_path)
+    out = Path(args.out) / args.garment
+    m = fuse_garment(params, args.garment, template, sim_dir, out)
+    if args.figure:
+        example_figure(out, template, Path(args.figure))
+    c = m["counts"]
+    print(f"fuse {args.garment}: {c['observations']} observations ({c['perception']} perception states, "
+          f"{c['episode']} episode frames; self {c['self']}, external {c['external']}, combined {c['combined']}), "
+          f"mean visible fraction {m['mean_visible_fraction']:.2f}, {len(m['failed'])} given up, {m['wall_s']:.1f} s")
+    return 0
+
+
+def cmd_ingest(args) -> int:
+    """Turn segmented real point clouds (PLY, PCD, NPZ; robot base frame) into observations."""
+    from .perception.ingest import ingest
+
+    params = load_params(args.params)
+    out = Path(args.out) / args.garment
+    m = ingest([Path(p) for p in args.paths], args.garment, params.fuse, params.seed, out)
+    print(f"ingest {args.garment}: {m['counts']['observations']} captures -> {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="uniclothdiff", description=__doc__)
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
@@ -88,6 +125,20 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--assets", default="data/assets")
     s.add_argument("--out", default="data/simulate")
     s.set_defaults(func=cmd_simulate)
+    s = sub.add_parser("fuse", help=cmd_fuse.__doc__)
+    s.add_argument("--garment", required=True)
+    s.add_argument("--params", default="params.yaml")
+    s.add_argument("--assets", default="data/assets")
+    s.add_argument("--simulate", default="data/simulate")
+    s.add_argument("--out", default="data/fuse")
+    s.add_argument("--figure", default=None, help="write an example figure (PNG) of one saved observation")
+    s.set_defaults(func=cmd_fuse)
+    s = sub.add_parser("ingest", help=cmd_ingest.__doc__)
+    s.add_argument("paths", nargs="+", metavar="PATH")
+    s.add_argument("--garment", required=True, help="template the captures show (for later stages)")
+    s.add_argument("--params", default="params.yaml")
+    s.add_argument("--out", default="data/captures")
+    s.set_defaults(func=cmd_ingest)
     return p
 
 

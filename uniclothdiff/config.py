@@ -119,11 +119,75 @@ class SimulateParams(_Section):
             raise ValueError(f"steps_min = {self.steps_min} must be <= steps_max = {self.steps_max}")
         if self.action_min_m > self.action_max_m:
             raise ValueError(f"action_min_m = {self.action_min_m} must be <= action_max_m = {self.action_max_m}")
-        lo, hi = self.drop_height_m
-        if not 0.0 < lo <= hi <= 2.0:
-            raise ValueError(f"drop_height_m = {list(self.drop_height_m)} must satisfy 0 < low <= high <= 2")
+        _range(0.001, 2.0, "drop_height_m")(self.drop_height_m)
         if min(self.table_half_size_m) <= 0.05:
             raise ValueError(f"table_half_size_m = {list(self.table_half_size_m)} must be > 0.05 m each")
+        return self
+
+
+class OcclusionMix(_Section):
+    self_: float = Field(0.4, ge=0.0, le=1.0, alias="self")
+    external: float = Field(0.3, ge=0.0, le=1.0)
+    combined: float = Field(0.3, ge=0.0, le=1.0)
+
+    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+
+    @model_validator(mode="after")
+    def _some_type(self):
+        if self.self_ + self.external + self.combined <= 0:
+            raise ValueError("at least one occlusion weight must be > 0")
+        return self
+
+    def weights(self) -> dict[str, float]:
+        return {"self": self.self_, "external": self.external, "combined": self.combined}
+
+
+def _range(lo_min, hi_max, name):
+    def check(v):
+        lo, hi = v
+        if not lo_min <= lo <= hi <= hi_max:
+            raise ValueError(f"{name} = {list(v)} must satisfy {lo_min} <= low <= high <= {hi_max}")
+        return v
+    return check
+
+
+class FuseParams(_Section):
+    # Cameras.
+    camera: Literal["d435", "l515"] = "d435"
+    image_scale: float = Field(0.5, gt=0.05, le=1.0, description="shrinks resolution and focal length (speed)")
+    cameras: int = Field(4, ge=1, le=8, description="views fused per observation (1 = one-camera robot)")
+    distance_m: tuple[float, float] = (0.6, 1.0)
+    elevation_deg: tuple[float, float] = (35.0, 80.0)
+    azimuth_deg: tuple[float, float] = (0.0, 360.0)
+    # Sensor realism.
+    noise_base_m: float = Field(0.001, ge=0.0, le=0.05)
+    noise_quad_per_m: float = Field(0.0025, ge=0.0, le=0.1, description="sigma(z) = base + quad * z^2")
+    edge_threshold_m: float = Field(0.02, gt=0.0, le=1.0)
+    edge_dropout: float = Field(0.8, ge=0.0, le=1.0)
+    grazing_deg: float = Field(78.0, gt=0.0, le=90.0)
+    quantisation_m: float = Field(0.0, ge=0.0, le=0.01)
+    # Fusion and augmentation.
+    calibration_rotation_deg: float = Field(1.5, ge=0.0, le=10.0)
+    calibration_translation_m: float = Field(0.005, ge=0.0, le=0.05)
+    dropout: tuple[float, float] = (0.1, 0.2)
+    jitter_m: float = Field(0.002, ge=0.0, le=0.02)
+    voxel_m: float = Field(0.004, ge=0.0, le=0.05)
+    points: int = Field(2048, ge=16, le=200_000)
+    occlusion: OcclusionMix = OcclusionMix()
+    dynamics_first_frames: int = Field(3, ge=0, le=100, description="frames fused at the start of each test episode")
+    observations_per_shard: int = Field(64, ge=1, le=100_000)
+    workspace_min_m: tuple[float, float, float] = (-0.6, -0.4, -0.02)
+    workspace_max_m: tuple[float, float, float] = (0.6, 0.4, 0.8)
+
+    @model_validator(mode="after")
+    def _ranges(self):
+        _range(0.05, 5.0, "distance_m")(self.distance_m)
+        _range(0.0, 90.0, "elevation_deg")(self.elevation_deg)
+        _range(-360.0, 720.0, "azimuth_deg")(self.azimuth_deg)
+        _range(0.0, 0.9, "dropout")(self.dropout)
+        if any(a >= b for a, b in zip(self.workspace_min_m, self.workspace_max_m)):
+            raise ValueError(f"workspace_min_m = {list(self.workspace_min_m)} must be below "
+                             f"workspace_max_m = {list(self.workspace_max_m)} on every axis")
         return self
 
 
@@ -133,6 +197,7 @@ class Params(_Section):
     compute: ComputeParams = ComputeParams()
     assets: AssetsParams
     simulate: SimulateParams = SimulateParams()
+    fuse: FuseParams = FuseParams()
 
     @model_validator(mode="after")
     def _garments_have_specs(self):

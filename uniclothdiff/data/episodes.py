@@ -43,6 +43,7 @@ class PerceptionState:
     garment: str
     seed: int
     index: int
+    split: str  # "train" | "test"
 
 
 def _pad_geometry(items, key, per_frame: bool):
@@ -73,7 +74,7 @@ def pack_episodes(items, splits) -> dict[str, np.ndarray]:
     }
 
 
-def pack_perception(items) -> dict[str, np.ndarray]:
+def pack_perception(items, splits) -> dict[str, np.ndarray]:
     """Arrays of one perception shard."""
     arrays = [it.arrays for it in items]
     return {
@@ -81,6 +82,7 @@ def pack_perception(items) -> dict[str, np.ndarray]:
         "rigid_geometry": _pad_geometry(arrays, "rigid_geometry", per_frame=False),
         "index": np.array([it.index for it in items], dtype=np.int64),
         "seed": np.array([it.seed for it in items], dtype=np.int64),
+        "split": np.array(splits),
     }
 
 
@@ -114,4 +116,4 @@ def read_perception_states(path: str | Path) -> Iterator[PerceptionState]:
         z = read_npz(path / shard)
         for k in range(len(z["index"])):
             yield PerceptionState(z["positions"][k], _strip(z["rigid_geometry"][k]), manifest["garment"],
-                                  int(z["seed"][k]), int(z["index"][k]))
+                                  int(z["seed"][k]), int(z["index"][k]), str(z["split"][k]))

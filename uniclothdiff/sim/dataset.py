@@ -38,7 +38,7 @@ def _jobs(template, sim, seed, garment, kind, count):
 
 
 def test_indices(n_episodes: int, test_fraction: float) -> set[int]:
-    """Held-out episodes: the last ceil(fraction * n) indices (stable when n grows by whole shards)."""
+    """Held-out items: the last ceil(fraction * n) indices."""
     n_test = int(np.ceil(test_fraction * n_episodes)) if test_fraction > 0 else 0
     return set(range(n_episodes - n_test, n_episodes))
 
@@ -55,6 +55,7 @@ def simulate_garment(params, garment: str, template, template_path: Path, out_di
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)
     held_out = test_indices(sim.episodes, sim.test_fraction)
+    held_out_states = test_indices(sim.perception_states, sim.test_fraction)
     manifest = {"garment": garment, "seed": params.seed, "template_sha256": sha256_file(template_path),
                 "seed_rule": "SeedSequence([seed, crc32(garment), kind (1 episode, 2 perception), index, attempt])",
                 "n_vertices": template.n_vertices, "episode_shards": [], "perception_shards": [], "sha256": {},
@@ -74,7 +75,7 @@ def simulate_garment(params, garment: str, template, template_path: Path, out_di
             steps += len(arrays["actions"])
         else:
             name = f"perception-{len(manifest['perception_shards']):04d}.npz"
-            arrays = pack_perception(good)
+            arrays = pack_perception(good, ["test" if it.index in held_out_states else "train" for it in good])
             manifest["perception_shards"].append(name)
             n_pc += len(good)
         manifest["sha256"][name] = write_npz(tmp / name, arrays)
