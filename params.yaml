@@ -68,3 +68,38 @@ fuse:
   observations_per_shard: 64
   workspace_min_m: [-0.6, -0.4, -0.02]
   workspace_max_m: [0.6, 0.4, 0.8]
+dpm:                      # Diffusion Perception Model (and its regression ablation)
+  net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0, samples: 4}
+  steps: 300
+  batch_size: 16
+  grad_accum: 1
+  lr: 0.001
+  weight_decay: 0.01
+  warmup_steps: 40
+  min_lr_ratio: 0.1
+  clip_norm: 1.0
+  ema_decay: 0.995
+  precision: auto
+  checkpoint_every: 100
+  log_every: 10
+  val_fraction: 0.1
+ddm:                      # Diffusion Dynamics Model (and its regression ablation)
+  net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0, samples: 4}
+  history: 3
+  future: 5
+  commit: 5
+  steps: 250
+  batch_size: 8
+  grad_accum: 1
+  lr: 0.001
+  weight_decay: 0.01
+  warmup_steps: 40
+  min_lr_ratio: 0.1
+  clip_norm: 1.0
+  ema_decay: 0.995
+  precision: auto
+  checkpoint_every: 100
+  log_every: 10
+  val_fraction: 0.1

@@ -70,3 +70,38 @@ fuse:
   observations_per_shard: 256
   workspace_min_m: [-0.6, -0.4, -0.02]
   workspace_max_m: [0.6, 0.4, 0.8]
+dpm:                      # Diffusion Perception Model (and its regression ablation)
+  net: {preset: paper, overrides: {}}
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0, samples: 4}
+  steps: 100000
+  batch_size: 2048
+  grad_accum: 8
+  lr: 0.00001
+  weight_decay: 0.01
+  warmup_steps: 1000
+  min_lr_ratio: 0.1
+  clip_norm: 1.0
+  ema_decay: 0.9999
+  precision: bf16
+  checkpoint_every: 2000
+  log_every: 10
+  val_fraction: 0.1
+ddm:                      # Diffusion Dynamics Model (and its regression ablation)
+  net: {preset: paper, overrides: {}}
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0, samples: 4}
+  history: 3
+  future: 5
+  commit: 5
+  steps: 100000
+  batch_size: 2048
+  grad_accum: 8
+  lr: 0.00001
+  weight_decay: 0.01
+  warmup_steps: 1000
+  min_lr_ratio: 0.1
+  clip_norm: 1.0
+  ema_decay: 0.9999
+  precision: bf16
+  checkpoint_every: 2000
+  log_every: 10
+  val_fraction: 0.1

@@ -112,6 +112,40 @@ def cmd_ingest(args) -> int:
     return 0
 
 
+def _train(args, kind: str) -> int:
+    from .assets import load_template
+    from .fitting import fit
+
+    params = load_params(args.params)
+    if args.garment not in params.garments:
+        raise ConfigError(f"--garment {args.garment!r}: not in garments = {params.garments}")
+    data = Path(args.data) / args.garment
+    template_path = Path(args.assets) / f"{args.garment}.npz"
+    upstream = "fuse" if kind == "dpm" else "simulate"
+    for need, stage in ((template_path, "assets"), (data / "manifest.json", f"{upstream}@{args.garment}")):
+        if not need.exists():
+            return _fail(f"{need}: missing (run `dvc repro {stage}` first)")
+    name = f"{args.garment}-{args.variant}"
+    m = fit(params, kind, args.garment, args.variant, load_template(template_path), data,
+            Path(args.out) / name, Path(args.metrics), Path(args.live), Path(".checkpoints") / f"{kind}-{name}")
+    if m:
+        val = "n/a" if m["val_mse_m2"] is None else f"{m['val_mse_m2'] * 1e6:.1f} mm^2"
+        print(f"train_{kind} {name}: {m['steps']} steps on {m['train_items']} items, "
+              f"{m['parameters'] / 1e6:.2f}M parameters, {m['train_samples_per_s']:.1f} samples/s, "
+              f"validation vertex MSE {val}")
+    return 0
+
+
+def cmd_train_dpm(args) -> int:
+    """Train the Diffusion Perception Model (or its regression ablation) for one garment."""
+    return _train(args, "dpm")
+
+
+def cmd_train_ddm(args) -> int:
+    """Train the Diffusion Dynamics Model (or its regression ablation) for one garment."""
+    return _train(args, "ddm")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="uniclothdiff", description=__doc__)
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
@@ -133,6 +167,17 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="data/fuse")
     s.add_argument("--figure", default=None, help="write an example figure (PNG) of one saved observation")
     s.set_defaults(func=cmd_fuse)
+    for kind, func, data in (("dpm", cmd_train_dpm, "data/fuse"), ("ddm", cmd_train_ddm, "data/simulate")):
+        s = sub.add_parser(f"train_{kind}", help=func.__doc__)
+        s.add_argument("--garment", required=True)
+        s.add_argument("--variant", required=True, choices=["diffusion", "regression"])
+        s.add_argument("--params", default="params.yaml")
+        s.add_argument("--assets", default="data/assets")
+        s.add_argument("--data", default=data)
+        s.add_argument("--out", default=f"models/{kind}")
+        s.add_argument("--metrics", required=True, help="metrics JSON to write")
+        s.add_argument("--live", required=True, help="dvclive folder")
+        s.set_defaults(func=func)
     s = sub.add_parser("ingest", help=cmd_ingest.__doc__)
     s.add_argument("paths", nargs="+", metavar="PATH")
     s.add_argument("--garment", required=True, help="template the captures show (for later stages)")

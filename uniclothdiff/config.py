@@ -191,6 +191,60 @@ class FuseParams(_Section):
         return self
 
 
+class NetParams(_Section):
+    preset: Literal["tiny", "cpu", "small", "paper"] = "cpu"
+    overrides: dict[str, int | float | list[int]] = Field(default_factory=dict,
+                                                          description="sizes replacing the preset's")
+
+
+class DiffusionParams(_Section):
+    steps: int = Field(1000, ge=2, le=10_000, description="diffusion steps T of training and DDPM sampling")
+    schedule: Literal["linear", "cosine"] = "linear"
+    sample_steps: int = Field(10, ge=1, le=10_000, description="DDIM steps at inference")
+    eta: float = Field(1.0, ge=0.0, le=1.0, description="DDIM stochasticity (1 = ancestral on the sub-sequence)")
+    samples: int = Field(4, ge=1, le=256, description="samples per prediction for uncertainty")
+
+
+class _ModelTrainParams(_Section):
+    net: NetParams = NetParams()
+    diffusion: DiffusionParams = DiffusionParams()
+    steps: int = Field(400, ge=1, le=10_000_000, description="optimizer steps")
+    batch_size: int = Field(16, ge=1, le=1_000_000, description="global batch per optimizer step")
+    grad_accum: int = Field(1, ge=1, le=4096)
+    lr: float = Field(1e-3, gt=0.0, le=1.0)
+    weight_decay: float = Field(0.01, ge=0.0, le=1.0)
+    warmup_steps: int = Field(40, ge=0, le=10_000_000)
+    min_lr_ratio: float = Field(0.1, ge=0.0, le=1.0)
+    clip_norm: float = Field(1.0, gt=0.0, le=1e6)
+    ema_decay: float = Field(0.995, ge=0.0, lt=1.0)
+    precision: Literal["auto", "fp32", "bf16"] = "auto"
+    checkpoint_every: int = Field(100, ge=1, le=10_000_000)
+    log_every: int = Field(10, ge=1, le=10_000_000)
+    val_fraction: float = Field(0.1, ge=0.0, lt=1.0, description="share of training episodes for validation")
+
+    @model_validator(mode="after")
+    def _batch_divides(self):
+        if self.batch_size % self.grad_accum:
+            raise ValueError(f"batch_size = {self.batch_size} must be a multiple of grad_accum = {self.grad_accum}")
+        return self
+
+
+class DPMParams(_ModelTrainParams):
+    pass
+
+
+class DDMParams(_ModelTrainParams):
+    history: int = Field(3, ge=1, le=32)
+    future: int = Field(5, ge=1, le=64)
+    commit: int = Field(5, ge=1, le=64, description="steps committed per autoregressive rollout step")
+
+    @model_validator(mode="after")
+    def _commit_fits(self):
+        if self.commit > self.future:
+            raise ValueError(f"commit = {self.commit} must be <= future = {self.future}")
+        return self
+
+
 class Params(_Section):
     seed: int = Field(0, ge=0, le=2**31 - 1)
     garments: list[str] = Field(..., min_length=1)
@@ -198,6 +252,8 @@ class Params(_Section):
     assets: AssetsParams
     simulate: SimulateParams = SimulateParams()
     fuse: FuseParams = FuseParams()
+    dpm: DPMParams = DPMParams()
+    ddm: DDMParams = DDMParams()
 
     @model_validator(mode="after")
     def _garments_have_specs(self):

@@ -1,0 +1,112 @@
+"""Model speed on this CPU: training samples/s, achieved FLOP/s against a measured matmul peak (MFU),
+and DDPM-full vs DDIM-5/10/20 sampling time and held-out MSE of a trained DDM.
+
+Run after `dvc repro train_ddm` (for the sampling part):
+    python benchmarks/model_speed.py [--params params.yaml] [--garment cloth]
+"""
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch.utils.flop_counter import FlopCounterMode
+
+from uniclothdiff.assets import load_template
+from uniclothdiff.config import load_params
+from uniclothdiff.data.datasets import dynamics_splits, perception_splits
+from uniclothdiff.fitting import build_net, load_predictor, vertex_mse_m2
+from uniclothdiff.models.predictors import DynamicsPredictor, PerceptionPredictor
+
+
+def matmul_peak_flops(n: int = 1024, repeats: int = 20) -> float:
+    """Best sustained fp32 FLOP/s of a square matmul (the denominator of MFU)."""
+    a, b = torch.randn(n, n), torch.randn(n, n)
+    for _ in range(3):
+        a @ b
+    best = 0.0
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        a @ b
+        best = max(best, 2 * n**3 / (time.perf_counter() - t0))
+    return best
+
+
+def training_step_rate(predictor, net, batch, steps: int = 10):
+    """(samples/s, FLOP/s) of forward+backward+AdamW on one batch."""
+    opt = torch.optim.AdamW(net.parameters(), lr=1e-4)
+    g = torch.Generator().manual_seed(0)
+    with FlopCounterMode(display=False) as counter:
+        predictor.loss(net, batch, g).backward()
+    flops = counter.get_total_flops()
+    opt.zero_grad()
+    for _ in range(2):
+        predictor.loss(net, batch, g).backward()
+        opt.step()
+        opt.zero_grad()
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        predictor.loss(net, batch, g).backward()
+        opt.step()
+        opt.zero_grad()
+    dt = (time.perf_counter() - t0) / steps
+    n = len(next(iter(batch.values())))
+    return n / dt, flops / dt
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--garment", default=None)
+    ap.add_argument("--windows", type=int, default=32, help="held-out DDM windows for the sampling comparison")
+    args = ap.parse_args()
+    params = load_params(args.params)
+    g = args.garment or params.garments[0]
+    template = load_template(Path("data/assets") / f"{g}.npz")
+    peak = matmul_peak_flops()
+    print(f"matmul peak ({torch.get_num_threads()} threads, fp32): {peak / 1e9:.1f} GFLOP/s")
+    for kind in ("dpm", "ddm"):
+        mp = getattr(params, kind)
+        if kind == "dpm":
+            ds = perception_splits(Path("data/fuse") / g, mp.val_fraction)[0]
+            extra = {}
+        else:
+            ds = dynamics_splits(Path("data/simulate") / g, mp.history, mp.future, mp.val_fraction)[0]
+            extra = {"n_history": mp.history, "n_future": mp.future}
+        net = build_net(kind, mp.net, template, extra)
+        cls = PerceptionPredictor if kind == "dpm" else DynamicsPredictor
+        pred = cls(net, "diffusion", ds.stats, mp.diffusion.steps, mp.diffusion.schedule)
+        batch = torch.utils.data.default_collate([ds[i % len(ds)] for i in range(mp.batch_size)])
+        rate, flops = training_step_rate(pred, net, batch)
+        print(f"train {kind} ({mp.net.preset}, batch {mp.batch_size}): {rate:.1f} samples/s, "
+              f"{flops / 1e9:.2f} GFLOP/s achieved, MFU {flops / peak:.1%}")
+
+    model_dir = Path("models/ddm") / f"{g}-diffusion"
+    if not (model_dir / "model.safetensors").exists():
+        print(f"sampling comparison skipped: {model_dir} not trained (run `dvc repro train_ddm@{g}-diffusion`)")
+        return
+    ddm = load_predictor(model_dir, template)
+    test = dynamics_splits(Path("data/simulate") / g, ddm.history, ddm.future, params.ddm.val_fraction)[2]
+    idx = np.linspace(0, len(test) - 1, min(args.windows, len(test))).astype(int)
+    raw = [test.raw(i) for i in idx]
+    hist = torch.from_numpy(np.stack([r[0] for r in raw]))
+    truth = (hist[:, -1:] + torch.cumsum(torch.from_numpy(np.stack([r[1] for r in raw])), dim=1)).numpy()
+    acts = torch.from_numpy(np.stack([r[2] for r in raw]))
+    grasp = [r[3] for r in raw]
+    rows = []
+    for name, steps, eta in (("DDPM-full", ddm.schedule.steps, 1.0), ("DDIM-5", 5, 0.0), ("DDIM-10", 10, 0.0),
+                             ("DDIM-20", 20, 0.0)):
+        t0 = time.perf_counter()
+        out = ddm.predict(hist, grasp, acts, generator=torch.Generator().manual_seed(0), sample_steps=steps, eta=eta)
+        dt = time.perf_counter() - t0
+        rows.append((name, dt, vertex_mse_m2(out[0].numpy(), truth)))
+    base_t, base_mse = rows[0][1], rows[0][2]
+    for name, dt, mse in rows:
+        print(f"{name:>9}: {dt:.2f} s for {len(raw)} windows ({base_t / dt:.0f}x less time than DDPM-full), "
+              f"held-out vertex MSE {mse * 1e6:.2f} mm^2 ({mse / base_mse - 1:+.1%} vs DDPM-full)")
+
+
+if __name__ == "__main__":
+    main()

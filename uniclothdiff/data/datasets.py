@@ -1,0 +1,163 @@
+"""Training data for the models: DPM pairs (fused cloud -> mesh) and DDM windows (history + actions ->
+future displacements), normalised by statistics computed from the training split only.
+
+Splits are by episode (or perception state): simulate marks the held-out test items; the last
+`val_fraction` of the remaining ones validate.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .episodes import read_episodes
+from .observations import read_observations
+
+
+def split_train_val(indices: list[int], val_fraction: float) -> tuple[set[int], set[int]]:
+    """Training and validation item indices (validation: the last share of the sorted indices)."""
+    idx = sorted(set(indices))
+    n_val = int(np.ceil(val_fraction * len(idx))) if val_fraction > 0 and len(idx) > 1 else 0
+    n_val = min(n_val, len(idx) - 1)
+    return set(idx[: len(idx) - n_val]), set(idx[len(idx) - n_val:])
+
+
+@dataclass(frozen=True)
+class PerceptionStats:
+    """Positions are (x - centroid of the observed points) / pos_scale (m)."""
+
+    pos_scale: float
+
+    def as_tensors(self) -> dict[str, torch.Tensor]:
+        return {"pos_scale": torch.tensor([self.pos_scale], dtype=torch.float32)}
+
+    @staticmethod
+    def from_tensors(t) -> "PerceptionStats":
+        return PerceptionStats(float(t["pos_scale"][0]))
+
+
+class PerceptionPairs(torch.utils.data.Dataset):
+    """(normalised fused cloud, normalised template-ordered ground-truth mesh) pairs."""
+
+    def __init__(self, observations, stats: PerceptionStats | None = None):
+        obs = [o for o in observations if o.positions is not None]
+        if not obs:
+            raise ValueError("no observations with ground truth for the DPM")
+        self.points = np.stack([o.points for o in obs]).astype(np.float32)
+        self.positions = np.stack([o.positions for o in obs]).astype(np.float32)
+        self.centre = self.points.mean(axis=1, keepdims=True)
+        self.stats = stats or PerceptionStats(float(np.std(self.positions - self.centre)) or 1.0)
+
+    def __len__(self):
+        return len(self.points)
+
+    def __getitem__(self, i):
+        s = self.stats.pos_scale
+        return {"points": torch.from_numpy((self.points[i] - self.centre[i]) / s),
+                "target": torch.from_numpy((self.positions[i] - self.centre[i]) / s)}
+
+
+def perception_splits(fuse_dir, val_fraction: float):
+    """Train / validation / test DPM datasets of a fuse output (stats from train only)."""
+    obs = [o for o in read_observations(fuse_dir) if o.source == "perception"]
+    train_idx, val_idx = split_train_val([o.index for o in obs if o.split == "train"], val_fraction)
+    train = PerceptionPairs([o for o in obs if o.split == "train" and o.index in train_idx])
+    pick = lambda keep: PerceptionPairs(keep, train.stats) if keep else None  # noqa: E731
+    return (train, pick([o for o in obs if o.split == "train" and o.index in val_idx]),
+            pick([o for o in obs if o.split == "test"]))
+
+
+@dataclass(frozen=True)
+class DynamicsStats:
+    """Per-axis statistics of per-step displacements and actions, and the position scale (m)."""
+
+    disp_mean: np.ndarray
+    disp_std: np.ndarray
+    action_std: np.ndarray
+    pos_scale: float
+
+    def as_tensors(self) -> dict[str, torch.Tensor]:
+        return {"disp_mean": torch.tensor(self.disp_mean, dtype=torch.float32),
+                "disp_std": torch.tensor(self.disp_std, dtype=torch.float32),
+                "action_std": torch.tensor(self.action_std, dtype=torch.float32),
+                "pos_scale": torch.tensor([self.pos_scale], dtype=torch.float32)}
+
+    @staticmethod
+    def from_tensors(t) -> "DynamicsStats":
+        return DynamicsStats(t["disp_mean"].numpy(), t["disp_std"].numpy(), t["action_std"].numpy(),
+                             float(t["pos_scale"][0]))
+
+
+def grasp_mask(positions: np.ndarray, vertex: int, hand_radius_m: float = 0.0) -> np.ndarray:
+    """(V,) float32: 1 on the grasped vertex (and, for a hand, every vertex within its radius)."""
+    mask = np.zeros(len(positions), dtype=np.float32)
+    if vertex >= 0:
+        if hand_radius_m > 0:
+            mask[np.linalg.norm(positions - positions[vertex], axis=1) <= hand_radius_m] = 1.0
+        mask[vertex] = 1.0
+    return mask
+
+
+class DynamicsWindows(torch.utils.data.Dataset):
+    """Every window of H history frames and F future steps inside the given episodes."""
+
+    def __init__(self, episodes, history: int, future: int, stats: DynamicsStats | None = None,
+                 hand_radius_m: float = 0.0):
+        self.history, self.future, self.hand_radius_m = history, future, hand_radius_m
+        self.episodes = [e for e in episodes if e.n_steps >= history - 1 + future]
+        if not self.episodes:
+            raise ValueError(f"no episode is long enough for {history} history frames and {future} future steps")
+        self.windows = [(k, s) for k, e in enumerate(self.episodes) for s in range(e.n_steps - (history - 1 + future) + 1)]
+        self.stats = stats or self._stats()
+
+    def _stats(self) -> DynamicsStats:
+        disp = np.concatenate([np.diff(e.positions, axis=0).reshape(-1, 3) for e in self.episodes])
+        acts = np.concatenate([e.actions for e in self.episodes])
+        rel = np.concatenate([(e.positions - e.positions.mean(axis=1, keepdims=True)).reshape(-1, 3)
+                              for e in self.episodes])
+        return DynamicsStats(disp.mean(0), np.maximum(disp.std(0), 1e-6), np.maximum(acts.std(0), 1e-6),
+                             float(rel.std()) or 1.0)
+
+    def raw(self, i):
+        """Window i in metres: history (H,V,3), future displacements (F,V,3), actions (F,3), grasp vertex."""
+        k, s = self.windows[i]
+        e, H, F = self.episodes[k], self.history, self.future
+        hist = e.positions[s:s + H]
+        fut = e.positions[s + H - 1:s + H + F]
+        return hist, np.diff(fut, axis=0), e.actions[s + H - 1:s + H - 1 + F], int(e.grasp[s + H - 1])
+
+    def __len__(self):
+        return len(self.windows)
+
+    def __getitem__(self, i):
+        hist, disp, acts, vertex = self.raw(i)
+        return normalise_window(hist, acts, vertex, self.stats, self.hand_radius_m, disp)
+
+
+def normalise_window(hist, actions, vertex, stats: DynamicsStats, hand_radius_m=0.0, disp=None) -> dict:
+    """Model inputs of one window (and its target when disp is given)."""
+    centre = hist[-1].mean(axis=0)
+    item = {"history": torch.from_numpy(((hist - centre) / stats.pos_scale).astype(np.float32)),
+            "grasp_mask": torch.from_numpy(grasp_mask(hist[-1], vertex, hand_radius_m)),
+            "actions": torch.from_numpy((np.asarray(actions) / stats.action_std).astype(np.float32))}
+    if disp is not None:
+        item["target"] = torch.from_numpy(((disp - stats.disp_mean) / stats.disp_std).astype(np.float32))
+    return item
+
+
+def dynamics_splits(sim_dir, history: int, future: int, val_fraction: float, hand_radius_m: float = 0.0):
+    """Train / validation / test DDM datasets of a simulate output (stats from train only)."""
+    eps = list(read_episodes(sim_dir))
+    train_idx, val_idx = split_train_val([e.index for e in eps if e.split == "train"], val_fraction)
+    train = DynamicsWindows([e for e in eps if e.index in train_idx and e.split == "train"], history, future,
+                            hand_radius_m=hand_radius_m)
+
+    def pick(keep):
+        try:
+            return DynamicsWindows(keep, history, future, train.stats, hand_radius_m) if keep else None
+        except ValueError:
+            return None
+
+    return (train, pick([e for e in eps if e.index in val_idx and e.split == "train"]),
+            pick([e for e in eps if e.split == "test"]))

@@ -1,0 +1,153 @@
+"""The train_dpm / train_ddm stages: data, network and objective from params, the shared training
+loop, then EMA weights (safetensors + JSON, with the normalisation statistics) and metrics."""
+from __future__ import annotations
+
+import inspect
+import json
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .config import ConfigError
+from .data.datasets import DynamicsStats, PerceptionStats, dynamics_splits, perception_splits
+from .data.npz import sha256_file, write_json
+from .models.networks import PRESETS, DynamicsNet, PerceptionNet
+from .models.predictors import DynamicsPredictor, PerceptionPredictor
+from .training import TrainConfig, load_weights, save_weights, train
+
+NETS = {"dpm": PerceptionNet, "ddm": DynamicsNet}
+
+
+def build_net(kind: str, net_params, template, extra: dict | None = None):
+    """The network of a model kind at the preset's sizes with the params' overrides."""
+    cls = NETS[kind]
+    allowed = sorted(set(inspect.signature(cls.__init__).parameters) & set(PRESETS[net_params.preset]))
+    for key in net_params.overrides:
+        if key not in allowed:
+            raise ConfigError(f"params.yaml: {kind}.net.overrides.{key}: unknown size (allowed: {', '.join(allowed)})")
+    sizes = {**net_params.overrides, **(extra or {})}
+    torch.manual_seed(0)  # the same initial weights for a given seed of the study (set again by train)
+    return cls.from_preset(net_params.preset, template.vertices, template.patch_of_vertex, template.patch_centres,
+                           **sizes)
+
+
+def train_config(mp, seed: int) -> TrainConfig:
+    """TrainConfig from a dpm/ddm params section."""
+    return TrainConfig(steps=mp.steps, batch_size=mp.batch_size, grad_accum=mp.grad_accum, lr=mp.lr,
+                       weight_decay=mp.weight_decay, warmup_steps=mp.warmup_steps, min_lr_ratio=mp.min_lr_ratio,
+                       clip_norm=mp.clip_norm, ema_decay=mp.ema_decay, precision=mp.precision,
+                       checkpoint_every=mp.checkpoint_every, log_every=mp.log_every,
+                       val_every=mp.checkpoint_every, seed=seed)
+
+
+def _predictor(kind, net, variant, stats, mp, hand_radius_m=0.0):
+    d = mp.diffusion
+    if kind == "dpm":
+        return PerceptionPredictor(net, variant, stats, d.steps, d.schedule, d.sample_steps, d.eta)
+    return DynamicsPredictor(net, variant, stats, d.steps, d.schedule, d.sample_steps, d.eta, hand_radius_m)
+
+
+def vertex_mse_m2(pred: np.ndarray, truth: np.ndarray) -> float:
+    """Mean over vertices (and frames) of the squared L2 distance (m^2)."""
+    return float(np.mean(np.sum((np.asarray(pred) - np.asarray(truth)) ** 2, axis=-1)))
+
+
+def validate(kind: str, predictor, dataset, batch: int = 16, generator_seed: int = 0, max_items: int = 32) -> dict:
+    """Held-out per-vertex MSE (m^2) of one prediction per item (DDIM for diffusion variants).
+
+    At most max_items evenly spaced items, so that validating during training stays cheap.
+    """
+    if dataset is None or len(dataset) == 0:
+        return {}
+    g = torch.Generator().manual_seed(generator_seed)
+    pick = np.unique(np.linspace(0, len(dataset) - 1, min(max_items, len(dataset))).astype(int))
+    errs = []
+    for a in range(0, len(pick), batch):
+        chunk = pick[a:a + batch]
+        items = [dataset[i] for i in chunk]
+        if kind == "dpm":
+            s = dataset.stats.pos_scale
+            pts = torch.stack([it["points"] for it in items]) * s
+            truth = torch.stack([it["target"] for it in items]) * s
+            pred = predictor.predict(pts, generator=g)[0]
+        else:
+            raw = [dataset.raw(i) for i in chunk]
+            hist = torch.from_numpy(np.stack([r[0] for r in raw]))
+            truth = hist[:, -1:] + torch.cumsum(torch.from_numpy(np.stack([r[1] for r in raw])), dim=1)
+            pred = predictor.predict(hist, [r[3] for r in raw], torch.from_numpy(np.stack([r[2] for r in raw])),
+                                     generator=g)[0]
+        errs.append(((pred - truth) ** 2).sum(-1).flatten(1).mean(1))
+    return {"mse_m2": float(torch.cat(errs).mean())}
+
+
+def _fresh_checkpoints(work: Path, fingerprint: dict) -> None:
+    """Keep a checkpoint folder only if it belongs to this exact run (params, data); else empty it.
+
+    A run killed halfway resumes from its checkpoint; a run with other params must not.
+    """
+    tag = work / "fingerprint.json"
+    if work.exists() and (not tag.exists() or json.loads(tag.read_text()) != fingerprint):
+        shutil.rmtree(work)
+    work.mkdir(parents=True, exist_ok=True)
+    write_json(tag, fingerprint)
+
+
+def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path, model_dir: Path,
+        metrics_path: Path, live_dir: Path, work_dir: Path) -> dict:
+    """Train one model; write model_dir/model.{safetensors,json}, the metrics JSON and dvclive logs."""
+    mp = getattr(params, kind)
+    hand = params.simulate.hand_radius_m if params.simulate.embodiment == "hand" else 0.0
+    if kind == "dpm":
+        train_ds, val_ds, test_ds = perception_splits(data_dir, mp.val_fraction)
+    else:
+        train_ds, val_ds, test_ds = dynamics_splits(data_dir, mp.history, mp.future, mp.val_fraction, hand)
+    extra = {} if kind == "dpm" else {"n_history": mp.history, "n_future": mp.future}
+    net = build_net(kind, mp.net, template, extra)
+    predictor = _predictor(kind, net, variant, train_ds.stats, mp, hand)
+    fingerprint = {"params": mp.model_dump(mode="json"), "seed": params.seed, "variant": variant,
+                   "data": sha256_file(Path(data_dir) / "manifest.json")}
+    if int(os.environ.get("RANK", "0")) == 0:
+        _fresh_checkpoints(work_dir, fingerprint)
+    t0 = time.time()
+    result = train(net, train_ds, predictor.loss, train_config(mp, params.seed), work_dir,
+                   val_fn=lambda ema: validate(kind, _predictor(kind, ema, variant, train_ds.stats, mp, hand), val_ds),
+                   live_dir=live_dir)
+    wall = time.time() - t0
+    if int(os.environ.get("RANK", "0")) != 0:
+        return {}
+    ema_predictor = _predictor(kind, result.model, variant, train_ds.stats, mp, hand)
+    val = validate(kind, ema_predictor, val_ds)
+    config = {"kind": kind, "garment": garment, "variant": variant, "preset": mp.net.preset,
+              "overrides": dict(mp.net.overrides), **extra, "diffusion": mp.diffusion.model_dump(),
+              "hand_radius_m": hand, "n_vertices": template.n_vertices}
+    model_dir.mkdir(parents=True, exist_ok=True)
+    save_weights(result.model, model_dir / "model", config, train_ds.stats.as_tensors())
+    metrics = {"val_mse_m2": val.get("mse_m2"), "final_train_loss": result.final_loss, "steps": result.steps_done,
+               "train_items": len(train_ds), "val_items": len(val_ds) if val_ds else 0,
+               "test_items": len(test_ds) if test_ds else 0,
+               "parameters": sum(p.numel() for p in net.parameters()),
+               "train_samples_per_s": result.steps_done * mp.batch_size / wall if wall > 0 else None}
+    metrics_path.parent.mkdir(parents=True, exist_ok=True)
+    write_json(metrics_path, metrics)
+    return metrics
+
+
+def load_predictor(model_dir: Path, template):
+    """A trained DPM or DDM (EMA weights) from a train stage output, ready to predict."""
+    from .config import DiffusionParams, NetParams
+
+    cfg = load_weights(None, Path(model_dir) / "model", config_only=True)[0]
+    kind = cfg["kind"]
+    extra = {} if kind == "dpm" else {"n_history": cfg["n_history"], "n_future": cfg["n_future"]}
+    net = build_net(kind, NetParams(preset=cfg["preset"], overrides=cfg["overrides"]), template, extra)
+    _, tensors = load_weights(net, Path(model_dir) / "model")
+    stats = (PerceptionStats if kind == "dpm" else DynamicsStats).from_tensors(tensors)
+    d = DiffusionParams(**cfg["diffusion"])
+    if kind == "dpm":
+        return PerceptionPredictor(net.eval(), cfg["variant"], stats, d.steps, d.schedule, d.sample_steps, d.eta)
+    return DynamicsPredictor(net.eval(), cfg["variant"], stats, d.steps, d.schedule, d.sample_steps, d.eta,
+                             cfg["hand_radius_m"])

@@ -1,0 +1,86 @@
+"""AdaLN-zero transformer blocks: spatial (self + cross attention + MLP) and temporal attention."""
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+import torch.nn.functional as F
+
+from .embeddings import mlp
+
+
+def modulate(x: torch.Tensor, shift: torch.Tensor, scale: torch.Tensor) -> torch.Tensor:
+    """AdaLN affine: x * (1 + scale) + shift, with (B, dim) shift/scale broadcast over tokens."""
+    return x * (1 + scale[:, None]) + shift[:, None]
+
+
+def adaln(dim: int, n: int) -> nn.Sequential:
+    """c (B, dim) -> n * dim modulation values; zero-initialised so every gate starts closed (adaLN-zero)."""
+    lin = nn.Linear(dim, n * dim)
+    nn.init.zeros_(lin.weight)
+    nn.init.zeros_(lin.bias)
+    return nn.Sequential(nn.SiLU(), lin)
+
+
+class Attention(nn.Module):
+    """Multi-head attention of x (B, L, dim) over itself, or over kv (B, M, kv_dim) when given."""
+
+    def __init__(self, dim: int, heads: int, kv_dim: int | None = None, dropout: float = 0.0):
+        super().__init__()
+        if dim % heads:
+            raise ValueError(f"Attention: dim {dim} is not divisible by heads {heads}")
+        self.heads, self.dropout = heads, dropout
+        self.q = nn.Linear(dim, dim)
+        self.kv = nn.Linear(kv_dim or dim, 2 * dim)
+        self.proj = nn.Linear(dim, dim)
+
+    def forward(self, x: torch.Tensor, kv: torch.Tensor | None = None) -> torch.Tensor:
+        b, n, d = x.shape
+        k, v = self.kv(x if kv is None else kv).chunk(2, dim=-1)
+        q, k, v = (t.unflatten(-1, (self.heads, -1)).transpose(1, 2) for t in (self.q(x), k, v))
+        y = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0)
+        return self.proj(y.transpose(1, 2).reshape(b, n, d))
+
+
+class TransformerBlock(nn.Module):
+    """DiT block with cross-attention: x (B, L, dim), c (B, dim), cond (B, M, cond_dim) | None -> (B, L, dim).
+
+    Identity at initialisation: all three residual gates come from a zero-initialised linear.
+    """
+
+    def __init__(self, dim: int, heads: int, cond_dim: int | None, mlp_ratio: float = 4.0,
+                 dropout: float = 0.0, eps: float = 1e-5):
+        super().__init__()
+        self.norm1 = nn.LayerNorm(dim, elementwise_affine=False, eps=eps)
+        self.attn = Attention(dim, heads, dropout=dropout)
+        self.norm2 = nn.LayerNorm(dim, elementwise_affine=False, eps=eps)
+        self.cross = Attention(dim, heads, kv_dim=cond_dim, dropout=dropout) if cond_dim else None
+        self.norm3 = nn.LayerNorm(dim, elementwise_affine=False, eps=eps)
+        self.mlp = nn.Sequential(mlp([dim, int(dim * mlp_ratio), dim]), nn.Dropout(dropout))
+        self.ada = adaln(dim, 9)
+
+    def forward(self, x: torch.Tensor, c: torch.Tensor, cond: torch.Tensor | None = None) -> torch.Tensor:
+        s1, sc1, g1, s2, sc2, g2, s3, sc3, g3 = self.ada(c).chunk(9, dim=-1)
+        x = x + g1[:, None] * self.attn(modulate(self.norm1(x), s1, sc1))
+        if cond is not None:
+            if self.cross is None:
+                raise ValueError("TransformerBlock: got cond tokens but was built with cond_dim=None")
+            x = x + g2[:, None] * self.cross(modulate(self.norm2(x), s2, sc2), cond)
+        return x + g3[:, None] * self.mlp(modulate(self.norm3(x), s3, sc3))
+
+
+class TemporalAttention(nn.Module):
+    """AdaLN-zero gated self-attention across frames of each patch: x (B, T, P, dim), c (B, dim) -> same shape."""
+
+    def __init__(self, dim: int, heads: int, dropout: float = 0.0, eps: float = 1e-5):
+        super().__init__()
+        self.norm = nn.LayerNorm(dim, elementwise_affine=False, eps=eps)
+        self.attn = Attention(dim, heads, dropout=dropout)
+        self.ada = adaln(dim, 3)
+
+    def forward(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        b, t, p, d = x.shape
+        shift, scale, gate = (m[:, None, None] for m in self.ada(c).chunk(3, dim=-1))
+        h = self.norm(x) * (1 + scale) + shift
+        # Patches become the batch so attention runs over the T frames of each patch.
+        h = self.attn(h.transpose(1, 2).reshape(b * p, t, d)).reshape(b, p, t, d).transpose(1, 2)
+        return x + gate * h

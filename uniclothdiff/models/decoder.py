@@ -1,0 +1,41 @@
+"""Vertex decoder: interpolate patch tokens to vertices from their nearest rest patch centres, then an MLP."""
+from __future__ import annotations
+
+import torch
+import torch.nn as nn
+
+from .embeddings import mlp
+from .tokenizer import as_tensor
+
+
+def centre_weights(vertices: torch.Tensor, centres: torch.Tensor, k: int) -> tuple[torch.Tensor, torch.Tensor]:
+    """For each vertex (V, 3) its k nearest centre positions (P, 3): indices (V, k) and inverse-distance weights summing to 1."""
+    # Direct float64 differences: cdist's matmul path would blur the exact zero of a centre to itself.
+    d = (vertices.double()[:, None] - centres.double()[None]).norm(dim=-1)
+    dist, idx = d.topk(min(k, centres.shape[0]), dim=-1, largest=False)
+    zero = dist <= 1e-12
+    w = torch.where(zero.any(-1, keepdim=True), zero.double(), 1.0 / dist.clamp_min(1e-12))
+    return idx, (w / w.sum(-1, keepdim=True)).float()
+
+
+class VertexDecoder(nn.Module):
+    """Patch tokens (B, P, dim) and skip features (B, V, skip_dim) -> per-vertex outputs (B, V, out_dim)."""
+
+    def __init__(self, dim: int, skip_dim: int, hidden: tuple[int, ...] = (512, 256), out_dim: int = 3,
+                 template_vertices=None, patch_centres=None, k: int = 3):
+        super().__init__()
+        verts = as_tensor(template_vertices, torch.float32)
+        idx, w = centre_weights(verts, verts[as_tensor(patch_centres, torch.long)], k)
+        self.register_buffer("nbr", idx)
+        self.register_buffer("weight", w)
+        self.mlp = mlp([dim + skip_dim, *hidden, out_dim])
+        # Zero output layer: the network starts by predicting exactly zero (no noise / no motion).
+        nn.init.zeros_(self.mlp[-1].weight)
+        nn.init.zeros_(self.mlp[-1].bias)
+
+    def interpolate(self, tokens: torch.Tensor) -> torch.Tensor:
+        """Inverse-distance blend of each vertex's k nearest patch tokens: (B, P, dim) -> (B, V, dim)."""
+        return torch.einsum("bvkd,vk->bvd", tokens[:, self.nbr], self.weight.to(tokens.dtype))
+
+    def forward(self, tokens: torch.Tensor, vertex_feats: torch.Tensor) -> torch.Tensor:
+        return self.mlp(torch.cat([self.interpolate(tokens), vertex_feats], dim=-1))

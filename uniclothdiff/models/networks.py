@@ -1,0 +1,125 @@
+"""The two denoisers: PerceptionNet (DPM: mesh from point cloud) and DynamicsNet (DDM: future mesh motion)."""
+from __future__ import annotations
+
+import inspect
+
+import torch
+import torch.nn as nn
+
+from .blocks import TemporalAttention, TransformerBlock
+from .decoder import VertexDecoder
+from .embeddings import FourierActionEmbedding, TimestepEmbedder
+from .point_encoder import PointCloudEncoder
+from .tokenizer import MeshTokenizer
+
+# Sizes only; each network's from_preset takes the keys its constructor knows.
+PRESETS: dict[str, dict] = {
+    "tiny": dict(dim=32, heads=2, layers=1, cond_dim=32, tokenizer_hidden=32, pc_groups=16, pc_group_size=8,
+                 pc_hidden=(16, 32), pc_pos_dim=16, decoder_hidden=(64, 32), mlp_ratio=2.0,
+                 n_history=3, n_future=5, action_freqs=8, action_hidden=(32, 32)),
+    "small": dict(dim=128, heads=4, layers=2, cond_dim=128, tokenizer_hidden=64, pc_groups=64, pc_group_size=16,
+                  pc_hidden=(64, 128), pc_pos_dim=64, decoder_hidden=(128, 64), mlp_ratio=4.0,
+                  n_history=3, n_future=5, action_freqs=8, action_hidden=(128, 128)),
+    # The default study on a 2-core CPU: a quarter of "small"'s DDM cost.
+    "cpu": dict(dim=64, heads=4, layers=2, cond_dim=64, tokenizer_hidden=32, pc_groups=32, pc_group_size=16,
+                pc_hidden=(32, 64), pc_pos_dim=32, decoder_hidden=(64, 32), mlp_ratio=4.0,
+                n_history=3, n_future=5, action_freqs=8, action_hidden=(64, 64)),
+    "paper": dict(dim=16 * 88, heads=16, layers=4, cond_dim=1024, tokenizer_hidden=128, pc_groups=256,
+                  pc_group_size=64, pc_hidden=(128, 512), pc_pos_dim=128, decoder_hidden=(512, 256), mlp_ratio=4.0,
+                  n_history=3, n_future=5, action_freqs=8, action_hidden=(512, 512)),
+}
+
+
+class _FromPreset:
+    @classmethod
+    def from_preset(cls, name: str, vertices, patch_of_vertex, patch_centres, **overrides):
+        """Build from PRESETS[name] (keys this class does not take are ignored), with keyword overrides."""
+        keys = inspect.signature(cls.__init__).parameters
+        sizes = {k: v for k, v in {**PRESETS[name], **overrides}.items() if k in keys}
+        return cls(vertices, patch_of_vertex, patch_centres, **sizes)
+
+
+class PerceptionNet(_FromPreset, nn.Module):
+    """DPM denoiser: noisy template-ordered vertices x (B, V, 3), step t (B,), points (B, N, 3) -> (B, V, 3).
+
+    The regression ablation is the same network fed x = 0 and t = 0.
+    """
+
+    def __init__(self, vertices, patch_of_vertex, patch_centres, dim: int, heads: int, layers: int,
+                 cond_dim: int, tokenizer_hidden: int, pc_groups: int, pc_group_size: int,
+                 pc_hidden: tuple[int, ...], pc_pos_dim: int, decoder_hidden: tuple[int, ...],
+                 mlp_ratio: float = 4.0, dropout: float = 0.0):
+        super().__init__()
+        self.t_embed = TimestepEmbedder(dim)
+        self.tokenizer = MeshTokenizer(3, tokenizer_hidden, dim, vertices, patch_of_vertex, patch_centres)
+        self.points = PointCloudEncoder(pc_groups, pc_group_size, tuple(pc_hidden), cond_dim, pc_pos_dim)
+        self.blocks = nn.ModuleList(TransformerBlock(dim, heads, cond_dim, mlp_ratio, dropout) for _ in range(layers))
+        self.norm = nn.LayerNorm(dim)
+        self.decoder = VertexDecoder(dim, tokenizer_hidden, tuple(decoder_hidden), 3, vertices, patch_centres)
+
+    def forward(self, x: torch.Tensor, t: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
+        c = self.t_embed(t)
+        cond = self.points(points)
+        tokens, skip = self.tokenizer(x)
+        for block in self.blocks:
+            tokens = block(tokens, c, cond)
+        return self.decoder(self.norm(tokens), skip)
+
+
+class DynamicsNet(_FromPreset, nn.Module):
+    """DDM denoiser: noisy future displacements x (B, F, V, 3), t (B,), history (B, H, V, 3),
+    grasp_mask (B, V), actions (B, F, 3) -> (B, F, V, 3).
+
+    The regression ablation is the same network fed x = 0 and t = 0.
+    """
+
+    IN_DIM = 8  # [history position (3), grasp (1), future x (3), frame-type flag (1)]
+
+    def __init__(self, vertices, patch_of_vertex, patch_centres, dim: int, heads: int, layers: int,
+                 cond_dim: int, tokenizer_hidden: int, decoder_hidden: tuple[int, ...], mlp_ratio: float = 4.0,
+                 n_history: int = 3, n_future: int = 5, action_freqs: int = 8,
+                 action_hidden: tuple[int, ...] = (512, 512), dropout: float = 0.0):
+        super().__init__()
+        self.n_history, self.n_future = n_history, n_future
+        self.t_embed = TimestepEmbedder(dim)
+        self.tokenizer = MeshTokenizer(self.IN_DIM, tokenizer_hidden, dim, vertices, patch_of_vertex, patch_centres)
+        self.actions = FourierActionEmbedding(action_freqs, tuple(action_hidden), cond_dim)
+        # Fourier features carry an action's value, not its step; this tells frame f which action is its own.
+        self.action_step = nn.Parameter(torch.randn(n_future, cond_dim) * 0.02)
+        self.frame_embed = nn.Parameter(torch.randn(n_history + n_future, 1, dim) * 0.02)
+        self.spatial = nn.ModuleList(TransformerBlock(dim, heads, cond_dim, mlp_ratio, dropout) for _ in range(layers))
+        self.temporal = nn.ModuleList(TemporalAttention(dim, heads, dropout) for _ in range(layers))
+        self.norm = nn.LayerNorm(dim)
+        self.decoder = VertexDecoder(dim, tokenizer_hidden, tuple(decoder_hidden), 3, vertices, patch_centres)
+
+    def frame_features(self, x: torch.Tensor, history: torch.Tensor, grasp_mask: torch.Tensor) -> torch.Tensor:
+        """Per-frame per-vertex inputs (B, H+F, V, IN_DIM), history frames first."""
+        b, f, v, _ = x.shape
+        h = history.shape[1]
+        # Relative to the last observed centroid, so the model is blind to where the cloth lies on the table.
+        hist = history - history[:, -1:].mean(dim=2, keepdim=True)
+        grasp = grasp_mask.to(x.dtype)[:, None, :, None]
+        past = torch.cat([hist, grasp.expand(b, h, v, 1), x.new_zeros(b, h, v, 4)], dim=-1)
+        future = torch.cat([x.new_zeros(b, f, v, 3), grasp.expand(b, f, v, 1), x, x.new_ones(b, f, v, 1)], dim=-1)
+        return torch.cat([past, future], dim=1)
+
+    def forward(self, x: torch.Tensor, t: torch.Tensor, history: torch.Tensor, grasp_mask: torch.Tensor,
+                actions: torch.Tensor) -> torch.Tensor:
+        b, f, v, _ = x.shape
+        if history.shape[1] != self.n_history or f > self.n_future:
+            raise ValueError(f"DynamicsNet: built for {self.n_history} history / <= {self.n_future} future frames, "
+                             f"got {history.shape[1]} / {f}")
+        frames = self.n_history + f
+        c = self.t_embed(t)
+        cond = self.actions(actions) + self.action_step[:f]
+        tokens, skip = self.tokenizer(self.frame_features(x, history, grasp_mask).flatten(0, 1))
+        tokens = tokens.unflatten(0, (b, frames)) + self.frame_embed[:frames]  # (B, T, P, dim)
+        # Spatial blocks see every frame as its own batch item, sharing c and the action tokens.
+        c_frames = c.repeat_interleave(frames, dim=0)
+        cond_frames = cond.repeat_interleave(frames, dim=0)
+        for spatial, temporal in zip(self.spatial, self.temporal):
+            tokens = spatial(tokens.flatten(0, 1), c_frames, cond_frames).unflatten(0, (b, frames))
+            tokens = temporal(tokens, c)
+        future = self.norm(tokens[:, self.n_history:]).flatten(0, 1)
+        skip = skip.unflatten(0, (b, frames))[:, self.n_history:].flatten(0, 1)
+        return self.decoder(future, skip).unflatten(0, (b, f))

@@ -1,0 +1,47 @@
+"""Mesh tokenizer: per-vertex PointNet features max-pooled over each template patch."""
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from .embeddings import mlp, sincos_3d
+
+
+def as_tensor(a, dtype) -> torch.Tensor:
+    """A detached copy of an array-like (numpy or torch) as a torch tensor of `dtype`."""
+    if isinstance(a, torch.Tensor):
+        return a.detach().clone().to(dtype)
+    return torch.tensor(np.array(a), dtype=dtype)  # np.array copies: templates are read-only arrays
+
+
+def unit_template(vertices: torch.Tensor) -> torch.Tensor:
+    """Rest vertices centred on their mean and scaled to unit radius, so codes do not depend on garment size."""
+    v = vertices - vertices.mean(0)
+    return v / v.norm(dim=-1).max().clamp_min(1e-12)
+
+
+class MeshTokenizer(nn.Module):
+    """Per-vertex features (B, V, in_dim) -> patch tokens (B, P, dim) and per-vertex skip features (B, V, hidden)."""
+
+    def __init__(self, in_dim: int, hidden: int, dim: int, template_vertices, patch_of_vertex, patch_centres):
+        super().__init__()
+        verts = unit_template(as_tensor(template_vertices, torch.float32))
+        patch = as_tensor(patch_of_vertex, torch.long)
+        centres = as_tensor(patch_centres, torch.long)
+        self.n_patches = int(centres.shape[0])
+        self.register_buffer("patch_of_vertex", patch)
+        # Rest offset from the patch centre tells the shared MLP where in its patch a vertex sits.
+        self.register_buffer("offset", verts - verts[centres[patch]])
+        self.register_buffer("centre_code", sincos_3d(verts[centres], dim))
+        self.point_mlp = nn.Sequential(mlp([in_dim + 3, hidden, hidden]), nn.GELU())
+        self.proj = nn.Linear(hidden, dim)
+
+    def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        b, v, _ = features.shape
+        offset = self.offset.to(features.dtype).expand(b, v, 3)
+        h = self.point_mlp(torch.cat([features, offset], dim=-1))  # (B, V, hidden)
+        index = self.patch_of_vertex[None, :, None].expand_as(h)
+        # include_self=False makes the max depend only on the patch's vertices, in any order.
+        pooled = h.new_zeros(b, self.n_patches, h.shape[-1]).scatter_reduce(1, index, h, "amax", include_self=False)
+        return self.proj(pooled) + self.centre_code, h
