@@ -20,7 +20,8 @@ stages:
       deps:
         - stages/simulate.py
         - uniclothdiff/sim
-        - uniclothdiff/data
+        - uniclothdiff/data/npz.py
+        - uniclothdiff/data/episodes.py
         - uniclothdiff/flows.py
         - uniclothdiff/assets/template.py
         - data/assets/${item}.npz
@@ -39,7 +40,9 @@ stages:
       deps:
         - stages/fuse.py
         - uniclothdiff/perception
-        - uniclothdiff/data
+        - uniclothdiff/data/npz.py
+        - uniclothdiff/data/episodes.py
+        - uniclothdiff/data/observations.py
         - uniclothdiff/flows.py
         - data/assets/${item}.npz
         - data/simulate/${item}
@@ -55,60 +58,60 @@ stages:
     matrix:
       garment: ${garments}
       variant: [diffusion, regression]
-    do:
-      cmd: >-
-        python stages/train_dpm.py --garment ${item.garment} --variant ${item.variant}
-        --data data/fuse --out models/dpm
-        --metrics reports/metrics/train_dpm-${item.garment}-${item.variant}.json
-        --live reports/live/train_dpm-${item.garment}-${item.variant}
-      deps:
-        - stages/train_dpm.py
-        - uniclothdiff/models
-        - uniclothdiff/training.py
-        - uniclothdiff/fitting.py
-        - uniclothdiff/data
-        - data/assets/${item.garment}.npz
-        - data/fuse/${item.garment}
-      params:
-        - seed
-        - dpm
-      outs:
-        - models/dpm/${item.garment}-${item.variant}
-      metrics:
-        - reports/metrics/train_dpm-${item.garment}-${item.variant}.json:
-            cache: false
-      plots:
-        - reports/live/train_dpm-${item.garment}-${item.variant}/plots:
-            cache: false
+    cmd: >-
+      python stages/train_dpm.py --garment ${item.garment} --variant ${item.variant}
+      --data data/fuse --out models/dpm
+      --metrics reports/metrics/train_dpm-${item.garment}-${item.variant}.json
+      --live reports/live/train_dpm-${item.garment}-${item.variant}
+    deps:
+      - stages/train_dpm.py
+      - uniclothdiff/models
+      - uniclothdiff/training.py
+      - uniclothdiff/checkpoint.py
+      - uniclothdiff/fitting.py
+      - uniclothdiff/data
+      - data/assets/${item.garment}.npz
+      - data/fuse/${item.garment}
+    params:
+      - seed
+      - dpm
+    outs:
+      - models/dpm/${item.garment}-${item.variant}
+    metrics:
+      - reports/metrics/train_dpm-${item.garment}-${item.variant}.json:
+          cache: false
+    plots:
+      - reports/live/train_dpm-${item.garment}-${item.variant}/plots:
+          cache: false
 
   train_ddm:
     matrix:
       garment: ${garments}
       variant: [diffusion, regression]
-    do:
-      cmd: >-
-        python stages/train_ddm.py --garment ${item.garment} --variant ${item.variant}
-        --data data/simulate --out models/ddm
-        --metrics reports/metrics/train_ddm-${item.garment}-${item.variant}.json
-        --live reports/live/train_ddm-${item.garment}-${item.variant}
-      deps:
-        - stages/train_ddm.py
-        - uniclothdiff/models
-        - uniclothdiff/training.py
-        - uniclothdiff/fitting.py
-        - uniclothdiff/data
-        - data/assets/${item.garment}.npz
-        - data/simulate/${item.garment}
-      params:
-        - seed
-        - ddm
-        - simulate.embodiment
-        - simulate.hand_radius_m
-      outs:
-        - models/ddm/${item.garment}-${item.variant}
-      metrics:
-        - reports/metrics/train_ddm-${item.garment}-${item.variant}.json:
-            cache: false
-      plots:
-        - reports/live/train_ddm-${item.garment}-${item.variant}/plots:
-            cache: false
+    cmd: >-
+      python stages/train_ddm.py --garment ${item.garment} --variant ${item.variant}
+      --data data/simulate --out models/ddm
+      --metrics reports/metrics/train_ddm-${item.garment}-${item.variant}.json
+      --live reports/live/train_ddm-${item.garment}-${item.variant}
+    deps:
+      - stages/train_ddm.py
+      - uniclothdiff/models
+      - uniclothdiff/training.py
+      - uniclothdiff/checkpoint.py
+      - uniclothdiff/fitting.py
+      - uniclothdiff/data
+      - data/assets/${item.garment}.npz
+      - data/simulate/${item.garment}
+    params:
+      - seed
+      - ddm
+      - simulate.embodiment
+      - simulate.hand_radius_m
+    outs:
+      - models/ddm/${item.garment}-${item.variant}
+    metrics:
+      - reports/metrics/train_ddm-${item.garment}-${item.variant}.json:
+          cache: false
+    plots:
+      - reports/live/train_ddm-${item.garment}-${item.variant}/plots:
+          cache: false

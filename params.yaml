@@ -35,9 +35,10 @@ simulate:
   action_min_m: 0.02
   action_max_m: 0.05
   strategy_mix: {directional: 0.4, lift_relocate: 0.3, pair_fold: 0.3}
+  yaw_range_deg: 30.0     # initial yaw within +-30 deg (180: any; a square's vertex order is then ambiguous)
   obstacle_probability: 0.25
   test_fraction: 0.2
-  perception_states: 48
+  perception_states: 160
   drop_height_m: [0.1, 0.3]
   settle_s: 1.0
   episodes_per_shard: 16
@@ -71,7 +72,7 @@ fuse:
 dpm:                      # Diffusion Perception Model (and its regression ablation)
   net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
   diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0, samples: 4}
-  steps: 300
+  steps: 600
   batch_size: 16
   grad_accum: 1
   lr: 0.001

@@ -37,6 +37,7 @@ simulate:
   action_min_m: 0.02
   action_max_m: 0.05
   strategy_mix: {directional: 0.4, lift_relocate: 0.3, pair_fold: 0.3}
+  yaw_range_deg: 30.0
   obstacle_probability: 0.25
   test_fraction: 0.2
   perception_states: 20000

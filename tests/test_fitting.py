@@ -15,13 +15,6 @@ def template():
     return build_template("cloth", SquareSpec(kind="square", resolution=8, side_m=0.2), 6, 1e3, 1e-3, 0)
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
 
 def _ddm(template, variant="diffusion"):
     net = build_net("ddm", NetParams(preset="tiny"), template, {"n_history": 3, "n_future": 5})

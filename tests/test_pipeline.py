@@ -1,4 +1,5 @@
 """A tiny end-to-end `dvc repro` in a scratch copy of the project."""
+import json
 import os
 import shutil
 import subprocess
@@ -33,6 +34,9 @@ def project(tmp_path_factory):
     d["garments"] = ["cloth"]
     (dst / "params.yaml").write_text(yaml.safe_dump(d))
     _run(["git", "init", "-q"], dst)
+    # dvclive reads the current commit, as in any real checkout of the project.
+    _run(["git", "add", "-A"], dst)
+    _run(["git", "-c", "user.name=test", "-c", "user.email=test@example.com", "commit", "-qm", "scratch"], dst)
     _run(["dvc", "config", "core.analytics", "false"], dst)
     return dst
 
@@ -67,3 +71,23 @@ def test_changing_a_camera_parameter_reruns_fuse_and_not_simulate(project):
     obs = list(read_observations(project / "data" / "fuse" / "cloth"))
     assert obs and all(o.cameras.shape[0] == 2 for o in obs)
     assert (project / "reports" / "figures" / "fuse_cloth.png").stat().st_size > 0
+
+
+def test_all_four_models_are_trained_with_ema_weights_and_dvclive_curves(project):
+    for kind in ("dpm", "ddm"):
+        for variant in ("diffusion", "regression"):
+            model = project / "models" / kind / f"cloth-{variant}"
+            assert (model / "model.safetensors").exists() and (model / "model.json").exists()
+            live = project / "reports" / "live" / f"train_{kind}-cloth-{variant}" / "plots" / "metrics"
+            assert (live / "train" / "loss.tsv").exists()
+            metrics = json.loads((project / "reports" / "metrics" / f"train_{kind}-cloth-{variant}.json").read_text())
+            assert metrics["steps"] == 4
+
+
+def test_changing_the_ddm_learning_rate_retrains_only_the_ddms(project):
+    p = yaml.safe_load((project / "params.yaml").read_text())
+    p["ddm"]["lr"] = 5e-4
+    (project / "params.yaml").write_text(yaml.safe_dump(p))
+    out = _run(["dvc", "repro"], project)
+    assert "Running stage 'train_ddm@cloth-diffusion'" in out and "Running stage 'train_ddm@cloth-regression'" in out
+    assert "Running stage 'train_dpm" not in out and "Running stage 'fuse" not in out

@@ -23,13 +23,6 @@ from uniclothdiff.training import (TrainConfig, batch_indices, ema_decay_at, loa
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
 
 def cfg_(**kw) -> TrainConfig:
     base = dict(steps=40, batch_size=8, lr=1e-2, warmup_steps=5, checkpoint_every=10, log_every=5)

@@ -55,18 +55,32 @@ def cmd_assets(args) -> int:
     return 0
 
 
-def cmd_simulate(args) -> int:
-    """Simulate dynamics episodes and perception states for one garment."""
+class MissingInput(FileNotFoundError):
+    """An upstream stage's output that is not there yet."""
+
+
+def _garment_inputs(args, upstream: dict[str, str]):
+    """Validated params, and the garment's template, after checking the upstream outputs exist.
+
+    upstream maps a path that must exist to the stage that makes it.
+    """
     from .assets import load_template
-    from .sim.dataset import simulate_garment
 
     params = load_params(args.params)
     if args.garment not in params.garments:
         raise ConfigError(f"--garment {args.garment!r}: not in garments = {params.garments}")
-    path = Path(args.assets) / f"{args.garment}.npz"
-    if not path.exists():
-        return _fail(f"{path}: no template (run `dvc repro assets` first)")
-    template = load_template(path)
+    template_path = Path(args.assets) / f"{args.garment}.npz"
+    for need, stage in {str(template_path): "assets", **upstream}.items():
+        if not Path(need).exists():
+            raise MissingInput(f"{need}: missing (run `dvc repro {stage}` first)")
+    return params, load_template(template_path), template_path
+
+
+def cmd_simulate(args) -> int:
+    """Simulate dynamics episodes and perception states for one garment."""
+    from .sim.dataset import simulate_garment
+
+    params, template, path = _garment_inputs(args, {})
     m = simulate_garment(params, args.garment, template, path, Path(args.out) / args.garment)
     c = m["counts"]
     print(f"simulate {args.garment}: {c['episodes']} episodes ({c['transitions']} transitions, "
@@ -77,19 +91,11 @@ def cmd_simulate(args) -> int:
 
 def cmd_fuse(args) -> int:
     """Render, fuse and augment point clouds of one garment's simulated states."""
-    from .assets import load_template
     from .perception.dataset import fuse_garment
     from .perception.figure import example_figure
 
-    params = load_params(args.params)
-    if args.garment not in params.garments:
-        raise ConfigError(f"--garment {args.garment!r}: not in garments = {params.garments}")
-    template_path = Path(args.assets) / f"{args.garment}.npz"
     sim_dir = Path(args.simulate) / args.garment
-    for need, stage in ((template_path, "assets"), (sim_dir / "manifest.json", f"simulate@{args.garment}")):
-        if not need.exists():
-            return _fail(f"{need}: missing (run `dvc repro {stage}` first)")
-    template = load_template(template_path)
+    params, template, _ = _garment_inputs(args, {str(sim_dir / "manifest.json"): f"simulate@{args.garment}"})
     out = Path(args.out) / args.garment
     m = fuse_garment(params, args.garment, template, sim_dir, out)
     if args.figure:
@@ -113,20 +119,13 @@ def cmd_ingest(args) -> int:
 
 
 def _train(args, kind: str) -> int:
-    from .assets import load_template
     from .fitting import fit
 
-    params = load_params(args.params)
-    if args.garment not in params.garments:
-        raise ConfigError(f"--garment {args.garment!r}: not in garments = {params.garments}")
     data = Path(args.data) / args.garment
-    template_path = Path(args.assets) / f"{args.garment}.npz"
     upstream = "fuse" if kind == "dpm" else "simulate"
-    for need, stage in ((template_path, "assets"), (data / "manifest.json", f"{upstream}@{args.garment}")):
-        if not need.exists():
-            return _fail(f"{need}: missing (run `dvc repro {stage}` first)")
+    params, template, _ = _garment_inputs(args, {str(data / "manifest.json"): f"{upstream}@{args.garment}"})
     name = f"{args.garment}-{args.variant}"
-    m = fit(params, kind, args.garment, args.variant, load_template(template_path), data,
+    m = fit(params, kind, args.garment, args.variant, template, data,
             Path(args.out) / name, Path(args.metrics), Path(args.live), Path(".checkpoints") / f"{kind}-{name}")
     if m:
         val = "n/a" if m["val_mse_m2"] is None else f"{m['val_mse_m2'] * 1e6:.1f} mm^2"

@@ -101,6 +101,8 @@ class SimulateParams(_Section):
     action_min_m: float = Field(0.02, gt=0.0, le=0.5)
     action_max_m: float = Field(0.05, gt=0.0, le=0.5)
     strategy_mix: StrategyMix = StrategyMix()
+    yaw_range_deg: float = Field(30.0, ge=0.0, le=180.0,
+                                 description="initial cloth yaw drawn in +-this; 180 = any orientation")
     obstacle_probability: float = Field(0.25, ge=0.0, le=1.0)
     test_fraction: float = Field(0.2, ge=0.0, lt=1.0, description="share of episodes held out")
     # Perception states.

@@ -24,11 +24,3 @@ def template():
 def _seed():
     torch.manual_seed(0)
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    # Tiny models: two OpenMP threads on a shared 2-core box ran ~20x slower than one.
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)

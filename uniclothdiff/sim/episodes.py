@@ -35,9 +35,13 @@ def solver_for(template, sim) -> ClothSolver:
     return _SOLVERS[key]
 
 
-def initial_positions(template, rng, margin_m: float) -> np.ndarray:
-    """The flat template turned by a random yaw and shifted a little on the table."""
-    yaw = rng.uniform(-np.pi, np.pi)
+def initial_positions(template, rng, margin_m: float, yaw_range_deg: float = 180.0) -> np.ndarray:
+    """The flat template turned by a random yaw (within +-yaw_range_deg) and shifted a little on the table.
+
+    A symmetric cloth (a square has 8 symmetries) turned by any angle has no identifiable vertex
+    order, so a vertex-ordered estimate would be ill-posed; a robot usually lays it out roughly aligned.
+    """
+    yaw = np.deg2rad(rng.uniform(-yaw_range_deg, yaw_range_deg))
     c, s = np.cos(yaw), np.sin(yaw)
     x = template.vertices.astype(np.float64) @ np.array([[c, s, 0], [-s, c, 0], [0, 0, 1]])
     x[:, :2] += rng.uniform(-0.05, 0.05, size=2)
@@ -87,7 +91,7 @@ class Item:
 
 def _new_scene(template, sim, rng):
     solver = solver_for(template, sim)
-    x = initial_positions(template, rng, sim.collision_margin_m)
+    x = initial_positions(template, rng, sim.collision_margin_m, sim.yaw_range_deg)
     obstacles = random_obstacles(rng, x, sim.obstacle_probability, sim.table_half_size_m)
     return ClothScene(solver, x, table_half_size_m=sim.table_half_size_m, obstacles=obstacles,
                       embodiment=sim.embodiment, hand_radius_m=sim.hand_radius_m)
