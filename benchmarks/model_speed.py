@@ -60,7 +60,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--garment", default=None)
-    ap.add_argument("--windows", type=int, default=32, help="held-out DDM windows for the sampling comparison")
+    ap.add_argument("--windows", type=int, default=8, help="held-out DDM windows for the sampling comparison")
     args = ap.parse_args()
     params = load_params(args.params)
     g = args.garment or params.garments[0]
@@ -96,15 +96,16 @@ def main() -> None:
     acts = torch.from_numpy(np.stack([r[2] for r in raw]))
     grasp = [r[3] for r in raw]
     rows = []
-    for name, steps, eta in (("DDPM-full", ddm.schedule.steps, 1.0), ("DDIM-5", 5, 0.0), ("DDIM-10", 10, 0.0),
-                             ("DDIM-20", 20, 0.0)):
+    eta = ddm.eta  # the model's configured DDIM stochasticity (params: ddm.diffusion.eta)
+    for name, steps, e in (("DDPM-full", ddm.schedule.steps, 1.0), (f"DDIM-5 eta {eta:g}", 5, eta),
+                           (f"DDIM-10 eta {eta:g}", 10, eta), (f"DDIM-20 eta {eta:g}", 20, eta)):
         t0 = time.perf_counter()
-        out = ddm.predict(hist, grasp, acts, generator=torch.Generator().manual_seed(0), sample_steps=steps, eta=eta)
+        out = ddm.predict(hist, grasp, acts, generator=torch.Generator().manual_seed(0), sample_steps=steps, eta=e)
         dt = time.perf_counter() - t0
         rows.append((name, dt, vertex_mse_m2(out[0].numpy(), truth)))
     base_t, base_mse = rows[0][1], rows[0][2]
     for name, dt, mse in rows:
-        print(f"{name:>9}: {dt:.2f} s for {len(raw)} windows ({base_t / dt:.0f}x less time than DDPM-full), "
+        print(f"{name:>16}: {dt:.2f} s for {len(raw)} windows ({base_t / dt:.0f}x less time than DDPM-full), "
               f"held-out vertex MSE {mse * 1e6:.2f} mm^2 ({mse / base_mse - 1:+.1%} vs DDPM-full)")
 
 

@@ -31,15 +31,7 @@ def drop_and_fold(template, sim) -> tuple[float, float]:
     n = int(round(np.sqrt(template.n_vertices)))
     t0 = time.perf_counter()
     scene.settle(1.0)
-    scene.grasp(0)
-    start, goal = scene.x[0].copy(), scene.x[n * n - 1] + [0.0, 0.0, 0.016]
-    steps = int(round(1.5 / sim.dt_s))
-    for k in range(1, steps + 1):
-        s = k / steps
-        p = start + (goal - start) * s
-        p[2] += 0.12 * np.sin(np.pi * s)
-        scene.step(p)
-    scene.release()
+    scene.carry(0, scene.x[n * n - 1] + [0.0, 0.0, 0.016], int(round(1.5 / sim.dt_s)))
     scene.settle(1.0)
     return scene.time_s, time.perf_counter() - t0
 

@@ -34,15 +34,7 @@ def test_after_a_vertex_pair_fold_far_apart_vertices_stay_apart(cloth_template, 
     scene = ClothScene(solver, _flat(cloth_template, 1e-3))
     n = int(round(np.sqrt(cloth_template.n_vertices)))
     corner, opposite = 0, n * n - 1
-    scene.grasp(corner)
-    start, goal = scene.x[corner].copy(), scene.x[opposite] + [0, 0, 0.016]
-    steps = 60
-    for k in range(1, steps + 1):
-        s = k / steps
-        p = start + (goal - start) * s
-        p[2] += 0.12 * np.sin(np.pi * s)
-        scene.step(p)
-    scene.release()
+    scene.carry(corner, scene.x[opposite] + [0, 0, 0.016], steps=60)
     scene.settle(1.0)
     x, rest = scene.x, cloth_template.vertices
     r = sim_params.collision_radius_m

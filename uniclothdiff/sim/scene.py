@@ -73,6 +73,20 @@ class ClothScene:
         for k in range(1, substeps + 1):
             self.step(start + d * (k / substeps))
 
+    def carry(self, vertex: int, goal, steps: int, lift_m: float = 0.12) -> None:
+        """Grasp a vertex, carry it to goal (m) along a sine arc of height lift_m over steps time steps, release.
+
+        The scripted fold (corner onto corner) of tests, benchmarks and goal making.
+        """
+        self.grasp(vertex)
+        start, goal = self.ee_position, np.asarray(goal, dtype=np.float64)
+        for k in range(1, steps + 1):
+            s = k / steps
+            p = start + (goal - start) * s
+            p[2] += lift_m * np.sin(np.pi * s)
+            self.step(p)
+        self.release()
+
     def settle(self, seconds: float) -> None:
         """Let the cloth come to rest with the end effector where it is."""
         for _ in range(int(round(seconds / self.solver.params.dt_s))):
