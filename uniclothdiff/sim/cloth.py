@@ -8,8 +8,9 @@ self-collision) enters as forces on the right-hand side:
 - pins are exact: the k x k block of A^-1 for the pinned vertices is computed once
   per grasp set and turns the free solution into one that meets the targets;
 - contacts follow Ly et al. 2020: per-node (or per-pair) forces updated by a
-  projected Jacobi step with the diagonal of A as the local stiffness, clamped to
-  the Signorini condition and the Coulomb cone.
+  projected Jacobi step, clamped to the Signorini condition and the Coulomb cone. The
+  local stiffness is the mass term m/h^2 (the softest any mode of A can be), so the
+  update never overshoots; the diagonal of A diverges when a whole sheet lands at once.
 After the iterations a position projection removes any residual penetration, so
 no vertex ends a step inside the table or an obstacle.
 """
@@ -127,7 +128,6 @@ class ClothSolver:
         self.M_h2 = self.mass / h**2
         A = sp.diags(self.M_h2) + self.Dt_w @ self.D + self.Lt_w @ self.L
         self.A = A.tocsc()
-        self.diag = self.A.diagonal()
         # Minimum degree on A + A^T with symmetric pivoting: ~30% less fill than COLAMD on cloth meshes.
         self.lu = splu(self.A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
         self._pin_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
