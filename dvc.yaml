@@ -115,3 +115,128 @@ stages:
     plots:
       - reports/live/train_ddm-${item.garment}-${item.variant}/plots:
           cache: false
+
+  train_gnn:
+    foreach: ${garments}
+    do:
+      cmd: >-
+        python stages/train_gnn.py --garment ${item} --data data/simulate --out models/gnn
+        --metrics reports/metrics/train_gnn-${item}.json --live reports/live/train_gnn-${item}
+      deps:
+        - stages/train_gnn.py
+        - uniclothdiff/baselines/gnn.py
+        - uniclothdiff/models
+        - uniclothdiff/training.py
+        - uniclothdiff/checkpoint.py
+        - uniclothdiff/fitting.py
+        - uniclothdiff/data
+        - data/assets/${item}.npz
+        - data/simulate/${item}
+      params:
+        - seed
+        - gnn
+        - simulate.embodiment
+        - simulate.hand_radius_m
+      outs:
+        - models/gnn/${item}
+      metrics:
+        - reports/metrics/train_gnn-${item}.json:
+            cache: false
+      plots:
+        - reports/live/train_gnn-${item}/plots:
+            cache: false
+
+  train_template_fit:
+    foreach: ${garments}
+    do:
+      cmd: >-
+        python stages/train_template_fit.py --garment ${item} --data data/fuse --out models/template_fit
+        --metrics reports/metrics/train_template_fit-${item}.json --live reports/live/train_template_fit-${item}
+      deps:
+        - stages/train_template_fit.py
+        - uniclothdiff/baselines/template_fit.py
+        - uniclothdiff/models
+        - uniclothdiff/training.py
+        - uniclothdiff/checkpoint.py
+        - uniclothdiff/fitting.py
+        - uniclothdiff/data
+        - data/assets/${item}.npz
+        - data/fuse/${item}
+      params:
+        - seed
+        - template_fit
+      outs:
+        - models/template_fit/${item}
+      metrics:
+        - reports/metrics/train_template_fit-${item}.json:
+            cache: false
+      plots:
+        - reports/live/train_template_fit-${item}/plots:
+            cache: false
+
+  evaluate:
+    foreach: ${garments}
+    do:
+      cmd: python stages/evaluate.py --garment ${item} --metrics reports/metrics --plots reports/plots
+      deps:
+        - stages/evaluate.py
+        - uniclothdiff/evaluation
+        - uniclothdiff/baselines
+        - uniclothdiff/metrics.py
+        - uniclothdiff/sim
+        - uniclothdiff/models
+        - uniclothdiff/fitting.py
+        - uniclothdiff/checkpoint.py
+        - uniclothdiff/data
+        - data/assets/${item}.npz
+        - data/simulate/${item}
+        - data/fuse/${item}
+        - models/dpm/${item}-diffusion
+        - models/dpm/${item}-regression
+        - models/template_fit/${item}
+        - models/ddm/${item}-diffusion
+        - models/ddm/${item}-regression
+        - models/gnn/${item}
+      params:
+        - seed
+        - evaluate
+        - simulate
+        - dpm.diffusion.samples
+        - ddm.diffusion.samples
+        - ddm.commit
+      metrics:
+        - reports/metrics/${item}/perception.json:
+            cache: false
+        - reports/metrics/${item}/dynamics_gt.json:
+            cache: false
+        - reports/metrics/${item}/dynamics_perceived.json:
+            cache: false
+      outs:  # per-step curves; `dvc plots show` draws them through the top-level plots below
+        - reports/plots/${item}/dynamics_gt.csv:
+            cache: false
+        - reports/plots/${item}/dynamics_perceived.csv:
+            cache: false
+
+# Long-horizon dynamics MSE per step (the paper's Figure 5), one plot per default garment and input.
+# Columns also hold <method>_cd_mm, <method>_emd_mm and every _ci95 half-width; add entries for other garments.
+plots:
+  - dynamics_gt_cloth:
+      title: "cloth: vertex MSE (mm^2) per step, ground-truth input"
+      x: step
+      y:
+        reports/plots/cloth/dynamics_gt.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, no_motion_mse_mm2]
+  - dynamics_perceived_cloth:
+      title: "cloth: vertex MSE (mm^2) per step, perceived input"
+      x: step
+      y:
+        reports/plots/cloth/dynamics_perceived.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, analytical_mse_mm2, no_motion_mse_mm2]
+  - dynamics_gt_tshirt:
+      title: "tshirt: vertex MSE (mm^2) per step, ground-truth input"
+      x: step
+      y:
+        reports/plots/tshirt/dynamics_gt.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, no_motion_mse_mm2]
+  - dynamics_perceived_tshirt:
+      title: "tshirt: vertex MSE (mm^2) per step, perceived input"
+      x: step
+      y:
+        reports/plots/tshirt/dynamics_perceived.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, analytical_mse_mm2, no_motion_mse_mm2]

@@ -104,3 +104,46 @@ ddm:                      # Diffusion Dynamics Model (and its regression ablatio
   checkpoint_every: 100
   log_every: 10
   val_fraction: 0.1
+gnn:                      # particle-GNN dynamics baseline (AdaptiGraph-style); same data and budget as the DDM
+  particles: 100
+  radius_m: 0.08
+  topk: 5
+  hidden: 150
+  message_steps: 3
+  history: 3
+  rollout_steps: 3
+  steps: 250
+  batch_size: 8
+  grad_accum: 1
+  lr: 0.001
+  weight_decay: 0.01
+  warmup_steps: 40
+  min_lr_ratio: 0.1
+  clip_norm: 1.0
+  ema_decay: 0.995
+  precision: auto
+  checkpoint_every: 100
+  log_every: 10
+  val_fraction: 0.1
+template_fit:             # template-fit perception baseline (TRTM-style); same data and budget as the DPM
+  hidden: 128
+  layers: 4
+  groups: 64
+  group_size: 32
+  steps: 600
+  batch_size: 16
+  grad_accum: 1
+  lr: 0.001
+  weight_decay: 0.01
+  warmup_steps: 40
+  min_lr_ratio: 0.1
+  clip_norm: 1.0
+  ema_decay: 0.995
+  precision: auto
+  checkpoint_every: 100
+  log_every: 10
+  val_fraction: 0.1
+evaluate:
+  horizon: {cloth: 15, tshirt: 35, longsleeve: 35}   # the paper's; capped by the shortest held-out episode
+  emd_points: 512         # exact EMD on this many vertices (the same indices in both sets)
+  max_items: 0            # 0: every held-out item

@@ -106,3 +106,46 @@ ddm:                      # Diffusion Dynamics Model (and its regression ablatio
   checkpoint_every: 2000
   log_every: 10
   val_fraction: 0.1
+gnn:                      # particle-GNN dynamics baseline (AdaptiGraph-style)
+  particles: 100
+  radius_m: 0.08
+  topk: 5
+  hidden: 150
+  message_steps: 3
+  history: 3
+  rollout_steps: 3
+  steps: 100000
+  batch_size: 256
+  grad_accum: 1
+  lr: 0.0001
+  weight_decay: 0.01
+  warmup_steps: 1000
+  min_lr_ratio: 0.1
+  clip_norm: 1.0
+  ema_decay: 0.9999
+  precision: bf16
+  checkpoint_every: 2000
+  log_every: 10
+  val_fraction: 0.1
+template_fit:             # template-fit perception baseline (TRTM-style)
+  hidden: 256
+  layers: 8
+  groups: 256
+  group_size: 64
+  steps: 100000
+  batch_size: 256
+  grad_accum: 1
+  lr: 0.0001
+  weight_decay: 0.01
+  warmup_steps: 1000
+  min_lr_ratio: 0.1
+  clip_norm: 1.0
+  ema_decay: 0.9999
+  precision: bf16
+  checkpoint_every: 2000
+  log_every: 10
+  val_fraction: 0.1
+evaluate:
+  horizon: {cloth: 15, tshirt: 35, longsleeve: 35}
+  emd_points: 1024
+  max_items: 0

@@ -19,10 +19,14 @@ def tiny_params_dict() -> dict:
     d["assets"]["n_patches"] = 8
     d["simulate"].update(episodes=4, perception_states=2, episodes_per_shard=2, steps_min=3, steps_max=4,
                          settle_s=0.3)
-    d["fuse"].update(points=256, image_scale=0.25, dynamics_first_frames=1)
-    for kind in ("dpm", "ddm"):
+    d["fuse"].update(points=256, image_scale=0.25, dynamics_first_frames=2)
+    for kind in ("dpm", "ddm", "gnn", "template_fit"):
         d[kind].update(steps=4, batch_size=2, warmup_steps=1, checkpoint_every=2, log_every=1, val_fraction=0.0)
+    for kind in ("dpm", "ddm"):
         d[kind]["net"] = {"preset": "tiny", "overrides": {}}
         d[kind]["diffusion"].update(steps=10, sample_steps=2)
     d["ddm"].update(history=2, future=2, commit=2)
+    d["gnn"].update(particles=16, hidden=16, message_steps=2, history=2, rollout_steps=2)
+    d["template_fit"].update(hidden=16, layers=2, groups=8, group_size=8)
+    d["evaluate"].update(emd_points=64)
     return d

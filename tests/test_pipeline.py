@@ -46,7 +46,8 @@ def test_dvc_repro_runs_the_study_and_a_second_repro_is_a_no_op(project):
     assert "Traceback" not in out and "ERROR" not in out
     episodes = list(read_episodes(project / "data" / "simulate" / "cloth"))
     assert len(episodes) == 4
-    assert len(list(read_observations(project / "data" / "fuse" / "cloth"))) == 2 + 1
+    # Two perception states, plus the first two frames of the one held-out episode.
+    assert len(list(read_observations(project / "data" / "fuse" / "cloth"))) == 2 + 2
     again = _run(["dvc", "repro"], project)
     assert "Running stage" not in again
 
@@ -84,6 +85,31 @@ def test_all_four_models_are_trained_with_ema_weights_and_dvclive_curves(project
             assert metrics["steps"] == 4
 
 
+def test_baselines_are_trained_and_evaluate_writes_every_table(project):
+    for kind in ("gnn", "template_fit"):
+        assert (project / "models" / kind / "cloth" / "model.safetensors").exists()
+    metrics = project / "reports" / "metrics" / "cloth"
+    perception = json.loads((metrics / "perception.json").read_text())
+    assert set(perception["methods"]) == {"dpm", "transformer", "template_fit"}
+    assert perception["real_world"].startswith("not measured")
+    for key, methods in (("dynamics_gt", {"ddm", "transformer", "gnn", "no_motion"}),
+                         ("dynamics_perceived", {"ddm", "transformer", "gnn", "analytical", "no_motion"})):
+        table = json.loads((metrics / f"{key}.json").read_text())
+        assert set(table["methods"]) == methods
+        assert table["horizon"] >= 1 and table["episodes"] == 1
+        for row in table["methods"].values():
+            assert all(row[m]["mean"] >= 0 for m in ("mse_mm2", "cd_mm", "emd_mm"))
+        lines = (project / "reports" / "plots" / "cloth" / f"{key}.csv").read_text().splitlines()
+        assert lines[0].startswith("step,") and len(lines) == 1 + table["horizon"]
+    shown = json.JSONDecoder().raw_decode(_run(["dvc", "metrics", "show", "--json"], project))[0]
+    text = json.dumps(shown)
+    for name in ("perception.json", "dynamics_gt.json", "dynamics_perceived.json", "template_fit", "analytical"):
+        assert name in text
+    # (The plots of the T-shirt, not in this scratch study's garments, are reported missing after the JSON.)
+    plots = json.JSONDecoder().raw_decode(_run(["dvc", "plots", "show", "--json"], project))[0]
+    assert "dynamics_gt_cloth" in plots["data"] and "dynamics_perceived_cloth" in plots["data"]
+
+
 def test_changing_the_ddm_learning_rate_retrains_only_the_ddms(project):
     p = yaml.safe_load((project / "params.yaml").read_text())
     p["ddm"]["lr"] = 5e-4
@@ -91,3 +117,5 @@ def test_changing_the_ddm_learning_rate_retrains_only_the_ddms(project):
     out = _run(["dvc", "repro"], project)
     assert "Running stage 'train_ddm@cloth-diffusion'" in out and "Running stage 'train_ddm@cloth-regression'" in out
     assert "Running stage 'train_dpm" not in out and "Running stage 'fuse" not in out
+    assert "Running stage 'train_gnn" not in out and "Running stage 'train_template_fit" not in out
+    assert "Running stage 'evaluate@cloth'" in out

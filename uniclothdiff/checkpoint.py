@@ -181,6 +181,22 @@ def load_weights(model: torch.nn.Module | None, path_prefix, *,
         return meta["config"], {}
     if model is None:
         raise ValueError("load_weights needs a model unless config_only=True")
+    config, state, extra = _read_weights(meta, st_path, js_path)
+    load_state_strict(unwrap(model), state, st_path)
+    return config, extra
+
+
+def load_stats(path_prefix) -> dict[str, torch.Tensor]:
+    """The extra tensors (normalisation statistics) saved beside a model's weights, hash-checked."""
+    prefix = Path(path_prefix)
+    config, _ = load_weights(None, prefix, config_only=True)
+    st_path, js_path = Path(f"{prefix}.safetensors"), Path(f"{prefix}.json")
+    if not st_path.is_file():
+        raise CheckpointError(f"missing file {st_path}")
+    return _read_weights(read_json(js_path), st_path, js_path)[2]
+
+
+def _read_weights(meta: dict, st_path: Path, js_path: Path):
     if _sha256(st_path) != meta.get("sha256"):
         raise CheckpointError(f"{st_path} does not match {js_path} (sha256 differs: file modified, "
                               f"truncated or from another save)")
@@ -188,8 +204,7 @@ def load_weights(model: torch.nn.Module | None, path_prefix, *,
     stats = {STATS_PREFIX + name for name in meta.get("stats", [])}
     extra = {k[len(STATS_PREFIX):]: v for k, v in tensors.items() if k in stats}
     state = {k: v for k, v in tensors.items() if k not in stats}
-    load_state_strict(unwrap(model), state, st_path)
-    return meta["config"], extra
+    return meta["config"], state, extra
 
 
 # ----------------------------------------------------------------------------- optimizer / RNG

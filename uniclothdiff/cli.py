@@ -119,13 +119,14 @@ def cmd_ingest(args) -> int:
 
 
 def _train(args, kind: str) -> int:
-    from .fitting import fit
+    from .fitting import PERCEPTION, fit
 
     data = Path(args.data) / args.garment
-    upstream = "fuse" if kind == "dpm" else "simulate"
+    upstream = "fuse" if kind in PERCEPTION else "simulate"
     params, template, _ = _garment_inputs(args, {str(data / "manifest.json"): f"{upstream}@{args.garment}"})
-    name = f"{args.garment}-{args.variant}"
-    m = fit(params, kind, args.garment, args.variant, template, data,
+    variant = getattr(args, "variant", "regression")
+    name = f"{args.garment}-{variant}" if hasattr(args, "variant") else args.garment
+    m = fit(params, kind, args.garment, variant, template, data,
             Path(args.out) / name, Path(args.metrics), Path(args.live), Path(".checkpoints") / f"{kind}-{name}")
     if m:
         val = "n/a" if m["val_mse_m2"] is None else f"{m['val_mse_m2'] * 1e6:.1f} mm^2"
@@ -143,6 +144,39 @@ def cmd_train_dpm(args) -> int:
 def cmd_train_ddm(args) -> int:
     """Train the Diffusion Dynamics Model (or its regression ablation) for one garment."""
     return _train(args, "ddm")
+
+
+def cmd_train_gnn(args) -> int:
+    """Train the particle-GNN dynamics baseline for one garment."""
+    return _train(args, "gnn")
+
+
+def cmd_train_template_fit(args) -> int:
+    """Train the template-fit (TRTM-style) perception baseline for one garment."""
+    return _train(args, "template_fit")
+
+
+def cmd_evaluate(args) -> int:
+    """Evaluate every model and baseline of one garment on its held-out episodes and observations."""
+    from .evaluation import evaluate_garment
+
+    sim_dir, fuse_dir, models = Path(args.simulate) / args.garment, Path(args.fuse) / args.garment, Path(args.models)
+    g = args.garment
+    need = {str(sim_dir / "manifest.json"): f"simulate@{g}", str(fuse_dir / "manifest.json"): f"fuse@{g}"}
+    for sub, stage in (("dpm/{g}-diffusion", "train_dpm@{g}-diffusion"), ("dpm/{g}-regression", "train_dpm@{g}-regression"),
+                       ("template_fit/{g}", "train_template_fit@{g}"), ("ddm/{g}-diffusion", "train_ddm@{g}-diffusion"),
+                       ("ddm/{g}-regression", "train_ddm@{g}-regression"), ("gnn/{g}", "train_gnn@{g}")):
+        need[str(models / sub.format(g=g) / "model.json")] = stage.format(g=g)
+    if args.captures:
+        need[str(Path(args.captures) / "manifest.json")] = "ingest"
+    params, template, _ = _garment_inputs(args, need)
+    r = evaluate_garment(params, g, template, sim_dir, fuse_dir, models, Path(args.metrics) / g,
+                         Path(args.plots) / g, Path(args.captures) if args.captures else None)
+    p, d, q = r["perception"]["methods"], r["dynamics_gt"]["methods"], r["dynamics_perceived"]["methods"]
+    mse = lambda rows: ", ".join(f"{k} {v['mse_mm2']['mean']:.0f}" for k, v in rows.items())  # noqa: E731
+    print(f"evaluate {g}: perception MSE mm^2 ({mse(p)}); dynamics {r['dynamics_gt']['horizon']} steps, "
+          f"GT input ({mse(d)}); perceived input ({mse(q)}); {r['wall_s']:.1f} s")
+    return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -166,10 +200,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="data/fuse")
     s.add_argument("--figure", default=None, help="write an example figure (PNG) of one saved observation")
     s.set_defaults(func=cmd_fuse)
-    for kind, func, data in (("dpm", cmd_train_dpm, "data/fuse"), ("ddm", cmd_train_ddm, "data/simulate")):
+    for kind, func, data in (("dpm", cmd_train_dpm, "data/fuse"), ("ddm", cmd_train_ddm, "data/simulate"),
+                             ("gnn", cmd_train_gnn, "data/simulate"),
+                             ("template_fit", cmd_train_template_fit, "data/fuse")):
         s = sub.add_parser(f"train_{kind}", help=func.__doc__)
         s.add_argument("--garment", required=True)
-        s.add_argument("--variant", required=True, choices=["diffusion", "regression"])
+        if kind in ("dpm", "ddm"):
+            s.add_argument("--variant", required=True, choices=["diffusion", "regression"])
         s.add_argument("--params", default="params.yaml")
         s.add_argument("--assets", default="data/assets")
         s.add_argument("--data", default=data)
@@ -177,6 +214,17 @@ def build_parser() -> argparse.ArgumentParser:
         s.add_argument("--metrics", required=True, help="metrics JSON to write")
         s.add_argument("--live", required=True, help="dvclive folder")
         s.set_defaults(func=func)
+    s = sub.add_parser("evaluate", help=cmd_evaluate.__doc__)
+    s.add_argument("--garment", required=True)
+    s.add_argument("--params", default="params.yaml")
+    s.add_argument("--assets", default="data/assets")
+    s.add_argument("--simulate", default="data/simulate")
+    s.add_argument("--fuse", default="data/fuse")
+    s.add_argument("--models", default="models")
+    s.add_argument("--captures", default=None, help="ingest output folder of this garment's real captures")
+    s.add_argument("--metrics", default="reports/metrics", help="writes <metrics>/<garment>/*.json")
+    s.add_argument("--plots", default="reports/plots", help="writes <plots>/<garment>/*.csv")
+    s.set_defaults(func=cmd_evaluate)
     s = sub.add_parser("ingest", help=cmd_ingest.__doc__)
     s.add_argument("paths", nargs="+", metavar="PATH")
     s.add_argument("--garment", required=True, help="template the captures show (for later stages)")

@@ -207,9 +207,9 @@ class DiffusionParams(_Section):
     samples: int = Field(4, ge=1, le=256, description="samples per prediction for uncertainty")
 
 
-class _ModelTrainParams(_Section):
-    net: NetParams = NetParams()
-    diffusion: DiffusionParams = DiffusionParams()
+class _TrainParams(_Section):
+    """What the shared training loop needs, for every model of the project."""
+
     steps: int = Field(400, ge=1, le=10_000_000, description="optimizer steps")
     batch_size: int = Field(16, ge=1, le=1_000_000, description="global batch per optimizer step")
     grad_accum: int = Field(1, ge=1, le=4096)
@@ -231,6 +231,11 @@ class _ModelTrainParams(_Section):
         return self
 
 
+class _ModelTrainParams(_TrainParams):
+    net: NetParams = NetParams()
+    diffusion: DiffusionParams = DiffusionParams()
+
+
 class DPMParams(_ModelTrainParams):
     pass
 
@@ -247,6 +252,41 @@ class DDMParams(_ModelTrainParams):
         return self
 
 
+class GNNParams(_TrainParams):
+    """AdaptiGraph-style particle GNN dynamics baseline."""
+
+    particles: int = Field(100, ge=4, le=10_000, description="FPS particles of the template")
+    radius_m: float = Field(0.08, gt=0.0, le=2.0, description="edge radius between particles")
+    topk: int = Field(5, ge=1, le=64, description="incoming edges per particle (nearest within the radius)")
+    hidden: int = Field(150, ge=8, le=4096)
+    message_steps: int = Field(3, ge=1, le=32, description="propagation steps per prediction")
+    history: int = Field(3, ge=2, le=32, description="frames of history (relative-position features)")
+    rollout_steps: int = Field(3, ge=1, le=64, description="steps of the multi-step training rollout")
+
+
+class TemplateFitParams(_TrainParams):
+    """TRTM-style template-fit perception baseline: a mesh-graph network regressing vertices from a cloud."""
+
+    hidden: int = Field(128, ge=8, le=4096)
+    layers: int = Field(4, ge=1, le=64, description="graph convolutions over the template's edges")
+    groups: int = Field(64, ge=4, le=4096, description="FPS groups of the point-cloud encoder")
+    group_size: int = Field(32, ge=2, le=1024)
+
+
+class EvaluateParams(_Section):
+    horizon: dict[str, int] = Field(default_factory=lambda: {"cloth": 15, "tshirt": 35},
+                                    description="rollout steps per garment (capped by the test episodes)")
+    emd_points: int = Field(512, ge=8, le=100_000, description="vertices kept for exact EMD (same indices)")
+    max_items: int = Field(0, ge=0, le=1_000_000, description="test items evaluated per table (0: all)")
+
+    @model_validator(mode="after")
+    def _positive_horizons(self):
+        for g, h in self.horizon.items():
+            if not 1 <= h <= 10_000:
+                raise ValueError(f"horizon.{g} = {h} must be in [1, 10000]")
+        return self
+
+
 class Params(_Section):
     seed: int = Field(0, ge=0, le=2**31 - 1)
     garments: list[str] = Field(..., min_length=1)
@@ -256,6 +296,9 @@ class Params(_Section):
     fuse: FuseParams = FuseParams()
     dpm: DPMParams = DPMParams()
     ddm: DDMParams = DDMParams()
+    gnn: GNNParams = GNNParams()
+    template_fit: TemplateFitParams = TemplateFitParams()
+    evaluate: EvaluateParams = EvaluateParams()
 
     @model_validator(mode="after")
     def _garments_have_specs(self):

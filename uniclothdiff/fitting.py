@@ -17,6 +17,7 @@ from .data.datasets import DynamicsStats, PerceptionStats, dynamics_splits, perc
 from .data.npz import sha256_file, write_json
 from .models.networks import PRESETS, DynamicsNet, PerceptionNet
 from .models.predictors import DynamicsPredictor, PerceptionPredictor
+from .checkpoint import load_stats
 from .training import TrainConfig, load_weights, save_weights, train
 
 NETS = {"dpm": PerceptionNet, "ddm": DynamicsNet}
@@ -44,11 +45,67 @@ def train_config(mp, seed: int) -> TrainConfig:
                        val_every=mp.checkpoint_every, seed=seed)
 
 
-def _predictor(kind, net, variant, stats, mp, hand_radius_m=0.0):
-    d = mp.diffusion
+KINDS = ("dpm", "ddm", "gnn", "template_fit")
+PERCEPTION = ("dpm", "template_fit")  # fused cloud -> mesh; the others: history + actions -> future meshes
+
+
+def net_config(params, kind: str) -> dict:
+    """The JSON-able sizes a saved model is rebuilt from."""
+    mp = getattr(params, kind)
+    if kind == "dpm":
+        return {"preset": mp.net.preset, "overrides": dict(mp.net.overrides)}
+    if kind == "ddm":
+        return {"preset": mp.net.preset, "overrides": dict(mp.net.overrides), "n_history": mp.history,
+                "n_future": mp.future}
+    if kind == "gnn":
+        return {k: getattr(mp, k) for k in ("particles", "radius_m", "topk", "hidden", "message_steps", "history",
+                                            "rollout_steps")}
+    return {k: getattr(mp, k) for k in ("hidden", "layers", "groups", "group_size")}
+
+
+def make_net(kind: str, cfg: dict, template, stats):
+    """The network of a model kind from its saved sizes (the GNN's length scales come from the stats)."""
+    from .baselines.gnn import ParticleGNN
+    from .baselines.template_fit import TemplateFitNet
+    from .config import NetParams
+
+    torch.manual_seed(0)  # the same initial weights for a given seed of the study (set again by train)
+    if kind in ("dpm", "ddm"):
+        extra = {} if kind == "dpm" else {"n_history": cfg["n_history"], "n_future": cfg["n_future"]}
+        return build_net(kind, NetParams(preset=cfg["preset"], overrides=cfg["overrides"]), template, extra)
+    if kind == "gnn":
+        s = stats.pos_scale
+        return ParticleGNN(template.vertices, cfg["particles"], cfg["radius_m"] / s, cfg["topk"], cfg["hidden"],
+                           cfg["message_steps"], cfg["history"], vel_scale=np.asarray(stats.disp_std) / s)
+    return TemplateFitNet(template.vertices, template.edges, cfg["hidden"], cfg["layers"], cfg["groups"],
+                          cfg["group_size"])
+
+
+def make_predictor(kind: str, net, variant: str, stats, diffusion=None, hand_radius_m: float = 0.0):
+    """A network wrapped with its objective and world-frame inference."""
+    from .baselines.gnn import GNNPredictor
+    from .baselines.template_fit import TemplateFitPredictor
+
+    d = diffusion
     if kind == "dpm":
         return PerceptionPredictor(net, variant, stats, d.steps, d.schedule, d.sample_steps, d.eta)
-    return DynamicsPredictor(net, variant, stats, d.steps, d.schedule, d.sample_steps, d.eta, hand_radius_m)
+    if kind == "ddm":
+        return DynamicsPredictor(net, variant, stats, d.steps, d.schedule, d.sample_steps, d.eta, hand_radius_m)
+    if kind == "gnn":
+        return GNNPredictor(net, stats, hand_radius_m)
+    return TemplateFitPredictor(net, stats)
+
+
+def splits(params, kind: str, data_dir: Path, hand_radius_m: float = 0.0):
+    """Train / validation / test datasets of a model kind (statistics from the training split)."""
+    from .baselines.gnn import GNNWindows
+
+    mp = getattr(params, kind)
+    if kind in PERCEPTION:
+        return perception_splits(data_dir, mp.val_fraction)
+    if kind == "ddm":
+        return dynamics_splits(data_dir, mp.history, mp.future, mp.val_fraction, hand_radius_m)
+    return dynamics_splits(data_dir, mp.history, mp.rollout_steps, mp.val_fraction, hand_radius_m, GNNWindows)
 
 
 def vertex_mse_m2(pred: np.ndarray, truth: np.ndarray) -> float:
@@ -69,7 +126,7 @@ def validate(kind: str, predictor, dataset, batch: int = 16, generator_seed: int
     for a in range(0, len(pick), batch):
         chunk = pick[a:a + batch]
         items = [dataset[i] for i in chunk]
-        if kind == "dpm":
+        if kind in PERCEPTION:
             s = dataset.stats.pos_scale
             pts = torch.stack([it["points"] for it in items]) * s
             truth = torch.stack([it["target"] for it in items]) * s
@@ -98,31 +155,33 @@ def _fresh_checkpoints(work: Path, fingerprint: dict) -> None:
 
 def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path, model_dir: Path,
         metrics_path: Path, live_dir: Path, work_dir: Path) -> dict:
-    """Train one model; write model_dir/model.{safetensors,json}, the metrics JSON and dvclive logs."""
+    """Train one model; write model_dir/model.{safetensors,json}, the metrics JSON and dvclive logs.
+
+    kind is one of KINDS; variant is diffusion or regression for the DPM and DDM, regression otherwise.
+    """
     mp = getattr(params, kind)
     hand = params.simulate.hand_radius_m if params.simulate.embodiment == "hand" else 0.0
-    if kind == "dpm":
-        train_ds, val_ds, test_ds = perception_splits(data_dir, mp.val_fraction)
-    else:
-        train_ds, val_ds, test_ds = dynamics_splits(data_dir, mp.history, mp.future, mp.val_fraction, hand)
-    extra = {} if kind == "dpm" else {"n_history": mp.history, "n_future": mp.future}
-    net = build_net(kind, mp.net, template, extra)
-    predictor = _predictor(kind, net, variant, train_ds.stats, mp, hand)
-    fingerprint = {"params": mp.model_dump(mode="json"), "seed": params.seed, "variant": variant,
+    train_ds, val_ds, test_ds = splits(params, kind, data_dir, hand)
+    cfg = net_config(params, kind)
+    net = make_net(kind, cfg, template, train_ds.stats)
+    diffusion = getattr(mp, "diffusion", None)
+    predictor = make_predictor(kind, net, variant, train_ds.stats, diffusion, hand)
+    fingerprint = {"kind": kind, "params": mp.model_dump(mode="json"), "seed": params.seed, "variant": variant,
                    "data": sha256_file(Path(data_dir) / "manifest.json")}
     if int(os.environ.get("RANK", "0")) == 0:
         _fresh_checkpoints(work_dir, fingerprint)
+    val_kind = "dpm" if kind in PERCEPTION else "ddm"
     t0 = time.time()
     result = train(net, train_ds, predictor.loss, train_config(mp, params.seed), work_dir,
-                   val_fn=lambda ema: validate(kind, _predictor(kind, ema, variant, train_ds.stats, mp, hand), val_ds),
+                   val_fn=lambda ema: validate(val_kind, make_predictor(kind, ema, variant, train_ds.stats, diffusion,
+                                                                        hand), val_ds),
                    live_dir=live_dir)
     wall = time.time() - t0
     if int(os.environ.get("RANK", "0")) != 0:
         return {}
-    ema_predictor = _predictor(kind, result.model, variant, train_ds.stats, mp, hand)
-    val = validate(kind, ema_predictor, val_ds)
-    config = {"kind": kind, "garment": garment, "variant": variant, "preset": mp.net.preset,
-              "overrides": dict(mp.net.overrides), **extra, "diffusion": mp.diffusion.model_dump(),
+    val = validate(val_kind, make_predictor(kind, result.model, variant, train_ds.stats, diffusion, hand), val_ds)
+    config = {"kind": kind, "garment": garment, "variant": variant, "net": cfg,
+              "diffusion": diffusion.model_dump() if diffusion else None,
               "hand_radius_m": hand, "n_vertices": template.n_vertices}
     model_dir.mkdir(parents=True, exist_ok=True)
     save_weights(result.model, model_dir / "model", config, train_ds.stats.as_tensors())
@@ -137,17 +196,23 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
 
 
 def load_predictor(model_dir: Path, template):
-    """A trained DPM or DDM (EMA weights) from a train stage output, ready to predict."""
-    from .config import DiffusionParams, NetParams
+    """A trained model (EMA weights) from a train stage output, ready to predict; its config as .config."""
+    from .config import DiffusionParams
 
     cfg = load_weights(None, Path(model_dir) / "model", config_only=True)[0]
     kind = cfg["kind"]
-    extra = {} if kind == "dpm" else {"n_history": cfg["n_history"], "n_future": cfg["n_future"]}
-    net = build_net(kind, NetParams(preset=cfg["preset"], overrides=cfg["overrides"]), template, extra)
-    _, tensors = load_weights(net, Path(model_dir) / "model")
-    stats = (PerceptionStats if kind == "dpm" else DynamicsStats).from_tensors(tensors)
-    d = DiffusionParams(**cfg["diffusion"])
-    if kind == "dpm":
-        return PerceptionPredictor(net.eval(), cfg["variant"], stats, d.steps, d.schedule, d.sample_steps, d.eta)
-    return DynamicsPredictor(net.eval(), cfg["variant"], stats, d.steps, d.schedule, d.sample_steps, d.eta,
-                             cfg["hand_radius_m"])
+    if kind not in KINDS:
+        raise ValueError(f"{model_dir}: model kind {kind!r} is not one of {KINDS}")
+    if cfg["n_vertices"] != template.n_vertices:
+        raise ValueError(f"{model_dir}: trained for {cfg['n_vertices']} vertices, the template has "
+                         f"{template.n_vertices}")
+    stats_cls = PerceptionStats if kind in PERCEPTION else DynamicsStats
+    # The GNN's length scales depend on the stats: read them before building the network.
+    tensors = load_stats(Path(model_dir) / "model")
+    stats = stats_cls.from_tensors(tensors)
+    net = make_net(kind, cfg["net"], template, stats)
+    load_weights(net, Path(model_dir) / "model")
+    d = DiffusionParams(**cfg["diffusion"]) if cfg["diffusion"] else None
+    predictor = make_predictor(kind, net.eval(), cfg["variant"], stats, d, cfg["hand_radius_m"])
+    predictor.config = cfg
+    return predictor

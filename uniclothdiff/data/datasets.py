@@ -146,16 +146,21 @@ def normalise_window(hist, actions, vertex, stats: DynamicsStats, hand_radius_m=
     return item
 
 
-def dynamics_splits(sim_dir, history: int, future: int, val_fraction: float, hand_radius_m: float = 0.0):
-    """Train / validation / test DDM datasets of a simulate output (stats from train only)."""
+def dynamics_splits(sim_dir, history: int, future: int, val_fraction: float, hand_radius_m: float = 0.0,
+                    windows=None):
+    """Train / validation / test window datasets of a simulate output (stats from train only).
+
+    windows is the dataset class (DynamicsWindows, or a subclass with other item tensors).
+    """
+    windows = windows or DynamicsWindows
     eps = list(read_episodes(sim_dir))
     train_idx, val_idx = split_train_val([e.index for e in eps if e.split == "train"], val_fraction)
-    train = DynamicsWindows([e for e in eps if e.index in train_idx and e.split == "train"], history, future,
+    train = windows([e for e in eps if e.index in train_idx and e.split == "train"], history, future,
                             hand_radius_m=hand_radius_m)
 
     def pick(keep):
         try:
-            return DynamicsWindows(keep, history, future, train.stats, hand_radius_m) if keep else None
+            return windows(keep, history, future, train.stats, hand_radius_m) if keep else None
         except ValueError:
             return None
 

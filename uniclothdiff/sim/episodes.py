@@ -108,11 +108,7 @@ def _episode_once(template, sim, rng):
                                              sim.action_max_m, sim.collision_radius_m)
     frames, ee, geometry = [scene.x.copy()], [scene.x[grasp[0]].copy()], [scene.world.geometry()]
     for t in range(steps):
-        if grasp[t] >= 0 and scene.grasped is None:
-            scene.grasp(int(grasp[t]))
-        elif grasp[t] < 0 and scene.grasped is not None:
-            scene.release()
-        scene.move(actions[t], sim.substeps)
+        scene.apply_action(grasp[t], actions[t], sim.substeps)
         reason = rejection_reason(scene, sim.max_strain)
         if reason:
             return None, f"step {t + 1}: {reason}"

@@ -87,6 +87,18 @@ class ClothScene:
             self.step(p)
         self.release()
 
+    def apply_action(self, grasp_vertex: int, displacement_m, substeps: int) -> None:
+        """One action of an episode: (re)grasp or release as the grasp index says, then move.
+
+        A vertex index closes an open end effector on that vertex (a closed one stays on its
+        vertex); -1 opens it.
+        """
+        if grasp_vertex >= 0 and self.grasped is None:
+            self.grasp(int(grasp_vertex))
+        elif grasp_vertex < 0 and self.grasped is not None:
+            self.release()
+        self.move(displacement_m, substeps)
+
     def settle(self, seconds: float) -> None:
         """Let the cloth come to rest with the end effector where it is."""
         for _ in range(int(round(seconds / self.solver.params.dt_s))):

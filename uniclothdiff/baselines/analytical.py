@@ -1,0 +1,53 @@
+"""Analytical-simulator dynamics baseline: the project's own cloth simulator started from an
+estimated state and driven by the same actions as the episode.
+
+The estimate gives positions only; the velocity is the finite difference of the last two
+estimated frames over one action's duration (substeps x dt). The rigid scene (table and
+obstacle boxes) is rebuilt from the episode's recorded geometry at the start frame, at rest.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..sim.colliders import Collider
+from ..sim.episodes import solver_for
+from ..sim.rigid import ObstacleSpec
+from ..sim.scene import ClothScene
+
+
+def obstacles_from_geometry(rigid_geometry: np.ndarray) -> list[ObstacleSpec]:
+    """Obstacle boxes of one frame's (K, 11) geometry rows (row 0 is the table)."""
+    out = []
+    for row in np.asarray(rigid_geometry)[1:]:
+        c = Collider.from_array(row)
+        w, _, _, z = c.quaternion / np.linalg.norm(c.quaternion)
+        out.append(ObstacleSpec(tuple(map(float, c.position)), tuple(map(float, c.half_size)),
+                                float(2 * np.arctan2(z, w))))
+    return out
+
+
+def finite_difference_velocity(history: np.ndarray, sim) -> np.ndarray:
+    """Velocity (V, 3) m/s from the last two frames of a (H, V, 3) history (zero if H = 1)."""
+    if len(history) < 2:
+        return np.zeros_like(history[-1], dtype=np.float64)
+    return (np.asarray(history[-1], np.float64) - history[-2]) / (sim.substeps * sim.dt_s)
+
+
+def simulate_rollout(template, sim, history: np.ndarray, grasp: np.ndarray, actions: np.ndarray,
+                     rigid_geometry: np.ndarray, velocity: np.ndarray | None = None) -> np.ndarray:
+    """States (T, V, 3) after each of T actions, starting from history[-1].
+
+    velocity overrides the finite-difference estimate (a ground-truth start state has one).
+    The end effector starts open; the first grasp index closes it on that vertex.
+    """
+    solver = solver_for(template, sim)
+    scene = ClothScene(solver, np.asarray(history[-1], np.float64), table_half_size_m=sim.table_half_size_m,
+                       obstacles=obstacles_from_geometry(rigid_geometry), embodiment=sim.embodiment,
+                       hand_radius_m=sim.hand_radius_m)
+    scene.v = np.array(finite_difference_velocity(history, sim) if velocity is None else velocity, np.float64)
+    frames = []
+    with np.errstate(all="ignore"):
+        for g, a in zip(grasp, actions):
+            scene.apply_action(int(g), a, sim.substeps)
+            frames.append(scene.x.copy())
+    return np.stack(frames).astype(np.float32)

@@ -1,0 +1,115 @@
+"""Long-horizon dynamics tables (the paper's Tables 4 and 5 and Figure 5).
+
+Every held-out episode is rolled out from the same start frame for the same number of actions
+by every method, from either the simulator's states (ground-truth input) or the DPM's estimates
+of the first frames (perceived input). Scores are per step; a table row averages the steps of
+an episode, then reports the mean and 95% CI over episodes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..baselines.analytical import simulate_rollout
+from ..metrics import summary
+from .scoring import METRICS, row, score_many, uncertainty
+
+
+@dataclass(frozen=True)
+class Case:
+    """One held-out rollout: history frames up to `start`, then `horizon` actions."""
+
+    episode: object  # data.episodes.Episode
+    start: int
+    horizon: int
+
+    @property
+    def grasp(self) -> np.ndarray:
+        return self.episode.grasp[self.start:self.start + self.horizon]
+
+    @property
+    def actions(self) -> np.ndarray:
+        return self.episode.actions[self.start:self.start + self.horizon]
+
+    @property
+    def truth(self) -> np.ndarray:
+        return self.episode.positions[self.start + 1:self.start + 1 + self.horizon]
+
+
+def make_cases(episodes, history: int, horizon: int) -> tuple[list[Case], int]:
+    """Cases of the episodes, all starting at frame history-1 and sharing one horizon: the
+    requested one, capped by the shortest episode. Returns (cases, horizon)."""
+    episodes = list(episodes)
+    if not episodes:
+        raise ValueError("no held-out episodes to evaluate (simulate.test_fraction = 0?)")
+    start = history - 1
+    room = min(e.n_steps for e in episodes) - start
+    if room < 1:
+        raise ValueError(f"held-out episodes have {room + start} steps: too short for {history} history frames "
+                         f"(raise simulate.steps_min)")
+    h = min(horizon, room)
+    return [Case(e, start, h) for e in episodes], h
+
+
+class Rollouts:
+    """Adapters giving every dynamics method one signature: histories (B, H, V, 3) -> (S, B, T, V, 3)."""
+
+    def __init__(self, template, sim, samples: int, commit: int, seed: int = 0, batch: int = 16):
+        self.template, self.sim, self.samples, self.commit, self.batch = template, sim, samples, commit, batch
+        self.seed = seed
+
+    def learned(self, predictor, histories: np.ndarray, cases: list[Case]) -> np.ndarray:
+        """The DDM, its regression ablation or the GNN, batched over cases."""
+        g = torch.Generator().manual_seed(self.seed)
+        diffusion = getattr(predictor, "variant", "regression") == "diffusion"
+        h = getattr(predictor, "history", None) or predictor.net.history
+        out = []
+        for a in range(0, len(cases), self.batch):
+            chunk = cases[a:a + self.batch]
+            hist = torch.from_numpy(np.ascontiguousarray(histories[a:a + self.batch, -h:]))
+            grasp = torch.from_numpy(np.stack([c.grasp for c in chunk]))
+            acts = torch.from_numpy(np.stack([c.actions for c in chunk]))
+            kw = {"commit": self.commit} if hasattr(predictor, "future") else {}
+            out.append(predictor.rollout(hist, grasp, acts, samples=self.samples if diffusion else 1, generator=g,
+                                         **kw).numpy())
+        return np.concatenate(out, axis=1)
+
+    def analytical(self, histories: np.ndarray, cases: list[Case]) -> np.ndarray:
+        """The project's simulator from the given states (finite-difference velocities)."""
+        return np.stack([simulate_rollout(self.template, self.sim, hist, c.grasp, c.actions,
+                                          c.episode.rigid_geometry[c.start])
+                         for hist, c in zip(histories, cases)])[None]
+
+    @staticmethod
+    def no_motion(histories: np.ndarray, cases: list[Case]) -> np.ndarray:
+        """Reference: the cloth stays where it was last seen."""
+        h = cases[0].horizon
+        return np.repeat(histories[:, -1:], h, axis=1)[None]
+
+
+def dynamics_table(rollouts: dict, cases: list[Case], emd_points: int, seed: int = 0) -> tuple[dict, dict]:
+    """Rows and per-step curves of precomputed rollouts {method: (S, B, T, V, 3)} against the cases' truth.
+
+    Returns (table, curves): curves[method][metric] = (means per step, CI half-widths per step).
+    """
+    truth = np.stack([c.truth for c in cases])
+    table = {"methods": {}, "uncertainty": {}, "episodes": len(cases), "horizon": cases[0].horizon,
+             "start_frame": cases[0].start}
+    curves = {}
+    for name, pred in rollouts.items():
+        per = score_many(pred[0], truth, emd_points, seed)  # (B, T) per metric
+        table["methods"][name] = {**row({m: per[m].mean(axis=1) for m in METRICS}),
+                                  "final_step_mse_mm2": summary(per["mse_mm2"][:, -1])}
+        curves[name] = {m: [summary(per[m][:, t]) for t in range(per[m].shape[1])] for m in METRICS}
+        if pred.shape[0] > 1:
+            table["uncertainty"][name] = uncertainty(pred, truth)
+    return table, curves
+
+
+def mse_ratios(table: dict, reference: str) -> dict:
+    """Mean-MSE ratio of every other method to the reference method (e.g. GNN / DDM)."""
+    ref = table["methods"].get(reference, {}).get("mse_mm2", {}).get("mean")
+    return {f"{name}_over_{reference}": m["mse_mm2"]["mean"] / ref
+            for name, m in table["methods"].items() if name != reference and ref}

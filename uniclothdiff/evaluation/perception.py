@@ -1,0 +1,64 @@
+"""Perception table (the paper's Table 1): template-ordered mesh estimates from fused clouds.
+
+Every method sees the same held-out observations. A diffusion model's row scores its first
+sample; its other samples give the uncertainty block. Real-world columns need captures (no
+ground-truth mesh): they compare the estimate with the captured cloud itself.
+"""
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from ..metrics import chamfer_mm, emd_mm, summary
+from .scoring import row, score_many, uncertainty
+
+NOT_REPRODUCED = {
+    "garmentnets": "needs its CLOTH3D-trained checkpoint and a GPU (canonical-space volumetric network)",
+    "medor": "needs its CLOTH3D-trained checkpoint and a GPU (test-time mesh optimisation)",
+}
+
+
+@torch.no_grad()
+def estimate(predictor, clouds: np.ndarray, samples: int = 1, seed: int = 0, batch: int = 16) -> np.ndarray:
+    """Mesh estimates (S, N, V, 3) of fused clouds (N, P, 3), in metres (S = 1 for a regression)."""
+    g = torch.Generator().manual_seed(seed)
+    s = samples if predictor.variant == "diffusion" else 1
+    out = [predictor.predict(torch.from_numpy(np.ascontiguousarray(clouds[a:a + batch])), samples=s,
+                             generator=g).numpy() for a in range(0, len(clouds), batch)]
+    return np.concatenate(out, axis=1)
+
+
+def capture_scores(estimates: np.ndarray, clouds: list[np.ndarray], emd_points: int, seed: int = 0) -> dict:
+    """CD and EMD of mesh estimates against the captured (partial) clouds they came from.
+
+    The EMD pairs equal-size random subsets of the estimate's vertices and the cloud's points.
+    """
+    rng = np.random.default_rng(seed)
+    cd, emd = [], []
+    for est, cloud in zip(estimates, clouds):
+        n = min(len(est), len(cloud), emd_points)
+        cd.append(chamfer_mm(est, cloud))
+        emd.append(emd_mm(est[rng.choice(len(est), n, replace=False)], cloud[rng.choice(len(cloud), n, replace=False)]))
+    return {"cd_mm": summary(cd), "emd_mm": summary(emd)}
+
+
+def perception_table(methods: dict, observations: list, emd_points: int, samples: int, seed: int = 0,
+                     captures: list | None = None) -> dict:
+    """Rows of every method on the held-out perception observations (plus captures if given)."""
+    clouds = np.stack([o.points for o in observations])
+    truth = np.stack([o.positions for o in observations])
+    table = {"methods": {}, "uncertainty": {}, "test_items": len(observations),
+             "occlusion_counts": {k: sum(o.occlusion == k for o in observations)
+                                  for k in sorted({o.occlusion for o in observations})},
+             "not_reproduced": NOT_REPRODUCED}
+    real = {}
+    for name, predictor in methods.items():
+        est = estimate(predictor, clouds, samples, seed)
+        table["methods"][name] = row(score_many(est[0], truth, emd_points, seed))
+        if est.shape[0] > 1:
+            table["uncertainty"][name] = uncertainty(est, truth)
+        if captures:
+            cap = estimate(predictor, np.stack([c.points for c in captures]), 1, seed)[0]
+            real[name] = capture_scores(cap, [c.points for c in captures], emd_points, seed)
+    table["real_world"] = real or "not measured (no captures ingested; see README, `uniclothdiff ingest`)"
+    return table

@@ -1,0 +1,118 @@
+"""The evaluate stage of one garment: every trained model and baseline on the held-out data.
+
+Writes <metrics_dir>/{perception,dynamics_gt,dynamics_perceived}.json (DVC metrics) and
+<plots_dir>/{dynamics_gt,dynamics_perceived}.csv (per-step curves, DVC plots). Everything is
+computed before the first file is written, and each file is replaced atomically.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..data.episodes import read_episodes
+from ..data.npz import write_json
+from ..data.observations import read_observations
+from ..fitting import load_predictor
+from .dynamics import Rollouts, dynamics_table, make_cases, mse_ratios
+from .perception import estimate, perception_table
+from .scoring import METRICS
+
+PERCEPTION_MODELS = {"dpm": "dpm/{g}-diffusion", "transformer": "dpm/{g}-regression",
+                     "template_fit": "template_fit/{g}"}
+DYNAMICS_MODELS = {"ddm": "ddm/{g}-diffusion", "transformer": "ddm/{g}-regression", "gnn": "gnn/{g}"}
+
+
+def _pick(items: list, max_items: int) -> list:
+    """All items, or max_items of them evenly spaced (deterministic)."""
+    if not max_items or len(items) <= max_items:
+        return items
+    return [items[i] for i in np.linspace(0, len(items) - 1, max_items).astype(int)]
+
+
+def perceived_histories(dpm, observations, cases, seed: int) -> np.ndarray:
+    """DPM estimates (B, start+1, V, 3) of each case's first frames, from the fused episode observations."""
+    by_key = {(o.index, o.frame): o for o in observations if o.source == "episode"}
+    frames = range(cases[0].start + 1)
+    missing = [(c.episode.index, f) for c in cases for f in frames if (c.episode.index, f) not in by_key]
+    if missing:
+        raise ValueError(f"fuse output lacks episode {missing[0][0]} frame {missing[0][1]}: perceived-input "
+                         f"evaluation needs fuse.dynamics_first_frames >= {cases[0].start + 1}")
+    clouds = np.stack([by_key[(c.episode.index, f)].points for c in cases for f in frames])
+    est = estimate(dpm, clouds, samples=1, seed=seed)[0]
+    return est.reshape(len(cases), len(frames), *est.shape[1:])
+
+
+def _curves_csv(curves: dict) -> str:
+    """Wide CSV: step, then <method>_<metric> and its _ci95 for every method and metric."""
+    names = list(curves)
+    horizon = len(next(iter(curves.values()))["mse_mm2"])
+    cols = ["step"] + [f"{n}_{m}{s}" for n in names for m in METRICS for s in ("", "_ci95")]
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for t in range(horizon):
+        vals = [t + 1]
+        for n in names:
+            for m in METRICS:
+                s = curves[n][m][t]
+                vals += [f"{s['mean']:.6g}", "" if s["ci95"] is None else f"{s['ci95']:.6g}"]
+        w.writerow(vals)
+    return buf.getvalue()
+
+
+def _write_text(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Path, models_dir: Path,
+                     metrics_dir: Path, plots_dir: Path, captures_dir: Path | None = None) -> dict:
+    """Run the perception and both dynamics evaluations; write metrics and curves; return a summary."""
+    ev, seed = params.evaluate, params.seed
+    t0 = time.time()
+    load = lambda pattern: load_predictor(Path(models_dir) / pattern.format(g=garment), template)  # noqa: E731
+    perception = {name: load(p) for name, p in PERCEPTION_MODELS.items()}
+    dynamics = {name: load(p) for name, p in DYNAMICS_MODELS.items()}
+
+    observations = list(read_observations(fuse_dir, split="test"))
+    held_out = _pick([o for o in observations if o.source == "perception"], ev.max_items)
+    if not held_out:
+        raise ValueError(f"{fuse_dir}: no held-out perception observations (simulate.test_fraction = 0?)")
+    captures = list(read_observations(captures_dir)) if captures_dir else None
+    percep = perception_table(perception, held_out, ev.emd_points, params.dpm.diffusion.samples, seed, captures)
+    percep["ratios"] = mse_ratios(percep, "dpm")
+
+    history = max(dynamics["ddm"].history, dynamics["gnn"].net.history)
+    horizon = ev.horizon.get(garment)
+    if horizon is None:
+        raise ValueError(f"evaluate.horizon has no entry for garment {garment!r} (has: {sorted(ev.horizon)})")
+    cases, horizon = make_cases(_pick(list(read_episodes(sim_dir, split="test")), ev.max_items), history, horizon)
+    ro = Rollouts(template, params.simulate, params.ddm.diffusion.samples, params.ddm.commit, seed)
+    tables, curves = {}, {}
+    gt_hist = np.stack([c.episode.positions[:c.start + 1] for c in cases])
+    est_hist = perceived_histories(perception["dpm"], observations, cases, seed)
+    for key, hist in (("dynamics_gt", gt_hist), ("dynamics_perceived", est_hist)):
+        rollouts = {name: ro.learned(p, hist, cases) for name, p in dynamics.items()}
+        if key == "dynamics_perceived":
+            rollouts["analytical"] = ro.analytical(hist, cases)
+        rollouts["no_motion"] = ro.no_motion(hist, cases)
+        tables[key], curves[key] = dynamics_table(rollouts, cases, ev.emd_points, seed)
+        tables[key]["ratios"] = mse_ratios(tables[key], "ddm")
+        tables[key]["input"] = "simulator states" if key == "dynamics_gt" else "DPM estimates of the fused clouds"
+    tables["dynamics_perceived"]["perceived_history_mse_mm2"] = float(np.mean(np.sum((est_hist - gt_hist) ** 2,
+                                                                                      -1)) * 1e6)
+
+    metrics_dir, plots_dir = Path(metrics_dir), Path(plots_dir)
+    metrics_dir.mkdir(parents=True, exist_ok=True)
+    plots_dir.mkdir(parents=True, exist_ok=True)
+    write_json(metrics_dir / "perception.json", percep)
+    for key, table in tables.items():
+        write_json(metrics_dir / f"{key}.json", table)
+        _write_text(plots_dir / f"{key}.csv", _curves_csv(curves[key]))
+    return {"perception": percep, **tables, "wall_s": time.time() - t0}
