@@ -2,7 +2,10 @@
 and DDPM-full vs DDIM-5/10/20 sampling time and held-out MSE of a trained DDM.
 
 Run after `dvc repro train_ddm` (for the sampling part):
-    python benchmarks/model_speed.py [--params params.yaml] [--garment cloth]
+    python benchmarks/model_speed.py [--params params.yaml] [--garment cloth] [--presets cpu,small]
+
+--presets measures training throughput and MFU at other network sizes too (MFU grows with the
+width of the matmuls; the default `cpu` preset is too narrow to keep this CPU busy).
 """
 from __future__ import annotations
 
@@ -61,6 +64,7 @@ def main() -> None:
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--garment", default=None)
     ap.add_argument("--windows", type=int, default=8, help="held-out DDM windows for the sampling comparison")
+    ap.add_argument("--presets", default=None, help="comma-separated network presets to time (default: the params')")
     args = ap.parse_args()
     params = load_params(args.params)
     g = args.garment or params.garments[0]
@@ -75,13 +79,17 @@ def main() -> None:
         else:
             ds = dynamics_splits(Path("data/simulate") / g, mp.history, mp.future, mp.val_fraction)[0]
             extra = {"n_history": mp.history, "n_future": mp.future}
-        net = build_net(kind, mp.net, template, extra)
-        cls = PerceptionPredictor if kind == "dpm" else DynamicsPredictor
-        pred = cls(net, "diffusion", ds.stats, mp.diffusion.steps, mp.diffusion.schedule)
         batch = torch.utils.data.default_collate([ds[i % len(ds)] for i in range(mp.batch_size)])
-        rate, flops = training_step_rate(pred, net, batch)
-        print(f"train {kind} ({mp.net.preset}, batch {mp.batch_size}): {rate:.1f} samples/s, "
-              f"{flops / 1e9:.2f} GFLOP/s achieved, MFU {flops / peak:.1%}")
+        presets = args.presets.split(",") if args.presets else [mp.net.preset]
+        for preset in presets:
+            net_params = mp.net.model_copy(update={"preset": preset, "overrides": {}}) if args.presets else mp.net
+            net = build_net(kind, net_params, template, extra)
+            cls = PerceptionPredictor if kind == "dpm" else DynamicsPredictor
+            pred = cls(net, "diffusion", ds.stats, mp.diffusion.steps, mp.diffusion.schedule)
+            rate, flops = training_step_rate(pred, net, batch)
+            print(f"train {kind} ({preset}, {sum(p.numel() for p in net.parameters()) / 1e6:.2f}M parameters, "
+                  f"batch {mp.batch_size}): {rate:.1f} samples/s, {flops / 1e9:.2f} GFLOP/s achieved, "
+                  f"MFU {flops / peak:.1%}")
 
     model_dir = Path("models/ddm") / f"{g}-diffusion"
     if not (model_dir / "model.safetensors").exists():

@@ -30,3 +30,18 @@ def tiny_params_dict() -> dict:
     d["template_fit"].update(hidden=16, layers=2, groups=8, group_size=8)
     d["evaluate"].update(emd_points=64)
     return d
+
+
+def overfit_losses(loss_fn, parameters, steps: int, lr: float = 1e-3) -> list[float]:
+    """Adam on one fixed batch: the loss after each of `steps` updates (loss_fn takes no argument)."""
+    import torch
+
+    opt = torch.optim.Adam(list(parameters), lr=lr)
+    losses = []
+    for _ in range(steps):
+        loss = loss_fn()
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(loss.item())
+    return losses

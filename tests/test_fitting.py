@@ -97,3 +97,37 @@ def test_unknown_size_overrides_are_one_line_errors(template):
 
     with pytest.raises(ConfigError, match="ddm.net.overrides.width: unknown size"):
         build_net("ddm", NetParams(preset="tiny", overrides={"width": 3}), template)
+
+
+@pytest.mark.parametrize("kind", ["dpm", "ddm", "gnn", "template_fit"])
+def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path, kind):
+    from helpers import tiny_params_dict
+
+    from uniclothdiff.config import parse_params
+    from uniclothdiff.fitting import PERCEPTION, load_predictor, make_net, make_predictor, net_config, save_model
+
+    params = parse_params(tiny_params_dict())
+    stats = PerceptionStats(0.05) if kind in PERCEPTION else DynamicsStats(np.full(3, 1e-3), np.full(3, 0.01),
+                                                                              np.full(3, 0.02), 0.05)
+    net = make_net(kind, net_config(params, kind), template, stats)
+    with torch.no_grad():  # non-zero weights everywhere, so that a lost tensor would show
+        for p in net.parameters():
+            p.add_(0.01 * torch.randn_like(p))
+    mp = getattr(params, kind)
+    diffusion = getattr(mp, "diffusion", None)
+    variant = "regression"
+    before = make_predictor(kind, net, variant, stats, diffusion)
+    save_model(tmp_path / "m", net, kind, "cloth", variant, net_config(params, kind), stats, template, diffusion)
+    after = load_predictor(tmp_path / "m", template)
+    assert after.config["kind"] == kind
+    if kind in PERCEPTION:
+        pts = torch.rand(2, 64, 3)
+        torch.testing.assert_close(after.predict(pts), before.predict(pts), rtol=0, atol=0)
+    else:
+        hist = torch.rand(2, 2, template.n_vertices, 3) * 0.1  # tiny params: two history frames
+        acts = torch.full((2, 4, 3), 0.01)
+        grasp = torch.zeros(2, 4, dtype=torch.long)
+        torch.testing.assert_close(after.rollout(hist, grasp, acts), before.rollout(hist, grasp, acts), rtol=0, atol=0)
+    wrong = build_template("cloth", SquareSpec(kind="square", resolution=5, side_m=0.2), 4, 1e3, 1e-3, 0)
+    with pytest.raises(ValueError, match="vertices"):
+        load_predictor(tmp_path / "m", wrong)

@@ -180,11 +180,7 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     if int(os.environ.get("RANK", "0")) != 0:
         return {}
     val = validate(val_kind, make_predictor(kind, result.model, variant, train_ds.stats, diffusion, hand), val_ds)
-    config = {"kind": kind, "garment": garment, "variant": variant, "net": cfg,
-              "diffusion": diffusion.model_dump() if diffusion else None,
-              "hand_radius_m": hand, "n_vertices": template.n_vertices}
-    model_dir.mkdir(parents=True, exist_ok=True)
-    save_weights(result.model, model_dir / "model", config, train_ds.stats.as_tensors())
+    save_model(model_dir, result.model, kind, garment, variant, cfg, train_ds.stats, template, diffusion, hand)
     metrics = {"val_mse_m2": val.get("mse_m2"), "final_train_loss": result.final_loss, "steps": result.steps_done,
                "train_items": len(train_ds), "val_items": len(val_ds) if val_ds else 0,
                "test_items": len(test_ds) if test_ds else 0,
@@ -193,6 +189,16 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     metrics_path.parent.mkdir(parents=True, exist_ok=True)
     write_json(metrics_path, metrics)
     return metrics
+
+
+def save_model(model_dir: Path, net, kind: str, garment: str, variant: str, cfg: dict, stats, template,
+               diffusion=None, hand_radius_m: float = 0.0) -> None:
+    """Weights, normalisation statistics and everything load_predictor needs to rebuild the model."""
+    config = {"kind": kind, "garment": garment, "variant": variant, "net": cfg,
+              "diffusion": diffusion.model_dump() if diffusion else None,
+              "hand_radius_m": hand_radius_m, "n_vertices": template.n_vertices}
+    Path(model_dir).mkdir(parents=True, exist_ok=True)
+    save_weights(net, Path(model_dir) / "model", config, stats.as_tensors())
 
 
 def load_predictor(model_dir: Path, template):

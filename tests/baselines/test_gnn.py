@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 import torch
+from helpers import overfit_losses
 
 from uniclothdiff.assets import build_template
 from uniclothdiff.baselines.gnn import GNNPredictor, GNNWindows, ParticleGNN
@@ -146,14 +147,7 @@ def test_the_gnn_overfits_one_batch(template):
     net = _net(template)
     pred = GNNPredictor(net, STATS)
     batch = _learnable_batch(net, template)
-    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
-    losses = []
-    for _ in range(150):
-        loss = pred.loss(net, batch)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
+    losses = overfit_losses(lambda: pred.loss(net, batch), net.parameters(), 150)
     assert np.isfinite(losses).all()
     assert losses[-1] < losses[0] / 10
 

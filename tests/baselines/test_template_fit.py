@@ -2,6 +2,7 @@
 import numpy as np
 import pytest
 import torch
+from helpers import overfit_losses
 
 from uniclothdiff.assets import build_template
 from uniclothdiff.baselines.template_fit import TemplateFitNet, TemplateFitPredictor, mean_adjacency
@@ -70,13 +71,6 @@ def test_the_template_fit_overfits_one_batch(template):
     pred = TemplateFitPredictor(net, PerceptionStats(0.05))
     g = torch.Generator().manual_seed(1)
     batch = {"points": _clouds(2) / 0.05, "target": torch.randn(2, template.n_vertices, 3, generator=g)}
-    opt = torch.optim.Adam(net.parameters(), lr=1e-3)
-    losses = []
-    for _ in range(200):
-        loss = pred.loss(net, batch)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-        losses.append(loss.item())
+    losses = overfit_losses(lambda: pred.loss(net, batch), net.parameters(), 200)
     assert np.isfinite(losses).all()
     assert losses[-1] < losses[0] / 10

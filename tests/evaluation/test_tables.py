@@ -1,0 +1,109 @@
+"""Evaluation tables: held-out cases, per-step scores, CIs, ratios and the perception rows."""
+import numpy as np
+import pytest
+import torch
+
+from uniclothdiff.data.episodes import Episode
+from uniclothdiff.data.observations import Observation
+from uniclothdiff.evaluation import dynamics_table, make_cases, mse_ratios, perception_table
+from uniclothdiff.evaluation.dynamics import Rollouts
+from uniclothdiff.evaluation.stage import _curves_csv, perceived_histories
+
+V = 12
+
+
+def _episode(index, steps, seed=0):
+    rng = np.random.default_rng(seed + index)
+    pos = np.cumsum(rng.normal(0, 0.01, (steps + 1, V, 3)), axis=0).astype(np.float32)
+    return Episode(pos, rng.normal(0, 0.02, (steps, 3)).astype(np.float32), np.zeros(steps, np.int64),
+                   pos[:, 0].copy(), np.zeros((steps + 1, 1, 11)), "cloth", 0, index, "directional", "test")
+
+
+def test_cases_share_the_start_frame_and_a_horizon_capped_by_the_shortest_episode():
+    eps = [_episode(0, 10), _episode(1, 6), _episode(2, 12)]
+    cases, h = make_cases(eps, history=3, horizon=15)
+    assert h == 6 - 2 and all(c.start == 2 and c.horizon == h for c in cases)
+    c = cases[1]
+    np.testing.assert_array_equal(c.truth, eps[1].positions[3:7])
+    np.testing.assert_array_equal(c.actions, eps[1].actions[2:6])
+    assert make_cases(eps, history=3, horizon=2)[1] == 2
+
+
+def test_cases_refuse_empty_or_too_short_episode_sets():
+    with pytest.raises(ValueError, match="no held-out episodes"):
+        make_cases([], 3, 5)
+    with pytest.raises(ValueError, match="steps_min"):
+        make_cases([_episode(0, 2)], 3, 5)
+
+
+def test_perfect_rollouts_score_zero_and_no_motion_matches_a_hand_computation():
+    eps = [_episode(k, 5) for k in range(4)]
+    cases, h = make_cases(eps, 2, 4)
+    truth = np.stack([c.truth for c in cases])
+    hist = np.stack([e.positions[:2] for e in eps])
+    still = Rollouts.no_motion(hist, cases)
+    samples = np.stack([truth + d for d in (0.001, -0.001, 0.0)])  # three samples whose mean is the truth
+    table, curves = dynamics_table({"oracle": truth[None], "no_motion": still, "sampled": samples}, cases,
+                                   emd_points=64)
+    for m in ("mse_mm2", "cd_mm", "emd_mm"):
+        assert table["methods"]["oracle"][m]["mean"] == pytest.approx(0.0, abs=1e-9)
+    expect = np.mean([np.mean(np.sum((c.truth - c.episode.positions[1]) ** 2, -1)) for c in cases]) * 1e6
+    assert table["methods"]["no_motion"]["mse_mm2"]["mean"] == pytest.approx(expect, rel=1e-6)
+    assert table["methods"]["no_motion"]["mse_mm2"]["n"] == 4 and table["horizon"] == h
+    assert len(curves["no_motion"]["mse_mm2"]) == h
+    u = table["uncertainty"]["sampled"]
+    assert u["samples"] == 3 and u["sample_mean_mse_mm2"] == pytest.approx(0.0, abs=1e-9)
+    assert "oracle" not in table["uncertainty"]
+    ratios = mse_ratios(table, "no_motion")
+    assert ratios["oracle_over_no_motion"] == pytest.approx(0.0, abs=1e-9)
+    csv = _curves_csv(curves).splitlines()
+    assert csv[0].split(",")[:3] == ["step", "oracle_mse_mm2", "oracle_mse_mm2_ci95"] and len(csv) == 1 + h
+
+
+class _Shifted:
+    """A perception 'model' that returns the ground truth shifted by a fixed offset."""
+
+    variant = "regression"
+
+    def __init__(self, lookup, shift):
+        self.lookup, self.shift = lookup, shift
+
+    def predict(self, points, samples=1, generator=None):
+        return torch.from_numpy(np.stack([self.lookup[p.numpy().tobytes()] for p in points]) + self.shift)[None]
+
+
+def _observation(index, rng, source="perception", frame=-1):
+    pos = rng.uniform(-0.1, 0.1, (V, 3)).astype(np.float32)
+    pts = (pos[rng.integers(0, V, 40)] + rng.normal(0, 1e-3, (40, 3))).astype(np.float32)
+    nan = np.full(6, np.nan)
+    return Observation(pts, pos, "self", nan, np.eye(4)[None], np.eye(4)[None], 1.0, "cloth", source, index, frame,
+                       "test", 0)
+
+
+def test_perception_rows_score_the_offset_of_a_shifted_estimate():
+    rng = np.random.default_rng(0)
+    obs = [_observation(k, rng) for k in range(5)]
+    lookup = {o.points.tobytes(): o.positions for o in obs}
+    shift = np.array([0.003, 0.0, 0.004], np.float32)  # 5 mm
+    table = perception_table({"oracle": _Shifted(lookup, 0.0), "shifted": _Shifted(lookup, shift)}, obs,
+                             emd_points=64, samples=4)
+    assert table["methods"]["oracle"]["mse_mm2"]["mean"] == pytest.approx(0.0, abs=1e-6)
+    assert table["methods"]["shifted"]["mse_mm2"]["mean"] == pytest.approx(25.0, rel=1e-4)
+    assert table["methods"]["shifted"]["emd_mm"]["mean"] == pytest.approx(5.0, rel=1e-4)
+    assert table["test_items"] == 5 and table["real_world"].startswith("not measured")
+    assert set(table["not_reproduced"]) == {"garmentnets", "medor"}
+    real = perception_table({"oracle": _Shifted(lookup, 0.0)}, obs, 64, 1, captures=obs[:2])["real_world"]
+    assert real["oracle"]["cd_mm"]["n"] == 2 and real["oracle"]["cd_mm"]["mean"] > 0
+
+
+def test_perceived_histories_need_the_fused_first_frames_of_every_case():
+    rng = np.random.default_rng(1)
+    eps = [_episode(k, 5) for k in range(2)]
+    cases, _ = make_cases(eps, 2, 3)
+    obs = [_observation(e.index, rng, "episode", f) for e in eps for f in range(2)]
+    lookup = {o.points.tobytes(): o.positions for o in obs}
+    est = perceived_histories(_Shifted(lookup, 0.0), obs, cases, seed=0)
+    assert est.shape == (2, 2, V, 3)
+    np.testing.assert_allclose(est[1, 0], obs[2].positions)
+    with pytest.raises(ValueError, match="dynamics_first_frames >= 2"):
+        perceived_histories(_Shifted(lookup, 0.0), obs[:3], cases, seed=0)
