@@ -181,6 +181,7 @@ stages:
       deps:
         - stages/evaluate.py
         - uniclothdiff/evaluation
+        - uniclothdiff/rollouts.py
         - uniclothdiff/baselines
         - uniclothdiff/metrics.py
         - uniclothdiff/sim
@@ -217,6 +218,45 @@ stages:
         - reports/plots/${item}/dynamics_perceived.csv:
             cache: false
 
+  plan:
+    foreach: ${garments}
+    do:
+      cmd: python stages/plan.py --garment ${item} --metrics reports/metrics --plots reports/plots
+      deps:
+        - stages/plan.py
+        - uniclothdiff/planning
+        - uniclothdiff/rollouts.py
+        - uniclothdiff/baselines
+        - uniclothdiff/perception
+        - uniclothdiff/metrics.py
+        - uniclothdiff/sim
+        - uniclothdiff/models
+        - uniclothdiff/fitting.py
+        - uniclothdiff/checkpoint.py
+        - uniclothdiff/flows.py
+        - data/assets/${item}.npz
+        - models/dpm/${item}-diffusion
+        - models/dpm/${item}-regression
+        - models/ddm/${item}-diffusion
+        - models/ddm/${item}-regression
+        - models/gnn/${item}
+      params:
+        - seed
+        - plan
+        - simulate
+        - fuse
+        - ddm.commit
+      metrics:
+        - reports/metrics/${item}/plan.json:
+            cache: false
+      outs:
+        - reports/plots/${item}/plan_emd.csv:
+            cache: false
+        - reports/plots/${item}/plan_threshold.csv:
+            cache: false
+        - reports/plots/${item}/plan_trials.json:
+            cache: false
+
 # Long-horizon dynamics MSE per step (the paper's Figure 5), one plot per default garment and input.
 # Columns also hold <method>_cd_mm, <method>_emd_mm and every _ci95 half-width; add entries for other garments.
 plots:
@@ -240,3 +280,13 @@ plots:
       x: step
       y:
         reports/plots/tshirt/dynamics_perceived.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, analytical_mse_mm2, no_motion_mse_mm2]
+  - plan_threshold_cloth:
+      title: "cloth: DDM+DPM success rate against the EMD threshold (mm)"
+      x: threshold_mm
+      y:
+        reports/plots/cloth/plan_threshold.csv: success_rate
+  - plan_threshold_tshirt:
+      title: "tshirt: DDM+DPM success rate against the EMD threshold (mm)"
+      x: threshold_mm
+      y:
+        reports/plots/tshirt/plan_threshold.csv: success_rate

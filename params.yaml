@@ -147,3 +147,31 @@ evaluate:
   horizon: {cloth: 15, tshirt: 35, longsleeve: 35}   # the paper's; capped by the shortest held-out episode
   emd_points: 512         # exact EMD on this many vertices (the same indices in both sets)
   max_items: 0            # 0: every held-out item
+plan:                     # closed-loop MPC trials in the simulator (sized for the default study's time budget;
+                          # params/paper.yaml has the paper's planner: 5 iterations x 16 samples, 10 trials)
+  tasks:
+    cloth: [fold_corner, pull, rotate]
+    tshirt: [sleeves_in, pull, rotate]
+  occlusions: [self, external, combined]
+  trials: 1               # per task and occlusion type (Table 2)
+  fold_task: {cloth: fold_corner, tshirt: sleeves_in}
+  variant_trials: 1       # fold trials per system variant (Table 3), also hand and uncertainty-aware runs
+  method: cem             # cem | mppi
+  iterations: 3
+  samples: 8
+  horizon: 5
+  elites: 3
+  init_std_m: 0.02
+  mppi_lambda: 0.001
+  tau: 1.0                # grasp softmax temperature (m; the paper's 1.0)
+  top_k: 10
+  cost_mse: 1.0
+  cost_chamfer: 1.0
+  cost_smoothness: 0.1
+  uncertainty_weight: 1.0 # spread cost of the uncertainty-aware run (0: skip that run)
+  uncertainty_samples: 4
+  sample_steps: 5         # DDIM steps of the DDM inside the planner
+  step_budget_factor: 1.5
+  success_emd_mm: 45.0
+  thresholds_mm: [10.0, 20.0, 30.0, 45.0, 60.0, 80.0]
+  emd_points: 256

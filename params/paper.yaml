@@ -149,3 +149,31 @@ evaluate:
   horizon: {cloth: 15, tshirt: 35, longsleeve: 35}
   emd_points: 1024
   max_items: 0
+plan:
+  tasks:
+    cloth: [lift, fold_corner, fold_half, rotate, pull]
+    tshirt: [lift, fold_half, sleeves_in, rotate, pull]
+    longsleeve: [lift, fold_half, sleeves_in, rotate, pull]
+  occlusions: [self, external, combined]
+  trials: 10
+  fold_task: {cloth: fold_corner, tshirt: fold_half, longsleeve: fold_half}
+  variant_trials: 10
+  method: cem
+  iterations: 5
+  samples: 16
+  horizon: 5
+  elites: 4
+  init_std_m: 0.02
+  mppi_lambda: 0.001
+  tau: 1.0
+  top_k: 10
+  cost_mse: 1.0
+  cost_chamfer: 1.0
+  cost_smoothness: 0.1
+  uncertainty_weight: 1.0
+  uncertainty_samples: 4
+  sample_steps: 10
+  step_budget_factor: 1.5
+  success_emd_mm: 20.0
+  thresholds_mm: [5.0, 10.0, 15.0, 20.0, 30.0, 45.0, 60.0, 80.0]
+  emd_points: 1024

@@ -29,6 +29,9 @@ def tiny_params_dict() -> dict:
     d["gnn"].update(particles=16, hidden=16, message_steps=2, history=2, rollout_steps=2)
     d["template_fit"].update(hidden=16, layers=2, groups=8, group_size=8)
     d["evaluate"].update(emd_points=64)
+    d["plan"].update(tasks={"cloth": ["pull"], "tshirt": ["pull"]}, occlusions=["self"], trials=1,
+                     fold_task={"cloth": "pull", "tshirt": "pull"}, variant_trials=1, iterations=1, samples=2,
+                     elites=1, horizon=2, sample_steps=1, uncertainty_samples=2, emd_points=32)
     return d
 
 

@@ -46,6 +46,11 @@ BAD = [
     ("fuse.cameras", 0, "greater than or equal to 1"),
     ("fuse.occlusion", {"self": 0, "external": 0, "combined": 0}, "at least one occlusion weight"),
     ("assets", _DELETE, "required key is missing"),
+    ("gnn.topk", 0, "greater than or equal to 1"),
+    ("evaluate.horizon", {"cloth": 0}, "horizon.cloth = 0 must be in [1, 10000]"),
+    ("plan.elites", 99, "elites = 99 must be <= samples"),
+    ("plan.tasks", {"cloth": ["juggle"]}, "plan.tasks.cloth.0 = 'juggle'"),
+    ("plan.method", "random", "'cem' or 'mppi'"),
 ]
 
 

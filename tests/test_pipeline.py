@@ -110,6 +110,21 @@ def test_baselines_are_trained_and_evaluate_writes_every_table(project):
     assert "dynamics_gt_cloth" in plots["data"] and "dynamics_perceived_cloth" in plots["data"]
 
 
+def test_plan_writes_the_manipulation_tables_and_curves(project):
+    plan = json.loads((project / "reports" / "metrics" / "cloth" / "plan.json").read_text())
+    assert plan["table2_task_occlusion"]["pull"]["self"]["trials"] == 1
+    assert set(plan["table3_variants"]) == {f"{d}+{p}" for d in ("ddm", "transformer", "gnn")
+                                            for p in ("dpm", "transformer")}
+    assert all(v["trials"] == 1 for v in plan["table3_variants"].values())
+    assert set(plan["embodiment"]) == {"gripper", "hand"} and set(plan["uncertainty_aware"]) == {"off", "on"}
+    trials = json.loads((project / "reports" / "plots" / "cloth" / "plan_trials.json").read_text())
+    assert len(trials) == plan["trials"] == 1 + 5 + 1 + 1
+    for r in trials:
+        assert len(r["emd_per_step_mm"]) == r["steps"] + 1 and r["final_emd_mm"] >= 0
+    rates = (project / "reports" / "plots" / "cloth" / "plan_threshold.csv").read_text().splitlines()
+    assert rates[0] == "threshold_mm,success_rate" and len(rates) == 1 + len(plan["success_vs_threshold"])
+
+
 def test_changing_the_ddm_learning_rate_retrains_only_the_ddms(project):
     p = yaml.safe_load((project / "params.yaml").read_text())
     p["ddm"]["lr"] = 5e-4
@@ -118,4 +133,4 @@ def test_changing_the_ddm_learning_rate_retrains_only_the_ddms(project):
     assert "Running stage 'train_ddm@cloth-diffusion'" in out and "Running stage 'train_ddm@cloth-regression'" in out
     assert "Running stage 'train_dpm" not in out and "Running stage 'fuse" not in out
     assert "Running stage 'train_gnn" not in out and "Running stage 'train_template_fit" not in out
-    assert "Running stage 'evaluate@cloth'" in out
+    assert "Running stage 'evaluate@cloth'" in out and "Running stage 'plan@cloth'" in out

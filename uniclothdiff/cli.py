@@ -179,6 +179,23 @@ def cmd_evaluate(args) -> int:
     return 0
 
 
+def cmd_plan(args) -> int:
+    """Closed-loop MPC trials of one garment in the simulator: success tables, EMD curves."""
+    from .planning.stage import DYNAMICS, PERCEPTION, plan_garment
+
+    g, models = args.garment, Path(args.models)
+    need = {str(models / p.format(g=g) / "model.json"): "train_" + p.split("/")[0] + "@" + p.split("/")[1].format(g=g)
+            for p in (*PERCEPTION.values(), *DYNAMICS.values())}
+    params, template, path = _garment_inputs(args, need)
+    r = plan_garment(params, g, path, models, Path(args.metrics) / g, Path(args.plots) / g)
+    t2 = r["table2_task_occlusion"]
+    cells = ", ".join(f"{t} {v['all']['success']}/{v['all']['trials']}" for t, v in t2.items())
+    var = "; variants " + ", ".join(f"{k} {v['success']}/{v['trials']}" for k, v in r.get("table3_variants", {}).items())
+    print(f"plan {g}: {r['trials']} trials; DDM+DPM success ({cells}){var if 'table3_variants' in r else ''}; "
+          f"{r['wall_s']:.1f} s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="uniclothdiff", description=__doc__)
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
@@ -225,6 +242,14 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--metrics", default="reports/metrics", help="writes <metrics>/<garment>/*.json")
     s.add_argument("--plots", default="reports/plots", help="writes <plots>/<garment>/*.csv")
     s.set_defaults(func=cmd_evaluate)
+    s = sub.add_parser("plan", help=cmd_plan.__doc__)
+    s.add_argument("--garment", required=True)
+    s.add_argument("--params", default="params.yaml")
+    s.add_argument("--assets", default="data/assets")
+    s.add_argument("--models", default="models")
+    s.add_argument("--metrics", default="reports/metrics", help="writes <metrics>/<garment>/plan.json")
+    s.add_argument("--plots", default="reports/plots", help="writes <plots>/<garment>/plan_*.csv")
+    s.set_defaults(func=cmd_plan)
     s = sub.add_parser("ingest", help=cmd_ingest.__doc__)
     s.add_argument("paths", nargs="+", metavar="PATH")
     s.add_argument("--garment", required=True, help="template the captures show (for later stages)")

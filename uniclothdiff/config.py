@@ -287,6 +287,48 @@ class EvaluateParams(_Section):
         return self
 
 
+_TASKS = Literal["lift", "fold_corner", "fold_half", "sleeves_in", "rotate", "pull"]
+
+
+class PlanParams(_Section):
+    """Closed-loop MPC trials in the simulator (the plan stage)."""
+
+    tasks: dict[str, list[_TASKS]] = Field(
+        default_factory=lambda: {"cloth": ["lift", "fold_corner", "fold_half", "rotate", "pull"],
+                                 "tshirt": ["lift", "fold_half", "sleeves_in", "rotate", "pull"]},
+        description="tasks per garment (Table 2)")
+    occlusions: list[Literal["self", "external", "combined"]] = Field(["self", "external", "combined"], min_length=1)
+    trials: int = Field(1, ge=1, le=10_000, description="seeded trials per task and occlusion type")
+    fold_task: dict[str, _TASKS] = Field(default_factory=lambda: {"cloth": "fold_corner", "tshirt": "fold_half"},
+                                         description="the task of the system-variant, embodiment and uncertainty runs")
+    variant_trials: int = Field(3, ge=0, le=10_000, description="fold trials per system variant (Table 3); 0: skip")
+    method: Literal["cem", "mppi"] = "cem"
+    iterations: int = Field(5, ge=1, le=1000)
+    samples: int = Field(16, ge=2, le=100_000, description="action sequences per iteration")
+    horizon: int = Field(5, ge=1, le=64)
+    elites: int = Field(4, ge=1, le=100_000)
+    init_std_m: float = Field(0.02, gt=0.0, le=1.0, description="initial per-axis action std (m per step)")
+    mppi_lambda: float = Field(1e-3, gt=0.0, le=1e6)
+    tau: float = Field(1.0, gt=0.0, le=1e6, description="grasp softmax temperature (m)")
+    top_k: int = Field(10, ge=1, le=100_000, description="vertices of the informed direction")
+    cost_mse: float = Field(1.0, ge=0.0)
+    cost_chamfer: float = Field(1.0, ge=0.0)
+    cost_smoothness: float = Field(0.1, ge=0.0)
+    uncertainty_weight: float = Field(1.0, ge=0.0, description="spread cost of the uncertainty-aware run (0: skip)")
+    uncertainty_samples: int = Field(4, ge=2, le=256, description="DDM samples per candidate when spread counts")
+    sample_steps: int = Field(10, ge=1, le=10_000, description="DDIM steps of the DDM inside the planner")
+    step_budget_factor: float = Field(1.5, gt=0.0, le=100.0, description="action budget / scripted actions")
+    success_emd_mm: float = Field(20.0, gt=0.0, le=10_000.0)
+    thresholds_mm: list[float] = Field([5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0, 80.0], min_length=1)
+    emd_points: int = Field(256, ge=8, le=100_000)
+
+    @model_validator(mode="after")
+    def _elites_fit(self):
+        if self.elites > self.samples:
+            raise ValueError(f"elites = {self.elites} must be <= samples = {self.samples}")
+        return self
+
+
 class Params(_Section):
     seed: int = Field(0, ge=0, le=2**31 - 1)
     garments: list[str] = Field(..., min_length=1)
@@ -299,6 +341,7 @@ class Params(_Section):
     gnn: GNNParams = GNNParams()
     template_fit: TemplateFitParams = TemplateFitParams()
     evaluate: EvaluateParams = EvaluateParams()
+    plan: PlanParams = PlanParams()
 
     @model_validator(mode="after")
     def _garments_have_specs(self):

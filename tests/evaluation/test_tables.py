@@ -6,8 +6,8 @@ import torch
 from uniclothdiff.data.episodes import Episode
 from uniclothdiff.data.observations import Observation
 from uniclothdiff.evaluation import dynamics_table, make_cases, mse_ratios, perception_table
-from uniclothdiff.evaluation.dynamics import Rollouts
 from uniclothdiff.evaluation.stage import _curves_csv, perceived_histories
+from uniclothdiff.rollouts import no_motion
 
 V = 12
 
@@ -41,7 +41,7 @@ def test_perfect_rollouts_score_zero_and_no_motion_matches_a_hand_computation():
     cases, h = make_cases(eps, 2, 4)
     truth = np.stack([c.truth for c in cases])
     hist = np.stack([e.positions[:2] for e in eps])
-    still = Rollouts.no_motion(hist, cases)
+    still = no_motion(hist, None, np.stack([c.actions for c in cases]))
     samples = np.stack([truth + d for d in (0.001, -0.001, 0.0)])  # three samples whose mean is the truth
     table, curves = dynamics_table({"oracle": truth[None], "no_motion": still, "sampled": samples}, cases,
                                    emd_points=64)

@@ -58,6 +58,14 @@ def sha256_file(path: str | Path) -> str:
     return h.hexdigest()
 
 
+def write_text(path: str | Path, text: str) -> None:
+    """Write a text file atomically (temporary name, then rename)."""
+    path = Path(path)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 def write_json(path: str | Path, obj) -> None:
     """Write JSON atomically (sorted keys, so equal content gives equal bytes)."""
     path = Path(path)

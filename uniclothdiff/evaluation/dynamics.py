@@ -10,9 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
-from ..baselines.analytical import simulate_rollout
 from ..metrics import summary
 from .scoring import METRICS, row, score_many, uncertainty
 
@@ -53,40 +51,9 @@ def make_cases(episodes, history: int, horizon: int) -> tuple[list[Case], int]:
     return [Case(e, start, h) for e in episodes], h
 
 
-class Rollouts:
-    """Adapters giving every dynamics method one signature: histories (B, H, V, 3) -> (S, B, T, V, 3)."""
-
-    def __init__(self, template, sim, samples: int, commit: int, seed: int = 0, batch: int = 16):
-        self.template, self.sim, self.samples, self.commit, self.batch = template, sim, samples, commit, batch
-        self.seed = seed
-
-    def learned(self, predictor, histories: np.ndarray, cases: list[Case]) -> np.ndarray:
-        """The DDM, its regression ablation or the GNN, batched over cases."""
-        g = torch.Generator().manual_seed(self.seed)
-        diffusion = getattr(predictor, "variant", "regression") == "diffusion"
-        h = getattr(predictor, "history", None) or predictor.net.history
-        out = []
-        for a in range(0, len(cases), self.batch):
-            chunk = cases[a:a + self.batch]
-            hist = torch.from_numpy(np.ascontiguousarray(histories[a:a + self.batch, -h:]))
-            grasp = torch.from_numpy(np.stack([c.grasp for c in chunk]))
-            acts = torch.from_numpy(np.stack([c.actions for c in chunk]))
-            kw = {"commit": self.commit} if hasattr(predictor, "future") else {}
-            out.append(predictor.rollout(hist, grasp, acts, samples=self.samples if diffusion else 1, generator=g,
-                                         **kw).numpy())
-        return np.concatenate(out, axis=1)
-
-    def analytical(self, histories: np.ndarray, cases: list[Case]) -> np.ndarray:
-        """The project's simulator from the given states (finite-difference velocities)."""
-        return np.stack([simulate_rollout(self.template, self.sim, hist, c.grasp, c.actions,
-                                          c.episode.rigid_geometry[c.start])
-                         for hist, c in zip(histories, cases)])[None]
-
-    @staticmethod
-    def no_motion(histories: np.ndarray, cases: list[Case]) -> np.ndarray:
-        """Reference: the cloth stays where it was last seen."""
-        h = cases[0].horizon
-        return np.repeat(histories[:, -1:], h, axis=1)[None]
+def case_arrays(cases: list[Case]) -> tuple[np.ndarray, np.ndarray]:
+    """Grasp (B, T) and actions (B, T, 3) of the cases, for a model behind uniclothdiff.rollouts."""
+    return np.stack([c.grasp for c in cases]), np.stack([c.actions for c in cases])
 
 
 def dynamics_table(rollouts: dict, cases: list[Case], emd_points: int, seed: int = 0) -> tuple[dict, dict]:

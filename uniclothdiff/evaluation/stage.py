@@ -8,17 +8,17 @@ from __future__ import annotations
 
 import csv
 import io
-import os
 import time
 from pathlib import Path
 
 import numpy as np
 
 from ..data.episodes import read_episodes
-from ..data.npz import write_json
+from ..data.npz import write_json, write_text
 from ..data.observations import read_observations
 from ..fitting import load_predictor
-from .dynamics import Rollouts, dynamics_table, make_cases, mse_ratios
+from ..rollouts import AnalyticalDynamics, LearnedDynamics, no_motion
+from .dynamics import case_arrays, dynamics_table, make_cases, mse_ratios
 from .perception import estimate, perception_table
 from .scoring import METRICS
 
@@ -65,12 +65,6 @@ def _curves_csv(curves: dict) -> str:
     return buf.getvalue()
 
 
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
 def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Path, models_dir: Path,
                      metrics_dir: Path, plots_dir: Path, captures_dir: Path | None = None) -> dict:
     """Run the perception and both dynamics evaluations; write metrics and curves; return a summary."""
@@ -93,15 +87,18 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
     if horizon is None:
         raise ValueError(f"evaluate.horizon has no entry for garment {garment!r} (has: {sorted(ev.horizon)})")
     cases, horizon = make_cases(_pick(list(read_episodes(sim_dir, split="test")), ev.max_items), history, horizon)
-    ro = Rollouts(template, params.simulate, params.ddm.diffusion.samples, params.ddm.commit, seed)
+    models = {name: LearnedDynamics(p, params.ddm.diffusion.samples, params.ddm.commit, seed)
+              for name, p in dynamics.items()}
+    analytical = AnalyticalDynamics(template, params.simulate, [c.episode.rigid_geometry[c.start] for c in cases])
+    grasp, actions = case_arrays(cases)
     tables, curves = {}, {}
     gt_hist = np.stack([c.episode.positions[:c.start + 1] for c in cases])
     est_hist = perceived_histories(perception["dpm"], observations, cases, seed)
     for key, hist in (("dynamics_gt", gt_hist), ("dynamics_perceived", est_hist)):
-        rollouts = {name: ro.learned(p, hist, cases) for name, p in dynamics.items()}
+        rollouts = {name: model(hist, grasp, actions) for name, model in models.items()}
         if key == "dynamics_perceived":
-            rollouts["analytical"] = ro.analytical(hist, cases)
-        rollouts["no_motion"] = ro.no_motion(hist, cases)
+            rollouts["analytical"] = analytical(hist, grasp, actions)
+        rollouts["no_motion"] = no_motion(hist, grasp, actions)
         tables[key], curves[key] = dynamics_table(rollouts, cases, ev.emd_points, seed)
         tables[key]["ratios"] = mse_ratios(tables[key], "ddm")
         tables[key]["input"] = "simulator states" if key == "dynamics_gt" else "DPM estimates of the fused clouds"
@@ -114,5 +111,5 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
     write_json(metrics_dir / "perception.json", percep)
     for key, table in tables.items():
         write_json(metrics_dir / f"{key}.json", table)
-        _write_text(plots_dir / f"{key}.csv", _curves_csv(curves[key]))
+        write_text(plots_dir / f"{key}.csv", _curves_csv(curves[key]))
     return {"perception": percep, **tables, "wall_s": time.time() - t0}

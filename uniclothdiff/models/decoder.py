@@ -28,6 +28,9 @@ class VertexDecoder(nn.Module):
         idx, w = centre_weights(verts, verts[as_tensor(patch_centres, torch.long)], k)
         self.register_buffer("nbr", idx)
         self.register_buffer("weight", w)
+        # The same blend as a dense (V, P) matrix: one matmul instead of a (B, V, k, dim) gather.
+        dense = torch.zeros(len(verts), len(patch_centres)).scatter_add_(1, idx, w)
+        self.register_buffer("blend", dense, persistent=False)
         self.mlp = mlp([dim + skip_dim, *hidden, out_dim])
         # Zero output layer: the network starts by predicting exactly zero (no noise / no motion).
         nn.init.zeros_(self.mlp[-1].weight)
@@ -35,7 +38,7 @@ class VertexDecoder(nn.Module):
 
     def interpolate(self, tokens: torch.Tensor) -> torch.Tensor:
         """Inverse-distance blend of each vertex's k nearest patch tokens: (B, P, dim) -> (B, V, dim)."""
-        return torch.einsum("bvkd,vk->bvd", tokens[:, self.nbr], self.weight.to(tokens.dtype))
+        return torch.matmul(self.blend.to(tokens.dtype), tokens)
 
     def forward(self, tokens: torch.Tensor, vertex_feats: torch.Tensor) -> torch.Tensor:
         return self.mlp(torch.cat([self.interpolate(tokens), vertex_feats], dim=-1))

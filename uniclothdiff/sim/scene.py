@@ -31,6 +31,7 @@ class ClothScene:
         self.embodiment = embodiment
         self.hand_radius_m = hand_radius_m
         self.grasped: np.ndarray | None = None
+        self.grasp_vertex: int = -1  # the vertex the end effector closed on (-1: open)
         self._offsets = None
         self.time_s = 0.0
 
@@ -46,12 +47,14 @@ class ClothScene:
         else:
             idx = np.array([vertex])
         self.grasped = idx.astype(np.int64)
+        self.grasp_vertex = int(vertex)
         self._offsets = self.x[self.grasped] - centre
         self.world.place_end_effector(centre)
 
     def release(self) -> None:
         """Open the end effector: grasped vertices fall freely from now on."""
         self.grasped = None
+        self.grasp_vertex = -1
         self._offsets = None
 
     def step(self, ee_target=None) -> None:

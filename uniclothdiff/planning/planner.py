@@ -1,0 +1,99 @@
+"""Sampling-based MPC over end-effector action sequences: CEM (the paper) or MPPI, batched.
+
+One replan: sample a grasp vertex from the informed softmax, start the action mean along the
+informed direction, then for a few iterations draw N sequences, push all of them through the
+dynamics model in one batch, score the predicted final states and refit the sampling
+distribution (CEM: mean/std of the elites; MPPI: exponentially weighted mean). Actions are
+clipped to the per-step bound and so that the grasped vertex stays above the table.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .costs import CostWeights, plan_costs
+from .informed import check_goal, grasp_probabilities, informed_direction
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    method: str = "cem"  # cem | mppi
+    iterations: int = 5
+    samples: int = 16
+    horizon: int = 5
+    init_std_m: float = 0.02
+    min_std_m: float = 0.002
+    elites: int = 4
+    mppi_lambda: float = 1e-3
+    tau: float = 1.0
+    top_k: int = 10
+    action_max_m: float = 0.05
+    floor_m: float = 0.0
+    weights: CostWeights = field(default_factory=CostWeights)
+
+    def __post_init__(self):
+        if self.method not in ("cem", "mppi"):
+            raise ValueError(f"method = {self.method!r}: must be cem or mppi")
+        if not 1 <= self.elites <= self.samples:
+            raise ValueError(f"elites = {self.elites}: must be in [1, samples = {self.samples}]")
+
+
+@dataclass
+class Plan:
+    grasp: int
+    actions: np.ndarray  # (T, 3) m
+    cost: float
+    predicted: np.ndarray  # (T, V, 3) m, mean over samples of the best sequence
+    costs_per_iteration: list
+
+
+def clip_actions(actions: np.ndarray, start: np.ndarray, max_step_m: float, floor_m: float) -> np.ndarray:
+    """Each step's displacement to at most max_step_m, and the path of the grasped point above floor_m."""
+    a = np.array(actions, dtype=np.float64)
+    n = np.linalg.norm(a, axis=-1, keepdims=True)
+    a = a * np.minimum(1.0, max_step_m / np.maximum(n, 1e-12))
+    z = start[2] + np.cumsum(a[..., 2], axis=-1)
+    low = np.maximum.accumulate(np.maximum(floor_m - z, 0.0), axis=-1)  # lift the path just enough
+    a[..., 2] += np.diff(np.concatenate([np.zeros(a.shape[:-2] + (1,)), low], axis=-1), axis=-1)
+    return a
+
+
+class Planner:
+    """dynamics(histories (N,H,V,3), grasp (N,T), actions (N,T,3)) -> (S,N,T,V,3); see uniclothdiff.rollouts."""
+
+    def __init__(self, dynamics, config: PlannerConfig, n_vertices: int):
+        self.dynamics, self.cfg, self.n_vertices = dynamics, config, n_vertices
+
+    def plan(self, history: np.ndarray, goal, rng: np.random.Generator, grasp: int | None = None) -> Plan:
+        """Best action sequence from the estimated history (H, V, 3) towards goal (V, 3)."""
+        c = self.cfg
+        goal = check_goal(goal, self.n_vertices)
+        current = np.asarray(history[-1], dtype=np.float64)
+        if grasp is None:
+            grasp = int(rng.choice(self.n_vertices, p=grasp_probabilities(current, goal, c.tau)))
+        gap = np.linalg.norm(goal[grasp] - current[grasp])
+        mu = np.tile(informed_direction(current, goal, grasp, c.top_k) * min(gap / c.horizon, c.action_max_m),
+                     (c.horizon, 1))
+        std = np.full((c.horizon, 3), c.init_std_m)
+        hist = np.repeat(np.asarray(history, dtype=np.float32)[None], c.samples, axis=0)
+        grasps = np.full((c.samples, c.horizon), grasp, dtype=np.int64)
+        best, best_cost, trace = None, np.inf, []
+        for _ in range(c.iterations):
+            acts = clip_actions(mu + std * rng.standard_normal((c.samples, c.horizon, 3)), current[grasp],
+                                c.action_max_m, c.floor_m)
+            acts[0] = clip_actions(mu, current[grasp], c.action_max_m, c.floor_m)  # keep the current mean
+            pred = self.dynamics(hist, grasps, acts)
+            cost = plan_costs(pred[:, :, -1], goal, acts, c.weights)
+            k = int(np.argmin(cost))
+            trace.append(float(cost[k]))
+            if cost[k] < best_cost:
+                best_cost, best = float(cost[k]), (acts[k].copy(), pred[:, k].mean(axis=0))
+            if c.method == "cem":
+                elite = acts[np.argsort(cost)[:c.elites]]
+                mu, std = elite.mean(axis=0), np.maximum(elite.std(axis=0), c.min_std_m)
+            else:
+                w = np.exp(-(cost - cost.min()) / c.mppi_lambda)
+                w /= w.sum()
+                mu = np.einsum("n,ntd->td", w, acts)
+        return Plan(grasp, best[0], best_cost, best[1], trace)

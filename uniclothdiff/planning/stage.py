@@ -1,0 +1,170 @@
+"""The plan stage of one garment: closed-loop trials fanned out through the flow helper, then the
+paper's manipulation tables (2: task x occlusion; 3: dynamics x perception variants), the
+embodiment and uncertainty-aware runs, success against the EMD threshold and EMD curves.
+
+Writes <metrics_dir>/plan.json (DVC metrics) and <plots_dir>/{plan_emd,plan_threshold}.csv.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .. import flows
+from ..data.npz import write_json, write_text
+from .costs import CostWeights
+from .planner import PlannerConfig
+from .trials import TrialSpec, run_trial
+
+PERCEPTION = {"dpm": "dpm/{g}-diffusion", "transformer": "dpm/{g}-regression"}
+DYNAMICS = {"ddm": "ddm/{g}-diffusion", "transformer": "ddm/{g}-regression", "gnn": "gnn/{g}"}
+MAIN = ("ddm", "dpm", "gripper", 0.0)  # the paper's system: DDM + DPM on a gripper
+
+
+def trial_specs(pp, garment: str) -> list[TrialSpec]:
+    """Every trial of the stage, without duplicates (the main system's fold trials serve every table)."""
+    tasks = pp.tasks.get(garment)
+    if not tasks:
+        raise ValueError(f"plan.tasks has no entry for garment {garment!r} (has: {sorted(pp.tasks)})")
+    fold = pp.fold_task.get(garment)
+    if fold is None:
+        raise ValueError(f"plan.fold_task has no entry for garment {garment!r} (has: {sorted(pp.fold_task)})")
+    specs = [TrialSpec(t, i, o, "ddm", "dpm") for t in tasks for o in pp.occlusions for i in range(pp.trials)]
+    n_var = pp.variant_trials
+    fold_runs = [(i, pp.occlusions[i % len(pp.occlusions)]) for i in range(n_var)]
+    for dyn in DYNAMICS:
+        for per in PERCEPTION:
+            specs += [TrialSpec(fold, i, o, dyn, per) for i, o in fold_runs]
+    specs += [TrialSpec(fold, i, o, "ddm", "dpm", "hand") for i, o in fold_runs]
+    if pp.uncertainty_weight > 0:
+        specs += [TrialSpec(fold, i, o, "ddm", "dpm", spread_weight=pp.uncertainty_weight) for i, o in fold_runs]
+    return list(dict.fromkeys(specs))
+
+
+def planner_config(pp, sim, spread_weight: float = 0.0) -> PlannerConfig:
+    return PlannerConfig(pp.method, pp.iterations, pp.samples, pp.horizon, pp.init_std_m, min(pp.init_std_m, 0.002),
+                         pp.elites, pp.mppi_lambda, pp.tau, pp.top_k, sim.action_max_m, 0.0,
+                         CostWeights(pp.cost_mse, pp.cost_chamfer, pp.cost_smoothness, spread_weight))
+
+
+@dataclass(frozen=True)
+class PlanJob:
+    params: object
+    garment: str
+    template_path: str
+    models_dir: str
+    specs: tuple
+
+
+_MODELS: dict = {}
+
+
+def _model(models_dir: str, pattern: str, garment: str, template):
+    from ..fitting import load_predictor
+
+    key = (models_dir, pattern.format(g=garment))
+    if key not in _MODELS:
+        _MODELS[key] = load_predictor(Path(models_dir) / key[1], template)
+    return _MODELS[key]
+
+
+def run_plan_job(job: PlanJob) -> list[dict]:
+    """Run a batch of trials in one worker (models loaded once per process)."""
+    from ..assets import load_template
+    from ..rollouts import LearnedDynamics
+
+    torch.set_num_threads(1)
+    params, g = job.params, job.garment
+    template = load_template(job.template_path)
+    out = []
+    for spec in job.specs:
+        perception = _model(job.models_dir, PERCEPTION[spec.perception], g, template)
+        predictor = _model(job.models_dir, DYNAMICS[spec.dynamics], g, template)
+        samples = params.plan.uncertainty_samples if spec.spread_weight > 0 else 1
+        dynamics = LearnedDynamics(predictor, samples, params.ddm.commit, params.seed,
+                                   sample_steps=params.plan.sample_steps)
+        t0 = time.time()
+        r = run_trial(spec, g, template, params, perception, dynamics,
+                      planner_config(params.plan, params.simulate, spec.spread_weight))
+        out.append({**r, "wall_s": time.time() - t0})
+    return out
+
+
+def _rate(rows: list[dict]) -> dict:
+    n = len(rows)
+    k = sum(r["success"] for r in rows)
+    return {"success": k, "trials": n, "rate": k / n if n else None,
+            "final_emd_mm": float(np.mean([r["final_emd_mm"] for r in rows])) if n else None}
+
+
+def tables(pp, garment: str, results: list[dict]) -> dict:
+    """The manipulation tables from trial results."""
+    key = lambda r: (r["dynamics"], r["perception"], r["embodiment"], r["spread_weight"])  # noqa: E731
+    main = [r for r in results if key(r) == MAIN]
+    fold = pp.fold_task[garment]
+    n_var = pp.variant_trials
+    first = lambda rows: [r for r in rows if r["index"] < n_var and r["task"] == fold]  # noqa: E731
+    table2 = {t: {o: _rate([r for r in main if r["task"] == t and r["occlusion"] == o]) for o in pp.occlusions}
+              for t in pp.tasks[garment]}
+    for t in table2:
+        table2[t]["all"] = _rate([r for r in main if r["task"] == t])
+    out = {"success_emd_mm": pp.success_emd_mm, "trials": len(results), "table2_task_occlusion": table2}
+    if n_var:
+        fold_main = [r for r in first(main) if r["occlusion"] == pp.occlusions[r["index"] % len(pp.occlusions)]]
+        out["table3_variants"] = {
+            f"{d}+{p}": _rate(fold_main if (d, p) == MAIN[:2] else
+                              first([r for r in results if key(r) == (d, p, "gripper", 0.0)]))
+            for d in DYNAMICS for p in PERCEPTION}
+        out["embodiment"] = {"gripper": _rate(fold_main),
+                             "hand": _rate(first([r for r in results if key(r) == ("ddm", "dpm", "hand", 0.0)]))}
+        if pp.uncertainty_weight > 0:
+            out["uncertainty_aware"] = {
+                "off": _rate(fold_main),
+                "on": _rate(first([r for r in results if key(r) == ("ddm", "dpm", "gripper", pp.uncertainty_weight)]))}
+    finals = np.array([r["final_emd_mm"] for r in main])
+    out["success_vs_threshold"] = {f"{t:g}mm": float(np.mean(finals < t)) for t in pp.thresholds_mm}
+    out["mean_trial_wall_s"] = float(np.mean([r["wall_s"] for r in results]))
+    return out
+
+
+def _emd_csv(results: list[dict]) -> str:
+    """Long-horizon EMD per executed step for every trial: step, then one column per trial."""
+    names = [f"{r['task']}-{r['occlusion']}-{r['dynamics']}+{r['perception']}-{r['embodiment']}"
+             f"{'-spread' if r['spread_weight'] else ''}-{r['index']}" for r in results]
+    n = max(len(r["emd_per_step_mm"]) for r in results)
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["step", *names])
+    for t in range(n):
+        w.writerow([t] + [f"{r['emd_per_step_mm'][t]:.4g}" if t < len(r["emd_per_step_mm"]) else ""
+                          for r in results])
+    return buf.getvalue()
+
+
+def plan_garment(params, garment: str, template_path: Path, models_dir: Path, metrics_dir: Path,
+                 plots_dir: Path) -> dict:
+    """Run every trial of the garment and write plan.json and the curves."""
+    pp, c = params.plan, params.compute
+    t0 = time.time()
+    specs = trial_specs(pp, garment)
+    per_job = max(1, int(np.ceil(len(specs) / max(1, 2 * c.workers))))
+    jobs = [PlanJob(params, garment, str(template_path), str(models_dir), tuple(specs[a:a + per_job]))
+            for a in range(0, len(specs), per_job)]
+    results = [r for rows in flows.map_items(run_plan_job, jobs, workers=c.workers, dask_address=c.dask_address,
+                                             retries=c.retries, desc=f"plan {garment}") for r in rows]
+    out = tables(pp, garment, results)
+    out["wall_s"] = time.time() - t0
+    thr = ["threshold_mm,success_rate"] + [f"{t:g},{out['success_vs_threshold'][f'{t:g}mm']:.4g}"
+                                           for t in pp.thresholds_mm]
+    Path(metrics_dir).mkdir(parents=True, exist_ok=True)
+    Path(plots_dir).mkdir(parents=True, exist_ok=True)
+    write_json(Path(metrics_dir) / "plan.json", out)
+    write_json(Path(plots_dir) / "plan_trials.json", results)
+    write_text(Path(plots_dir) / "plan_emd.csv", _emd_csv(results))
+    write_text(Path(plots_dir) / "plan_threshold.csv", "\n".join(thr) + "\n")
+    return out

@@ -1,0 +1,99 @@
+"""Closed-loop manipulation trials in the simulator: observe -> estimate -> plan -> act, repeated.
+
+A trial's initial state is a seeded flat drop on the table; its goal is made by running the
+task's scripted moves from that same state (planning/tasks.py). Each step renders and fuses an
+observation of the true state (the fuse stage's sensor model, with the trial's occlusion
+setting), estimates the mesh with the perception model, replans from the last H estimates and
+executes the first action. The controller stops when its *estimate* is within the threshold
+of the goal; success is judged on the *true* final state (after release and settling).
+"""
+from __future__ import annotations
+
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from ..metrics import emd_mm
+from ..perception.dataset import observe
+from ..sim.episodes import _new_scene
+from .planner import Planner
+from .tasks import execute_task, task_moves
+
+_PLAN_KIND = 4
+
+
+@dataclass(frozen=True)
+class TrialSpec:
+    task: str
+    index: int
+    occlusion: str  # self | external | combined
+    dynamics: str  # ddm | transformer | gnn | analytical
+    perception: str  # dpm | transformer
+    embodiment: str = "gripper"
+    spread_weight: float = 0.0
+
+
+def trial_rng(seed: int, garment: str, spec: TrialSpec, stream: int) -> np.random.Generator:
+    """Stream 0: the initial state (shared by every variant of the same task and index); 1: the loop."""
+    return np.random.default_rng(np.random.SeedSequence(
+        [seed, zlib.crc32(garment.encode()), _PLAN_KIND, zlib.crc32(spec.task.encode()), spec.index, stream]))
+
+
+def initial_scene(template, sim, rng, embodiment: str):
+    scene = _new_scene(template, sim.model_copy(update={"embodiment": embodiment}), rng)
+    scene.settle(0.3)
+    return scene
+
+
+@torch.no_grad()
+def estimate(perception, observation_points: np.ndarray, seed: int) -> np.ndarray:
+    """One mesh estimate (V, 3) of a fused cloud (first sample for a diffusion model)."""
+    g = torch.Generator().manual_seed(seed)
+    return perception.predict(torch.from_numpy(observation_points[None].astype(np.float32)), generator=g)[0, 0].numpy()
+
+
+def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynamics, planner_config,
+              thresholds_mm: tuple[float, ...] = ()) -> dict:
+    """One closed-loop trial; returns the EMD per step (true state), the final EMD and success."""
+    pp, sim, seed = params.plan, params.simulate, params.seed
+    rng_state = trial_rng(seed, garment, spec, 0)
+    goal_scene = initial_scene(template, sim, rng_state, spec.embodiment)
+    scene = initial_scene(template, sim, trial_rng(seed, garment, spec, 0), spec.embodiment)
+    releases = task_moves(spec.task, template, goal_scene.x)[-1].release
+    scripted = execute_task(goal_scene, spec.task, template, sim.action_max_m, sim.substeps)
+    goal = goal_scene.x.copy()
+    budget = max(1, int(np.ceil(pp.step_budget_factor * scripted)))
+    rng = trial_rng(seed, garment, spec, 1)
+    planner = Planner(dynamics, planner_config, template.n_vertices)
+    faces = np.asarray(template.faces)
+
+    def look() -> np.ndarray:
+        obs = observe(rng, scene.x, faces, scene.world.geometry(), params.fuse, spec.occlusion)
+        return estimate(perception, obs["points"], int(rng.integers(2**31)))
+
+    h = dynamics.history
+    est = [look()] * h
+    curve = [emd_mm(scene.x, goal, pp.emd_points)]
+    steps = 0
+    for _ in range(budget):
+        if emd_mm(est[-1], goal, pp.emd_points) < pp.success_emd_mm:
+            break
+        if hasattr(dynamics, "rigid_geometry"):  # the analytical model sees the current rigid scene
+            dynamics.rigid_geometry = scene.world.geometry()
+        plan = planner.plan(np.stack(est[-h:]), goal, rng)
+        if scene.grasped is not None and scene.grasp_vertex != plan.grasp:
+            scene.release()  # regrasp elsewhere
+        scene.apply_action(plan.grasp, plan.actions[0], sim.substeps)
+        steps += 1
+        curve.append(emd_mm(scene.x, goal, pp.emd_points))
+        est.append(look())
+    if releases:
+        scene.release()
+        scene.settle(0.5)
+    final = emd_mm(scene.x, goal, pp.emd_points)
+    return {"task": spec.task, "index": spec.index, "occlusion": spec.occlusion, "dynamics": spec.dynamics,
+            "perception": spec.perception, "embodiment": spec.embodiment, "spread_weight": spec.spread_weight,
+            "steps": steps, "budget": budget, "scripted_steps": scripted, "emd_per_step_mm": curve,
+            "start_emd_mm": curve[0], "final_emd_mm": final, "success": bool(final < pp.success_emd_mm)}

@@ -1,0 +1,69 @@
+"""Dynamics models behind one call, for evaluation and planning alike:
+
+    predict(histories (B, H, V, 3), grasp (B, T), actions (B, T, 3)) -> states (S, B, T, V, 3)
+
+numpy in and out, metres; S samples (1 for deterministic models). Any learned model with a
+`rollout` (DDM, regression Transformer, GNN) or the analytical simulator fits behind it.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from .baselines.analytical import simulate_rollout
+
+
+@dataclass
+class LearnedDynamics:
+    """A trained DDM, regression Transformer or GNN (predictor from fitting.load_predictor)."""
+
+    predictor: object
+    samples: int = 1
+    commit: int | None = None
+    seed: int = 0
+    sample_steps: int | None = None  # DDIM steps of a diffusion model (None: its own default)
+    batch: int = 64
+
+    @property
+    def history(self) -> int:
+        p = self.predictor
+        return getattr(p, "history", None) or p.net.history
+
+    def __call__(self, histories, grasp, actions) -> np.ndarray:
+        p = self.predictor
+        g = torch.Generator().manual_seed(self.seed)
+        s = self.samples if getattr(p, "variant", "regression") == "diffusion" else 1
+        kw = {"commit": self.commit} if hasattr(p, "future") and self.commit else {}
+        if s > 1 or getattr(p, "variant", "") == "diffusion":
+            kw["sample_steps"] = self.sample_steps
+        h = self.history
+        out = []
+        for a in range(0, len(histories), self.batch):
+            hist = torch.from_numpy(np.ascontiguousarray(histories[a:a + self.batch, -h:], dtype=np.float32))
+            out.append(p.rollout(hist, torch.as_tensor(np.asarray(grasp[a:a + self.batch]), dtype=torch.long),
+                                 torch.from_numpy(np.ascontiguousarray(actions[a:a + self.batch], dtype=np.float32)),
+                                 samples=s, generator=g, **kw).numpy())
+        return np.concatenate(out, axis=1)
+
+
+@dataclass
+class AnalyticalDynamics:
+    """The project's simulator from the given states (finite-difference velocities), one rigid scene per row."""
+
+    template: object
+    sim: object
+    rigid_geometry: list  # (K, 11) rows per batch item, or one array for every item
+    history: int = 2
+
+    def __call__(self, histories, grasp, actions) -> np.ndarray:
+        geo = self.rigid_geometry
+        rows = [geo] * len(histories) if isinstance(geo, np.ndarray) else geo
+        return np.stack([simulate_rollout(self.template, self.sim, h, g, a, r)
+                         for h, g, a, r in zip(histories, grasp, actions, rows)])[None]
+
+
+def no_motion(histories, grasp, actions) -> np.ndarray:
+    """Reference model: the cloth stays where it was last seen."""
+    return np.repeat(np.asarray(histories)[:, -1:], np.asarray(actions).shape[1], axis=1)[None]
