@@ -252,6 +252,8 @@ stages:
       outs:
         - reports/plots/${item}/plan_emd.csv:
             cache: false
+        - reports/plots/${item}/plan_emd_mean.csv:
+            cache: false
         - reports/plots/${item}/plan_threshold.csv:
             cache: false
         - reports/plots/${item}/plan_trials.json:
@@ -290,3 +292,13 @@ plots:
       x: threshold_mm
       y:
         reports/plots/tshirt/plan_threshold.csv: success_rate
+  - plan_emd_cloth:
+      title: "cloth: mean EMD to the goal (mm) after each executed action, per system variant"
+      x: step
+      y:
+        reports/plots/cloth/plan_emd_mean.csv: [ddm+dpm, transformer+dpm, gnn+dpm]
+  - plan_emd_tshirt:
+      title: "tshirt: mean EMD to the goal (mm) after each executed action, per system variant"
+      x: step
+      y:
+        reports/plots/tshirt/plan_emd_mean.csv: [ddm+dpm, transformer+dpm, gnn+dpm]

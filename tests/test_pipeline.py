@@ -121,6 +121,8 @@ def test_plan_writes_the_manipulation_tables_and_curves(project):
     assert len(trials) == plan["trials"] == 1 + 5 + 1 + 1
     for r in trials:
         assert len(r["emd_per_step_mm"]) == r["steps"] + 1 and r["final_emd_mm"] >= 0
+    mean = (project / "reports" / "plots" / "cloth" / "plan_emd_mean.csv").read_text().splitlines()
+    assert mean[0].split(",")[0] == "step" and "ddm+dpm" in mean[0] and "gnn+transformer" in mean[0]
     rates = (project / "reports" / "plots" / "cloth" / "plan_threshold.csv").read_text().splitlines()
     assert rates[0] == "threshold_mm,success_rate" and len(rates) == 1 + len(plan["success_vs_threshold"])
 

@@ -2,7 +2,8 @@
 paper's manipulation tables (2: task x occlusion; 3: dynamics x perception variants), the
 embodiment and uncertainty-aware runs, success against the EMD threshold and EMD curves.
 
-Writes <metrics_dir>/plan.json (DVC metrics) and <plots_dir>/{plan_emd,plan_threshold}.csv.
+Writes <metrics_dir>/plan.json (DVC metrics), <plots_dir>/plan_emd.csv (every trial),
+plan_emd_mean.csv (mean per system variant), plan_threshold.csv and plan_trials.json.
 """
 from __future__ import annotations
 
@@ -146,6 +147,18 @@ def _emd_csv(results: list[dict]) -> str:
     return buf.getvalue()
 
 
+def _emd_mean_csv(results: list[dict]) -> str:
+    """Mean EMD per step of each system variant (a trial that stopped keeps its last value)."""
+    groups: dict[str, list] = {}
+    for r in results:
+        if r["embodiment"] == "gripper" and not r["spread_weight"]:
+            groups.setdefault(f"{r['dynamics']}+{r['perception']}", []).append(r["emd_per_step_mm"])
+    n = max(len(c) for rows in groups.values() for c in rows)
+    pad = {k: np.array([c + [c[-1]] * (n - len(c)) for c in rows]).mean(axis=0) for k, rows in groups.items()}
+    lines = ["step," + ",".join(pad)] + [f"{t}," + ",".join(f"{pad[k][t]:.4g}" for k in pad) for t in range(n)]
+    return "\n".join(lines) + "\n"
+
+
 def plan_garment(params, garment: str, template_path: Path, models_dir: Path, metrics_dir: Path,
                  plots_dir: Path) -> dict:
     """Run every trial of the garment and write plan.json and the curves."""
@@ -166,5 +179,6 @@ def plan_garment(params, garment: str, template_path: Path, models_dir: Path, me
     write_json(Path(metrics_dir) / "plan.json", out)
     write_json(Path(plots_dir) / "plan_trials.json", results)
     write_text(Path(plots_dir) / "plan_emd.csv", _emd_csv(results))
+    write_text(Path(plots_dir) / "plan_emd_mean.csv", _emd_mean_csv(results))
     write_text(Path(plots_dir) / "plan_threshold.csv", "\n".join(thr) + "\n")
     return out
