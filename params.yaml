@@ -163,7 +163,8 @@ plan:                     # closed-loop MPC trials in the simulator (sized for t
   elites: 3
   init_std_m: 0.02
   mppi_lambda: 0.001
-  tau: 1.0                # grasp softmax temperature (m; the paper's 1.0)
+  tau: 0.01               # grasp softmax temperature (m; the paper's 1.0 is in unstated units)
+  regrasp_m: 0.02         # keep the held vertex until its estimate is this close to its goal
   top_k: 10
   cost_mse: 1.0
   cost_chamfer: 1.0

@@ -165,7 +165,8 @@ plan:
   elites: 4
   init_std_m: 0.02
   mppi_lambda: 0.001
-  tau: 1.0
+  tau: 0.01
+  regrasp_m: 0.02
   top_k: 10
   cost_mse: 1.0
   cost_chamfer: 1.0

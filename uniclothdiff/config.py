@@ -309,7 +309,9 @@ class PlanParams(_Section):
     elites: int = Field(4, ge=1, le=100_000)
     init_std_m: float = Field(0.02, gt=0.0, le=1.0, description="initial per-axis action std (m per step)")
     mppi_lambda: float = Field(1e-3, gt=0.0, le=1e6)
-    tau: float = Field(1.0, gt=0.0, le=1e6, description="grasp softmax temperature (m)")
+    tau: float = Field(0.01, gt=0.0, le=1e6, description="grasp softmax temperature (m)")
+    regrasp_m: float = Field(0.02, ge=0.0, le=10.0,
+                             description="keep the held vertex until its estimate is this close to its goal")
     top_k: int = Field(10, ge=1, le=100_000, description="vertices of the informed direction")
     cost_mse: float = Field(1.0, ge=0.0)
     cost_chamfer: float = Field(1.0, ge=0.0)

@@ -31,9 +31,12 @@ class LearnedDynamics:
         p = self.predictor
         return getattr(p, "history", None) or p.net.history
 
+    calls: int = 0  # each call draws fresh noise: seed + number of earlier calls (deterministic per instance)
+
     def __call__(self, histories, grasp, actions) -> np.ndarray:
         p = self.predictor
-        g = torch.Generator().manual_seed(self.seed)
+        g = torch.Generator().manual_seed(self.seed + self.calls)
+        self.calls += 1
         s = self.samples if getattr(p, "variant", "regression") == "diffusion" else 1
         kw = {"commit": self.commit} if hasattr(p, "future") and self.commit else {}
         if s > 1 or getattr(p, "variant", "") == "diffusion":

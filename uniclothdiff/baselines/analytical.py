@@ -3,7 +3,8 @@ estimated state and driven by the same actions as the episode.
 
 The estimate gives positions only; the velocity is the finite difference of the last two
 estimated frames over one action's duration (substeps x dt). The rigid scene (table and
-obstacle boxes) is rebuilt from the episode's recorded geometry at the start frame, at rest.
+obstacle boxes) is rebuilt from the episode's recorded geometry at the start frame, at rest and
+upright (ObstacleSpec has a yaw only: a box that tipped over during the episode comes back upright).
 """
 from __future__ import annotations
 
@@ -48,6 +49,14 @@ def simulate_rollout(template, sim, history: np.ndarray, grasp: np.ndarray, acti
     frames = []
     with np.errstate(all="ignore"):
         for g, a in zip(grasp, actions):
+            if frames and not np.all(np.isfinite(frames[-1])):
+                break
             scene.apply_action(int(g), a, sim.substeps)
             frames.append(scene.x.copy())
+    if not np.all(np.isfinite(frames[-1])):
+        # A start state the solver cannot integrate (e.g. an estimate with crossed layers): the
+        # simulator's answer is its last finite state, held, so that every metric stays defined.
+        last = next((f for f in reversed(frames) if np.all(np.isfinite(f))), np.asarray(history[-1], np.float64))
+        frames = [f if np.all(np.isfinite(f)) else last for f in frames]
+        frames += [last] * (len(actions) - len(frames))
     return np.stack(frames).astype(np.float32)

@@ -1,6 +1,8 @@
 """The paper's informed sampling: where to grasp and which way to pull, from the current and goal states.
 
-Grasp vertex: sampled from softmax(|goal_i - current_i| / tau) (tau -> 0: the most displaced vertex).
+Grasp vertex: sampled from softmax(|goal_i - current_i| / tau), distances and tau in metres (tau -> 0:
+the most displaced vertex; the paper's tau = 1.0 is in its own, unstated units: with metres it
+would be nearly uniform, so the default here is 0.01 m).
 Initial direction: the inverse-distance-to-grasp weighted mean displacement of the K vertices
 with the largest error, d = sum_i w_i (goal_i - current_i), w_i = 1 / (|p_g - p_i| + eps).
 """

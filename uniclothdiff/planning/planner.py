@@ -56,6 +56,15 @@ def clip_actions(actions: np.ndarray, start: np.ndarray, max_step_m: float, floo
     z = start[2] + np.cumsum(a[..., 2], axis=-1)
     low = np.maximum.accumulate(np.maximum(floor_m - z, 0.0), axis=-1)  # lift the path just enough
     a[..., 2] += np.diff(np.concatenate([np.zeros(a.shape[:-2] + (1,)), low], axis=-1), axis=-1)
+    # Lifting may lengthen a step: shorten its horizontal part to stay within the bound.
+    over = np.linalg.norm(a, axis=-1) > max_step_m
+    if over.any():
+        z_ok = np.clip(a[..., 2], -max_step_m, max_step_m)
+        room = np.sqrt(np.maximum(max_step_m ** 2 - z_ok ** 2, 0.0))
+        flat = np.linalg.norm(a[..., :2], axis=-1)
+        scale = np.where(over, np.minimum(1.0, room / np.maximum(flat, 1e-12)), 1.0)
+        a[..., :2] *= scale[..., None]
+        a[..., 2] = np.where(over, z_ok, a[..., 2])
     return a
 
 
@@ -85,14 +94,15 @@ class Planner:
             acts[0] = clip_actions(mu, current[grasp], c.action_max_m, c.floor_m)  # keep the current mean
             pred = self.dynamics(hist, grasps, acts)
             cost = plan_costs(pred[:, :, -1], goal, acts, c.weights)
+            cost = np.where(np.isfinite(cost), cost, np.inf)  # a diverged prediction never wins
             k = int(np.argmin(cost))
             trace.append(float(cost[k]))
-            if cost[k] < best_cost:
+            if best is None or cost[k] < best_cost:
                 best_cost, best = float(cost[k]), (acts[k].copy(), pred[:, k].mean(axis=0))
             if c.method == "cem":
                 elite = acts[np.argsort(cost)[:c.elites]]
                 mu, std = elite.mean(axis=0), np.maximum(elite.std(axis=0), c.min_std_m)
-            else:
+            elif np.isfinite(cost).any():
                 w = np.exp(-(cost - cost.min()) / c.mppi_lambda)
                 w /= w.sum()
                 mu = np.einsum("n,ntd->td", w, acts)

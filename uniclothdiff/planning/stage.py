@@ -110,10 +110,11 @@ def tables(pp, garment: str, results: list[dict]) -> dict:
     fold = pp.fold_task[garment]
     n_var = pp.variant_trials
     first = lambda rows: [r for r in rows if r["index"] < n_var and r["task"] == fold]  # noqa: E731
-    table2 = {t: {o: _rate([r for r in main if r["task"] == t and r["occlusion"] == o]) for o in pp.occlusions}
+    cells = [r for r in main if r["index"] < pp.trials]  # Table 2's own trials (not the extra fold runs)
+    table2 = {t: {o: _rate([r for r in cells if r["task"] == t and r["occlusion"] == o]) for o in pp.occlusions}
               for t in pp.tasks[garment]}
     for t in table2:
-        table2[t]["all"] = _rate([r for r in main if r["task"] == t])
+        table2[t]["all"] = _rate([r for r in cells if r["task"] == t])
     out = {"success_emd_mm": pp.success_emd_mm, "trials": len(results), "table2_task_occlusion": table2}
     if n_var:
         fold_main = [r for r in first(main) if r["occlusion"] == pp.occlusions[r["index"] % len(pp.occlusions)]]
@@ -127,8 +128,9 @@ def tables(pp, garment: str, results: list[dict]) -> dict:
             out["uncertainty_aware"] = {
                 "off": _rate(fold_main),
                 "on": _rate(first([r for r in results if key(r) == ("ddm", "dpm", "gripper", pp.uncertainty_weight)]))}
-    finals = np.array([r["final_emd_mm"] for r in main])
-    out["success_vs_threshold"] = {f"{t:g}mm": float(np.mean(finals < t)) for t in pp.thresholds_mm}
+    finals = np.array([r["final_emd_mm"] for r in cells])
+    out["success_vs_threshold"] = {f"{t:g}mm": float(np.mean(finals < t)) if len(finals) else None
+                                   for t in pp.thresholds_mm}
     out["mean_trial_wall_s"] = float(np.mean([r["wall_s"] for r in results]))
     return out
 
@@ -147,12 +149,16 @@ def _emd_csv(results: list[dict]) -> str:
     return buf.getvalue()
 
 
-def _emd_mean_csv(results: list[dict]) -> str:
-    """Mean EMD per step of each system variant (a trial that stopped keeps its last value)."""
+def _emd_mean_csv(pp, garment: str, results: list[dict]) -> str:
+    """Mean EMD per step of each system variant on the same fold trials (a stopped trial keeps its last value)."""
     groups: dict[str, list] = {}
+    runs = {(i, pp.occlusions[i % len(pp.occlusions)]) for i in range(pp.variant_trials)}
     for r in results:
-        if r["embodiment"] == "gripper" and not r["spread_weight"]:
+        if (r["embodiment"] == "gripper" and not r["spread_weight"] and r["task"] == pp.fold_task[garment]
+                and (r["index"], r["occlusion"]) in runs):
             groups.setdefault(f"{r['dynamics']}+{r['perception']}", []).append(r["emd_per_step_mm"])
+    if not groups:
+        return "step\n"
     n = max(len(c) for rows in groups.values() for c in rows)
     pad = {k: np.array([c + [c[-1]] * (n - len(c)) for c in rows]).mean(axis=0) for k, rows in groups.items()}
     lines = ["step," + ",".join(pad)] + [f"{t}," + ",".join(f"{pad[k][t]:.4g}" for k in pad) for t in range(n)]
@@ -179,6 +185,6 @@ def plan_garment(params, garment: str, template_path: Path, models_dir: Path, me
     write_json(Path(metrics_dir) / "plan.json", out)
     write_json(Path(plots_dir) / "plan_trials.json", results)
     write_text(Path(plots_dir) / "plan_emd.csv", _emd_csv(results))
-    write_text(Path(plots_dir) / "plan_emd_mean.csv", _emd_mean_csv(results))
+    write_text(Path(plots_dir) / "plan_emd_mean.csv", _emd_mean_csv(pp, garment, results))
     write_text(Path(plots_dir) / "plan_threshold.csv", "\n".join(thr) + "\n")
     return out

@@ -79,12 +79,16 @@ def task_moves(task: str, template, x: np.ndarray, clearance_m: float = 0.01) ->
 
 def arc_actions(start: np.ndarray, target: np.ndarray, lift_m: float, max_step_m: float) -> np.ndarray:
     """Per-step displacements (n, 3) along a sine arc from start to target, each at most max_step_m."""
-    length = np.linalg.norm(target - start) + 2 * lift_m
-    n = max(1, int(np.ceil(length / max_step_m * 1.1)))
-    s = np.linspace(0.0, 1.0, n + 1)[:, None]
-    path = start + (target - start) * s
-    path[:, 2] += lift_m * np.sin(np.pi * s[:, 0])
-    return np.diff(path, axis=0)
+    # The arc's speed peaks at sqrt(L^2 + (pi lift)^2) per unit of s: enough steps keep every one in bounds.
+    n = max(1, int(np.ceil(np.hypot(np.linalg.norm(target - start), np.pi * lift_m) / max_step_m)))
+    while True:
+        s = np.linspace(0.0, 1.0, n + 1)[:, None]
+        path = start + (target - start) * s
+        path[:, 2] += lift_m * np.sin(np.pi * s[:, 0])
+        steps = np.diff(path, axis=0)
+        if np.linalg.norm(steps, axis=1).max() <= max_step_m:
+            return steps
+        n += 1
 
 
 def execute_task(scene, task: str, template, max_step_m: float, substeps: int, settle_s: float = 0.5) -> int:

@@ -4,7 +4,8 @@ A trial's initial state is a seeded flat drop on the table; its goal is made by 
 task's scripted moves from that same state (planning/tasks.py). Each step renders and fuses an
 observation of the true state (the fuse stage's sensor model, with the trial's occlusion
 setting), estimates the mesh with the perception model, replans from the last H estimates and
-executes the first action. The controller stops when its *estimate* is within the threshold
+executes the first action; it keeps the held vertex until its estimate is within
+`plan.regrasp_m` of its goal, then samples a new grasp. The controller stops when its *estimate* is within the threshold
 of the goal; success is judged on the *true* final state (after release and settling).
 """
 from __future__ import annotations
@@ -54,12 +55,11 @@ def estimate(perception, observation_points: np.ndarray, seed: int) -> np.ndarra
     return perception.predict(torch.from_numpy(observation_points[None].astype(np.float32)), generator=g)[0, 0].numpy()
 
 
-def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynamics, planner_config,
-              thresholds_mm: tuple[float, ...] = ()) -> dict:
+def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynamics, planner_config) -> dict:
     """One closed-loop trial; returns the EMD per step (true state), the final EMD and success."""
     pp, sim, seed = params.plan, params.simulate, params.seed
     rng_state = trial_rng(seed, garment, spec, 0)
-    goal_scene = initial_scene(template, sim, rng_state, spec.embodiment)
+    goal_scene = initial_scene(template, sim, rng_state, "gripper")  # one goal for every variant of a trial
     scene = initial_scene(template, sim, trial_rng(seed, garment, spec, 0), spec.embodiment)
     releases = task_moves(spec.task, template, goal_scene.x)[-1].release
     scripted = execute_task(goal_scene, spec.task, template, sim.action_max_m, sim.substeps)
@@ -82,7 +82,9 @@ def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynam
             break
         if hasattr(dynamics, "rigid_geometry"):  # the analytical model sees the current rigid scene
             dynamics.rigid_geometry = scene.world.geometry()
-        plan = planner.plan(np.stack(est[-h:]), goal, rng)
+        held = scene.grasp_vertex
+        keep = held >= 0 and np.linalg.norm(goal[held] - est[-1][held]) > pp.regrasp_m
+        plan = planner.plan(np.stack(est[-h:]), goal, rng, grasp=held if keep else None)
         if scene.grasped is not None and scene.grasp_vertex != plan.grasp:
             scene.release()  # regrasp elsewhere
         scene.apply_action(plan.grasp, plan.actions[0], sim.substeps)
