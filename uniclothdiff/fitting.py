@@ -141,6 +141,18 @@ def validate(kind: str, predictor, dataset, batch: int = 16, generator_seed: int
     return {"mse_m2": float(torch.cat(errs).mean())}
 
 
+def code_fingerprint() -> str:
+    """sha256 of the package's source: a checkpoint written by other code is never resumed."""
+    import hashlib
+
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()
+
+
 def _fresh_checkpoints(work: Path, fingerprint: dict) -> None:
     """Keep a checkpoint folder only if it belongs to this exact run (params, data); else empty it.
 
@@ -167,7 +179,7 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     diffusion = getattr(mp, "diffusion", None)
     predictor = make_predictor(kind, net, variant, train_ds.stats, diffusion, hand)
     fingerprint = {"kind": kind, "params": mp.model_dump(mode="json"), "seed": params.seed, "variant": variant,
-                   "data": sha256_file(Path(data_dir) / "manifest.json")}
+                   "data": sha256_file(Path(data_dir) / "manifest.json"), "code": code_fingerprint()}
     if int(os.environ.get("RANK", "0")) == 0:
         _fresh_checkpoints(work_dir, fingerprint)
     val_kind = "dpm" if kind in PERCEPTION else "ddm"
