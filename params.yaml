@@ -148,14 +148,14 @@ evaluate:
   emd_points: 512         # exact EMD on this many vertices (the same indices in both sets)
   max_items: 0            # 0: every held-out item
 plan:                     # closed-loop MPC trials in the simulator (sized for the default study's time budget;
-                          # params/paper.yaml has the paper's planner: 5 iterations x 16 samples, 10 trials)
+                          # params/paper.yaml has the paper's planner: 5 iterations x 16 samples)
   tasks:
     cloth: [fold_corner, pull, rotate]
     tshirt: [sleeves_in, pull, rotate]
   occlusions: [self, external, combined]
-  trials: 1               # per task and occlusion type (Table 2)
+  trials: 10              # seeded trials per task, occlusion types in turn (Table 2)
   fold_task: {cloth: fold_corner, tshirt: sleeves_in}
-  variant_trials: 1       # fold trials per system variant (Table 3), also hand and uncertainty-aware runs
+  variant_trials: 2       # fold trials per system variant (Table 3), also hand and uncertainty-aware runs
   method: cem             # cem | mppi
   iterations: 3
   samples: 8

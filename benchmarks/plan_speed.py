@@ -60,6 +60,9 @@ def main() -> None:
     t = replan_seconds(ddm, paper, history, goal, ddm.sample_steps)
     print(f"paper planner (5 it x 16 samples, horizon 5, DDIM-{ddm.sample_steps}): {t:.2f} s per replan "
           f"(target <= 2 s)")
+    t = replan_seconds(ddm, paper, history, goal, 5)
+    print(f"paper planner with DDIM-5 (model_speed: DDIM-5 held-out MSE within 10% of DDPM-full): {t:.2f} s "
+          f"per replan")
     t = replan_seconds(ddm, default, history, goal, pp.sample_steps)
     print(f"default planner ({pp.iterations} it x {pp.samples} samples, horizon {pp.horizon}, "
           f"DDIM-{pp.sample_steps}): {t:.2f} s per replan")

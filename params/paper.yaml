@@ -155,7 +155,7 @@ plan:
     tshirt: [lift, fold_half, sleeves_in, rotate, pull]
     longsleeve: [lift, fold_half, sleeves_in, rotate, pull]
   occlusions: [self, external, combined]
-  trials: 10
+  trials: 30             # 10 per occlusion type
   fold_task: {cloth: fold_corner, tshirt: fold_half, longsleeve: fold_half}
   variant_trials: 10
   method: cem

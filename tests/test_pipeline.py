@@ -112,7 +112,7 @@ def test_baselines_are_trained_and_evaluate_writes_every_table(project):
 
 def test_plan_writes_the_manipulation_tables_and_curves(project):
     plan = json.loads((project / "reports" / "metrics" / "cloth" / "plan.json").read_text())
-    assert plan["table2_task_occlusion"]["pull"]["self"]["trials"] == 1
+    assert plan["table2_task_occlusion"]["pull"]["self"]["trials"] == 1  # tiny: 1 trial per task
     assert set(plan["table3_variants"]) == {f"{d}+{p}" for d in ("ddm", "transformer", "gnn")
                                             for p in ("dpm", "transformer")}
     assert all(v["trials"] == 1 for v in plan["table3_variants"].values())

@@ -298,10 +298,11 @@ class PlanParams(_Section):
                                  "tshirt": ["lift", "fold_half", "sleeves_in", "rotate", "pull"]},
         description="tasks per garment (Table 2)")
     occlusions: list[Literal["self", "external", "combined"]] = Field(["self", "external", "combined"], min_length=1)
-    trials: int = Field(1, ge=1, le=10_000, description="seeded trials per task and occlusion type")
+    trials: int = Field(10, ge=1, le=10_000, description="seeded trials per task (occlusion types in turn)")
     fold_task: dict[str, _TASKS] = Field(default_factory=lambda: {"cloth": "fold_corner", "tshirt": "fold_half"},
                                          description="the task of the system-variant, embodiment and uncertainty runs")
-    variant_trials: int = Field(3, ge=0, le=10_000, description="fold trials per system variant (Table 3); 0: skip")
+    variant_trials: int = Field(2, ge=0, le=10_000,
+                                description="fold trials per system variant (Table 3), hand and uncertainty runs")
     method: Literal["cem", "mppi"] = "cem"
     iterations: int = Field(5, ge=1, le=1000)
     samples: int = Field(16, ge=2, le=100_000, description="action sequences per iteration")

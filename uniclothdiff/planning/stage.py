@@ -35,9 +35,9 @@ def trial_specs(pp, garment: str) -> list[TrialSpec]:
     fold = pp.fold_task.get(garment)
     if fold is None:
         raise ValueError(f"plan.fold_task has no entry for garment {garment!r} (has: {sorted(pp.fold_task)})")
-    specs = [TrialSpec(t, i, o, "ddm", "dpm") for t in tasks for o in pp.occlusions for i in range(pp.trials)]
-    n_var = pp.variant_trials
-    fold_runs = [(i, pp.occlusions[i % len(pp.occlusions)]) for i in range(n_var)]
+    occ = lambda i: pp.occlusions[i % len(pp.occlusions)]  # noqa: E731 (trial i's occlusion setting)
+    specs = [TrialSpec(t, i, occ(i), "ddm", "dpm") for t in tasks for i in range(pp.trials)]
+    fold_runs = [(i, occ(i)) for i in range(pp.variant_trials)]
     for dyn in DYNAMICS:
         for per in PERCEPTION:
             specs += [TrialSpec(fold, i, o, dyn, per) for i, o in fold_runs]
@@ -110,14 +110,15 @@ def tables(pp, garment: str, results: list[dict]) -> dict:
     fold = pp.fold_task[garment]
     n_var = pp.variant_trials
     first = lambda rows: [r for r in rows if r["index"] < n_var and r["task"] == fold]  # noqa: E731
-    cells = [r for r in main if r["index"] < pp.trials]  # Table 2's own trials (not the extra fold runs)
+    cycled = lambda r: r["occlusion"] == pp.occlusions[r["index"] % len(pp.occlusions)]  # noqa: E731
+    cells = [r for r in main if r["index"] < pp.trials and cycled(r)]  # Table 2's own trials
     table2 = {t: {o: _rate([r for r in cells if r["task"] == t and r["occlusion"] == o]) for o in pp.occlusions}
               for t in pp.tasks[garment]}
     for t in table2:
         table2[t]["all"] = _rate([r for r in cells if r["task"] == t])
     out = {"success_emd_mm": pp.success_emd_mm, "trials": len(results), "table2_task_occlusion": table2}
     if n_var:
-        fold_main = [r for r in first(main) if r["occlusion"] == pp.occlusions[r["index"] % len(pp.occlusions)]]
+        fold_main = [r for r in first(main) if cycled(r)]
         out["table3_variants"] = {
             f"{d}+{p}": _rate(fold_main if (d, p) == MAIN[:2] else
                               first([r for r in results if key(r) == (d, p, "gripper", 0.0)]))
@@ -171,9 +172,11 @@ def plan_garment(params, garment: str, template_path: Path, models_dir: Path, me
     pp, c = params.plan, params.compute
     t0 = time.time()
     specs = trial_specs(pp, garment)
-    per_job = max(1, int(np.ceil(len(specs) / max(1, 2 * c.workers))))
-    jobs = [PlanJob(params, garment, str(template_path), str(models_dir), tuple(specs[a:a + per_job]))
-            for a in range(0, len(specs), per_job)]
+    # Strided jobs: every job gets its share of each kind of trial (long folds, 4-sample runs), so the
+    # workers finish together. Results do not depend on the split: each trial is seeded on its own.
+    n_jobs = max(1, min(len(specs), 4 * c.workers))
+    jobs = [PlanJob(params, garment, str(template_path), str(models_dir), tuple(specs[k::n_jobs]))
+            for k in range(n_jobs)]
     results = [r for rows in flows.map_items(run_plan_job, jobs, workers=c.workers, dask_address=c.dask_address,
                                              retries=c.retries, desc=f"plan {garment}") for r in rows]
     out = tables(pp, garment, results)
