@@ -57,7 +57,9 @@ def test_actions_are_clipped_to_the_step_bound_and_keep_the_grasped_point_above_
     assert np.all(z >= -1e-12) and z[1] == pytest.approx(0.0)
 
 
-def test_with_the_simulator_as_model_and_the_true_state_the_planner_solves_a_one_step_pull(template, sim_params):
+@pytest.mark.parametrize("method", ["cem", "mppi"])
+def test_with_the_simulator_as_model_and_the_true_state_the_planner_solves_a_one_step_pull(template, sim_params,
+                                                                                          method):
     sim = sim_params.model_copy(update={"obstacle_probability": 0.0, "self_collision": False})
     scene = _new_scene(template, sim, np.random.default_rng(0))
     scene.settle(0.2)
@@ -66,7 +68,7 @@ def test_with_the_simulator_as_model_and_the_true_state_the_planner_solves_a_one
     scene.apply_action(corner, np.array([-0.04, -0.02, 0.0]), sim.substeps)
     goal = scene.x.copy()
     model = AnalyticalDynamics(template, sim, geometry)
-    cfg = PlannerConfig(iterations=3, samples=8, horizon=1, init_std_m=0.01, elites=3, tau=1e-3,
+    cfg = PlannerConfig(method, iterations=3, samples=8, horizon=1, init_std_m=0.01, elites=3, tau=1e-3,
                         weights=CostWeights(smoothness=0.0))
     plan = Planner(model, cfg, template.n_vertices).plan(np.stack([start, start]), goal, np.random.default_rng(0))
     moved = np.linalg.norm(goal - start, axis=1)
