@@ -156,17 +156,26 @@ def cmd_train_template_fit(args) -> int:
     return _train(args, "template_fit")
 
 
+def _model_inputs(models: Path, patterns, garment: str) -> dict[str, str]:
+    """Saved-model files a stage needs (folder patterns like 'dpm/{g}-diffusion'), each mapped to the
+    train stage that writes it ('train_dpm@cloth-diffusion')."""
+    out = {}
+    for p in patterns:
+        kind, name = p.format(g=garment).split("/")
+        out[str(models / kind / name / "model.json")] = f"train_{kind}@{name}"
+    return out
+
+
 def cmd_evaluate(args) -> int:
     """Evaluate every model and baseline of one garment on its held-out episodes and observations."""
     from .evaluation import evaluate_garment
 
+    from .evaluation.stage import DYNAMICS_MODELS, PERCEPTION_MODELS
+
     sim_dir, fuse_dir, models = Path(args.simulate) / args.garment, Path(args.fuse) / args.garment, Path(args.models)
     g = args.garment
-    need = {str(sim_dir / "manifest.json"): f"simulate@{g}", str(fuse_dir / "manifest.json"): f"fuse@{g}"}
-    for sub, stage in (("dpm/{g}-diffusion", "train_dpm@{g}-diffusion"), ("dpm/{g}-regression", "train_dpm@{g}-regression"),
-                       ("template_fit/{g}", "train_template_fit@{g}"), ("ddm/{g}-diffusion", "train_ddm@{g}-diffusion"),
-                       ("ddm/{g}-regression", "train_ddm@{g}-regression"), ("gnn/{g}", "train_gnn@{g}")):
-        need[str(models / sub.format(g=g) / "model.json")] = stage.format(g=g)
+    need = {str(sim_dir / "manifest.json"): f"simulate@{g}", str(fuse_dir / "manifest.json"): f"fuse@{g}",
+            **_model_inputs(models, (*PERCEPTION_MODELS.values(), *DYNAMICS_MODELS.values()), g)}
     if args.captures:
         need[str(Path(args.captures) / "manifest.json")] = "ingest"
     params, template, _ = _garment_inputs(args, need)
@@ -184,9 +193,7 @@ def cmd_plan(args) -> int:
     from .planning.stage import DYNAMICS, PERCEPTION, plan_garment
 
     g, models = args.garment, Path(args.models)
-    need = {str(models / p.format(g=g) / "model.json"): "train_" + p.split("/")[0] + "@" + p.split("/")[1].format(g=g)
-            for p in (*PERCEPTION.values(), *DYNAMICS.values())}
-    params, template, path = _garment_inputs(args, need)
+    params, template, path = _garment_inputs(args, _model_inputs(models, (*PERCEPTION.values(), *DYNAMICS.values()), g))
     r = plan_garment(params, g, path, models, Path(args.metrics) / g, Path(args.plots) / g)
     t2 = r["table2_task_occlusion"]
     cells = ", ".join(f"{t} {v['all']['success']}/{v['all']['trials']}" for t, v in t2.items())
@@ -196,6 +203,16 @@ def cmd_plan(args) -> int:
     return 0
 
 
+def _garment_verb(sub, name: str, func):
+    """A verb working on one garment: --garment, --params and --assets, then its own options."""
+    s = sub.add_parser(name, help=func.__doc__)
+    s.add_argument("--garment", required=True)
+    s.add_argument("--params", default="params.yaml")
+    s.add_argument("--assets", default="data/assets")
+    s.set_defaults(func=func)
+    return s
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="uniclothdiff", description=__doc__)
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
@@ -203,53 +220,33 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--params", default="params.yaml")
     s.add_argument("--out", default="data/assets")
     s.set_defaults(func=cmd_assets)
-    s = sub.add_parser("simulate", help=cmd_simulate.__doc__)
-    s.add_argument("--garment", required=True)
-    s.add_argument("--params", default="params.yaml")
-    s.add_argument("--assets", default="data/assets")
+    s = _garment_verb(sub, "simulate", cmd_simulate)
     s.add_argument("--out", default="data/simulate")
-    s.set_defaults(func=cmd_simulate)
-    s = sub.add_parser("fuse", help=cmd_fuse.__doc__)
-    s.add_argument("--garment", required=True)
-    s.add_argument("--params", default="params.yaml")
-    s.add_argument("--assets", default="data/assets")
+    s = _garment_verb(sub, "fuse", cmd_fuse)
     s.add_argument("--simulate", default="data/simulate")
     s.add_argument("--out", default="data/fuse")
     s.add_argument("--figure", default=None, help="write an example figure (PNG) of one saved observation")
-    s.set_defaults(func=cmd_fuse)
     for kind, func, data in (("dpm", cmd_train_dpm, "data/fuse"), ("ddm", cmd_train_ddm, "data/simulate"),
                              ("gnn", cmd_train_gnn, "data/simulate"),
                              ("template_fit", cmd_train_template_fit, "data/fuse")):
-        s = sub.add_parser(f"train_{kind}", help=func.__doc__)
-        s.add_argument("--garment", required=True)
+        s = _garment_verb(sub, f"train_{kind}", func)
         if kind in ("dpm", "ddm"):
             s.add_argument("--variant", required=True, choices=["diffusion", "regression"])
-        s.add_argument("--params", default="params.yaml")
-        s.add_argument("--assets", default="data/assets")
         s.add_argument("--data", default=data)
         s.add_argument("--out", default=f"models/{kind}")
         s.add_argument("--metrics", required=True, help="metrics JSON to write")
         s.add_argument("--live", required=True, help="dvclive folder")
-        s.set_defaults(func=func)
-    s = sub.add_parser("evaluate", help=cmd_evaluate.__doc__)
-    s.add_argument("--garment", required=True)
-    s.add_argument("--params", default="params.yaml")
-    s.add_argument("--assets", default="data/assets")
+    s = _garment_verb(sub, "evaluate", cmd_evaluate)
     s.add_argument("--simulate", default="data/simulate")
     s.add_argument("--fuse", default="data/fuse")
     s.add_argument("--models", default="models")
     s.add_argument("--captures", default=None, help="ingest output folder of this garment's real captures")
     s.add_argument("--metrics", default="reports/metrics", help="writes <metrics>/<garment>/*.json")
     s.add_argument("--plots", default="reports/plots", help="writes <plots>/<garment>/*.csv")
-    s.set_defaults(func=cmd_evaluate)
-    s = sub.add_parser("plan", help=cmd_plan.__doc__)
-    s.add_argument("--garment", required=True)
-    s.add_argument("--params", default="params.yaml")
-    s.add_argument("--assets", default="data/assets")
+    s = _garment_verb(sub, "plan", cmd_plan)
     s.add_argument("--models", default="models")
     s.add_argument("--metrics", default="reports/metrics", help="writes <metrics>/<garment>/plan.json")
     s.add_argument("--plots", default="reports/plots", help="writes <plots>/<garment>/plan_*.csv")
-    s.set_defaults(func=cmd_plan)
     s = sub.add_parser("ingest", help=cmd_ingest.__doc__)
     s.add_argument("paths", nargs="+", metavar="PATH")
     s.add_argument("--garment", required=True, help="template the captures show (for later stages)")
