@@ -1,7 +1,7 @@
 # The study's DAG. Each stage names exactly the params, code and data it reads.
 stages:
   assets:
-    cmd: python stages/assets.py --params params.yaml --out data/assets
+    cmd: python stages/assets.py --params params.yaml --out data/assets --timing reports/timings/assets.json
     deps:
       - stages/assets.py
       - uniclothdiff/assets
@@ -12,11 +12,16 @@ stages:
       - assets
     outs:
       - data/assets
+    metrics:
+      - reports/timings/assets.json:
+          cache: false
 
   simulate:
     foreach: ${garments}
     do:
-      cmd: python stages/simulate.py --garment ${item} --assets data/assets --out data/simulate
+      cmd: >-
+        python stages/simulate.py --garment ${item} --assets data/assets --out data/simulate
+        --timing reports/timings/simulate-${item}.json
       deps:
         - stages/simulate.py
         - uniclothdiff/sim
@@ -30,13 +35,16 @@ stages:
         - simulate
       outs:
         - data/simulate/${item}
+      metrics:
+        - reports/timings/simulate-${item}.json:
+            cache: false
 
   fuse:
     foreach: ${garments}
     do:
       cmd: >-
         python stages/fuse.py --garment ${item} --assets data/assets --simulate data/simulate
-        --out data/fuse --figure reports/figures/fuse_${item}.png
+        --out data/fuse --figure reports/figures/fuse_${item}.png --timing reports/timings/fuse-${item}.json
       deps:
         - stages/fuse.py
         - uniclothdiff/perception
@@ -53,6 +61,9 @@ stages:
         - data/fuse/${item}
         - reports/figures/fuse_${item}.png:
             cache: false
+      metrics:
+        - reports/timings/fuse-${item}.json:
+            cache: false
 
   train_dpm:
     matrix:
@@ -63,6 +74,7 @@ stages:
       --data data/fuse --out models/dpm
       --metrics reports/metrics/train_dpm-${item.garment}-${item.variant}.json
       --live reports/live/train_dpm-${item.garment}-${item.variant}
+      --timing reports/timings/train_dpm-${item.garment}-${item.variant}.json
     deps:
       - stages/train_dpm.py
       - uniclothdiff/models
@@ -80,6 +92,8 @@ stages:
     metrics:
       - reports/metrics/train_dpm-${item.garment}-${item.variant}.json:
           cache: false
+      - reports/timings/train_dpm-${item.garment}-${item.variant}.json:
+          cache: false
     plots:
       - reports/live/train_dpm-${item.garment}-${item.variant}/plots:
           cache: false
@@ -93,6 +107,7 @@ stages:
       --data data/simulate --out models/ddm
       --metrics reports/metrics/train_ddm-${item.garment}-${item.variant}.json
       --live reports/live/train_ddm-${item.garment}-${item.variant}
+      --timing reports/timings/train_ddm-${item.garment}-${item.variant}.json
     deps:
       - stages/train_ddm.py
       - uniclothdiff/models
@@ -112,6 +127,8 @@ stages:
     metrics:
       - reports/metrics/train_ddm-${item.garment}-${item.variant}.json:
           cache: false
+      - reports/timings/train_ddm-${item.garment}-${item.variant}.json:
+          cache: false
     plots:
       - reports/live/train_ddm-${item.garment}-${item.variant}/plots:
           cache: false
@@ -122,6 +139,7 @@ stages:
       cmd: >-
         python stages/train_gnn.py --garment ${item} --data data/simulate --out models/gnn
         --metrics reports/metrics/train_gnn-${item}.json --live reports/live/train_gnn-${item}
+        --timing reports/timings/train_gnn-${item}.json
       deps:
         - stages/train_gnn.py
         - uniclothdiff/baselines/gnn.py
@@ -142,6 +160,8 @@ stages:
       metrics:
         - reports/metrics/train_gnn-${item}.json:
             cache: false
+        - reports/timings/train_gnn-${item}.json:
+            cache: false
       plots:
         - reports/live/train_gnn-${item}/plots:
             cache: false
@@ -152,6 +172,7 @@ stages:
       cmd: >-
         python stages/train_template_fit.py --garment ${item} --data data/fuse --out models/template_fit
         --metrics reports/metrics/train_template_fit-${item}.json --live reports/live/train_template_fit-${item}
+        --timing reports/timings/train_template_fit-${item}.json
       deps:
         - stages/train_template_fit.py
         - uniclothdiff/baselines/template_fit.py
@@ -170,6 +191,8 @@ stages:
       metrics:
         - reports/metrics/train_template_fit-${item}.json:
             cache: false
+        - reports/timings/train_template_fit-${item}.json:
+            cache: false
       plots:
         - reports/live/train_template_fit-${item}/plots:
             cache: false
@@ -177,7 +200,9 @@ stages:
   evaluate:
     foreach: ${garments}
     do:
-      cmd: python stages/evaluate.py --garment ${item} --metrics reports/metrics --plots reports/plots
+      cmd: >-
+        python stages/evaluate.py --garment ${item} --metrics reports/metrics --plots reports/plots
+        --timing reports/timings/evaluate-${item}.json
       deps:
         - stages/evaluate.py
         - uniclothdiff/evaluation
@@ -212,16 +237,22 @@ stages:
             cache: false
         - reports/metrics/${item}/dynamics_perceived.json:
             cache: false
+        - reports/timings/evaluate-${item}.json:
+            cache: false
       outs:  # per-step curves; `dvc plots show` draws them through the top-level plots below
         - reports/plots/${item}/dynamics_gt.csv:
             cache: false
         - reports/plots/${item}/dynamics_perceived.csv:
             cache: false
+        - reports/plots/${item}/examples.npz:  # a few predictions for the report's figures
+            cache: false
 
   plan:
     foreach: ${garments}
     do:
-      cmd: python stages/plan.py --garment ${item} --metrics reports/metrics --plots reports/plots
+      cmd: >-
+        python stages/plan.py --garment ${item} --metrics reports/metrics --plots reports/plots
+        --timing reports/timings/plan-${item}.json
       deps:
         - stages/plan.py
         - uniclothdiff/planning
@@ -249,6 +280,8 @@ stages:
       metrics:
         - reports/metrics/${item}/plan.json:
             cache: false
+        - reports/timings/plan-${item}.json:
+            cache: false
       outs:
         - reports/plots/${item}/plan_emd.csv:
             cache: false
@@ -257,6 +290,8 @@ stages:
         - reports/plots/${item}/plan_threshold.csv:
             cache: false
         - reports/plots/${item}/plan_trials.json:
+            cache: false
+        - reports/plots/${item}/plan_example.npz:  # one trial's states, for the report's image strip
             cache: false
 
 # Long-horizon dynamics MSE per step (the paper's Figure 5), one plot per default garment and input.

@@ -203,6 +203,17 @@ def cmd_plan(args) -> int:
     return 0
 
 
+def _write_timing(args, wall_s: float) -> None:
+    """The stage's wall time and the machine it ran on, for the report's header (a DVC metric)."""
+    from .data.npz import write_json
+
+    path = Path(args.timing)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    write_json(path, {"verb": args.verb, "garment": getattr(args, "garment", None),
+                      "variant": getattr(args, "variant", None), "wall_s": round(wall_s, 1),
+                      "cpu_count": os.cpu_count()})
+
+
 def _garment_verb(sub, name: str, func):
     """A verb working on one garment: --garment, --params and --assets, then its own options."""
     s = sub.add_parser(name, help=func.__doc__)
@@ -253,6 +264,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--params", default="params.yaml")
     s.add_argument("--out", default="data/captures")
     s.set_defaults(func=cmd_ingest)
+    for s in sub.choices.values():  # every stage verb can record its wall time
+        s.add_argument("--timing", default=None, metavar="JSON", help="write the run's wall time here")
     return p
 
 
@@ -261,7 +274,11 @@ def main(argv=None) -> int:
 
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        t0 = time.time()
+        rc = args.func(args)
+        if rc == 0 and getattr(args, "timing", None):
+            _write_timing(args, time.time() - t0)
+        return rc
     except (ConfigError, ValueError, FileNotFoundError, MapItemError) as err:
         if os.environ.get("UNICLOTHDIFF_TRACEBACK"):
             raise

@@ -43,8 +43,11 @@ def capture_scores(estimates: np.ndarray, clouds: list[np.ndarray], emd_points: 
 
 
 def perception_table(methods: dict, observations: list, emd_points: int, samples: int, seed: int = 0,
-                     captures: list | None = None) -> dict:
-    """Rows of every method on the held-out perception observations (plus captures if given)."""
+                     captures: list | None = None, estimates: dict | None = None) -> dict:
+    """Rows of every method on the held-out perception observations (plus captures if given).
+
+    If `estimates` is a dict, it receives each method's scored estimates (N, V, 3).
+    """
     clouds = np.stack([o.points for o in observations])
     truth = np.stack([o.positions for o in observations])
     table = {"methods": {}, "uncertainty": {}, "test_items": len(observations),
@@ -55,6 +58,8 @@ def perception_table(methods: dict, observations: list, emd_points: int, samples
     for name, predictor in methods.items():
         est = estimate(predictor, clouds, samples, seed)
         table["methods"][name] = row(score_many(est[0], truth, emd_points, seed))
+        if estimates is not None:
+            estimates[name] = est[0]
         if est.shape[0] > 1:
             table["uncertainty"][name] = uncertainty(est, truth)
         if captures:

@@ -1,7 +1,8 @@
 """The evaluate stage of one garment: every trained model and baseline on the held-out data.
 
-Writes <metrics_dir>/{perception,dynamics_gt,dynamics_perceived}.json (DVC metrics) and
-<plots_dir>/{dynamics_gt,dynamics_perceived}.csv (per-step curves, DVC plots). Everything is
+Writes <metrics_dir>/{perception,dynamics_gt,dynamics_perceived}.json (DVC metrics),
+<plots_dir>/{dynamics_gt,dynamics_perceived}.csv (per-step curves, DVC plots) and
+<plots_dir>/examples.npz (a few predictions for the report's figures). Everything is
 computed before the first file is written, and each file is replaced atomically.
 """
 from __future__ import annotations
@@ -14,11 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from ..data.episodes import read_episodes
-from ..data.npz import write_json, write_text
+from ..data.npz import write_json, write_npz, write_text
 from ..data.observations import read_observations
 from ..fitting import load_predictor
 from ..rollouts import AnalyticalDynamics, LearnedDynamics, no_motion
 from .dynamics import case_arrays, dynamics_table, make_cases, mse_ratios
+from .examples import dynamics_examples, perception_examples
 from .perception import estimate, perception_table
 from .scoring import METRICS
 
@@ -79,7 +81,10 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
     if not held_out:
         raise ValueError(f"{fuse_dir}: no held-out perception observations (simulate.test_fraction = 0?)")
     captures = list(read_observations(captures_dir)) if captures_dir else None
-    percep = perception_table(perception, held_out, ev.emd_points, params.dpm.diffusion.samples, seed, captures)
+    estimates: dict = {}
+    percep = perception_table(perception, held_out, ev.emd_points, params.dpm.diffusion.samples, seed, captures,
+                              estimates)
+    examples = perception_examples(held_out, estimates)
     percep["ratios"] = mse_ratios(percep, "dpm")
 
     history = max(dynamics["ddm"].history, dynamics["gnn"].net.history)
@@ -100,6 +105,7 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
             rollouts["analytical"] = analytical(hist, grasp, actions)
         rollouts["no_motion"] = no_motion(hist, grasp, actions)
         tables[key], curves[key] = dynamics_table(rollouts, cases, ev.emd_points, seed)
+        examples.update(dynamics_examples(key, rollouts, cases, hist))
         tables[key]["ratios"] = mse_ratios(tables[key], "ddm")
         tables[key]["input"] = "simulator states" if key == "dynamics_gt" else "DPM estimates of the fused clouds"
     tables["dynamics_perceived"]["perceived_history_mse_mm2"] = float(np.mean(np.sum((est_hist - gt_hist) ** 2,
@@ -112,4 +118,5 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
     for key, table in tables.items():
         write_json(metrics_dir / f"{key}.json", table)
         write_text(plots_dir / f"{key}.csv", _curves_csv(curves[key]))
+    write_npz(plots_dir / "examples.npz", examples)
     return {"perception": percep, **tables, "wall_s": time.time() - t0}

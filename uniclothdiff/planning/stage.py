@@ -3,7 +3,8 @@ paper's manipulation tables (2: task x occlusion; 3: dynamics x perception varia
 embodiment and uncertainty-aware runs, success against the EMD threshold and EMD curves.
 
 Writes <metrics_dir>/plan.json (DVC metrics), <plots_dir>/plan_emd.csv (every trial),
-plan_emd_mean.csv (mean per system variant), plan_threshold.csv and plan_trials.json.
+plan_emd_mean.csv (mean per system variant), plan_threshold.csv, plan_trials.json and
+plan_example.npz (the states of one trial of the main system, for the report's image strip).
 """
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import numpy as np
 import torch
 
 from .. import flows
-from ..data.npz import write_json, write_text
+from ..data.npz import write_json, write_npz, write_text
 from .costs import CostWeights
 from .planner import PlannerConfig
 from .trials import TrialSpec, run_trial
@@ -47,6 +48,11 @@ def trial_specs(pp, garment: str) -> list[TrialSpec]:
     return list(dict.fromkeys(specs))
 
 
+def example_spec(pp, garment: str) -> TrialSpec:
+    """The trial whose states the stage records: the main system's first trial of the first task."""
+    return TrialSpec(pp.tasks[garment][0], 0, pp.occlusions[0], *MAIN[:2])
+
+
 def planner_config(pp, sim, spread_weight: float = 0.0) -> PlannerConfig:
     return PlannerConfig(pp.method, pp.iterations, pp.samples, pp.horizon, pp.init_std_m, min(pp.init_std_m, 0.002),
                          pp.elites, pp.mppi_lambda, pp.tau, pp.top_k, sim.action_max_m, 0.0,
@@ -60,6 +66,7 @@ class PlanJob:
     template_path: str
     models_dir: str
     specs: tuple
+    example: TrialSpec | None = None  # the trial whose states are recorded
 
 
 _MODELS: dict = {}
@@ -91,7 +98,7 @@ def run_plan_job(job: PlanJob) -> list[dict]:
                                    sample_steps=params.plan.sample_steps)
         t0 = time.time()
         r = run_trial(spec, g, template, params, perception, dynamics,
-                      planner_config(params.plan, params.simulate, spec.spread_weight))
+                      planner_config(params.plan, params.simulate, spec.spread_weight), record=spec == job.example)
         out.append({**r, "wall_s": time.time() - t0})
     return out
 
@@ -172,13 +179,15 @@ def plan_garment(params, garment: str, template_path: Path, models_dir: Path, me
     pp, c = params.plan, params.compute
     t0 = time.time()
     specs = trial_specs(pp, garment)
+    example = example_spec(pp, garment)
     # Strided jobs: every job gets its share of each kind of trial (long folds, 4-sample runs), so the
     # workers finish together. Results do not depend on the split: each trial is seeded on its own.
     n_jobs = max(1, min(len(specs), 4 * c.workers))
-    jobs = [PlanJob(params, garment, str(template_path), str(models_dir), tuple(specs[k::n_jobs]))
+    jobs = [PlanJob(params, garment, str(template_path), str(models_dir), tuple(specs[k::n_jobs]), example)
             for k in range(n_jobs)]
     results = [r for rows in flows.map_items(run_plan_job, jobs, workers=c.workers, dask_address=c.dask_address,
                                              retries=c.retries, desc=f"plan {garment}") for r in rows]
+    records = [(r, r.pop("record")) for r in results if "record" in r]
     out = tables(pp, garment, results)
     out["wall_s"] = time.time() - t0
     thr = ["threshold_mm,success_rate"] + [f"{t:g},{out['success_vs_threshold'][f'{t:g}mm']:.4g}"
@@ -190,4 +199,10 @@ def plan_garment(params, garment: str, template_path: Path, models_dir: Path, me
     write_text(Path(plots_dir) / "plan_emd.csv", _emd_csv(results))
     write_text(Path(plots_dir) / "plan_emd_mean.csv", _emd_mean_csv(pp, garment, results))
     write_text(Path(plots_dir) / "plan_threshold.csv", "\n".join(thr) + "\n")
+    for r, rec in records:
+        write_npz(Path(plots_dir) / "plan_example.npz",
+                  {**rec, "task": np.array(r["task"]), "occlusion": np.array(r["occlusion"]),
+                   "index": np.int64(r["index"]), "emd_per_step_mm": np.array(r["emd_per_step_mm"]),
+                   "final_emd_mm": np.float64(r["final_emd_mm"]), "success": np.bool_(r["success"]),
+                   "success_emd_mm": np.float64(pp.success_emd_mm)})
     return out

@@ -55,8 +55,14 @@ def estimate(perception, observation_points: np.ndarray, seed: int) -> np.ndarra
     return perception.predict(torch.from_numpy(observation_points[None].astype(np.float32)), generator=g)[0, 0].numpy()
 
 
-def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynamics, planner_config) -> dict:
-    """One closed-loop trial; returns the EMD per step (true state), the final EMD and success."""
+def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynamics, planner_config,
+              record: bool = False) -> dict:
+    """One closed-loop trial; returns the EMD per step (true state), the final EMD and success.
+
+    With record=True the result also has "record" (arrays): the goal; the true states before each
+    action, after the last one and after the final release and settling (steps + 2); the estimates
+    before each action and after the last (steps + 1); the grasped vertices; the executed actions.
+    """
     pp, sim, seed = params.plan, params.simulate, params.seed
     rng_state = trial_rng(seed, garment, spec, 0)
     goal_scene = initial_scene(template, sim, rng_state, "gripper")  # one goal for every variant of a trial
@@ -76,6 +82,7 @@ def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynam
     h = dynamics.history
     est = [look()] * h
     curve = [emd_mm(scene.x, goal, pp.emd_points)]
+    states, grasps, actions = [scene.x.astype(np.float32)], [], []
     steps = 0
     for _ in range(budget):
         if emd_mm(est[-1], goal, pp.emd_points) < pp.success_emd_mm:
@@ -91,11 +98,21 @@ def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynam
         steps += 1
         curve.append(emd_mm(scene.x, goal, pp.emd_points))
         est.append(look())
+        if record:
+            states.append(scene.x.astype(np.float32))
+            grasps.append(plan.grasp)
+            actions.append(plan.actions[0])
     if releases:
         scene.release()
         scene.settle(0.5)
     final = emd_mm(scene.x, goal, pp.emd_points)
-    return {"task": spec.task, "index": spec.index, "occlusion": spec.occlusion, "dynamics": spec.dynamics,
+    extra = {}
+    if record:
+        extra["record"] = {"goal": goal.astype(np.float32), "states": np.stack(states + [scene.x.astype(np.float32)]),
+                           "estimates": np.stack(est[h - 1:]).astype(np.float32),
+                           "grasp": np.array(grasps, dtype=np.int64),
+                           "actions": np.array(actions, dtype=np.float32).reshape(-1, 3)}
+    return {**extra, "task": spec.task, "index": spec.index, "occlusion": spec.occlusion, "dynamics": spec.dynamics,
             "perception": spec.perception, "embodiment": spec.embodiment, "spread_weight": spec.spread_weight,
             "steps": steps, "budget": budget, "scripted_steps": scripted, "emd_per_step_mm": curve,
             "start_emd_mm": curve[0], "final_emd_mm": final, "success": bool(final < pp.success_emd_mm)}
