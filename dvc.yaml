@@ -294,6 +294,26 @@ stages:
         - reports/plots/${item}/plan_example.npz:  # one trial's states, for the report's image strip
             cache: false
 
+  report:  # the paper's tables and figures from the stages' outputs (no model runs); see reports/README.md
+    cmd: python stages/report.py --params params.yaml --reports reports --data data
+    deps:
+      - stages/report.py
+      - uniclothdiff/report
+      - data/assets
+      - data/simulate
+      - data/fuse
+      - reports/metrics
+      - reports/plots
+      - reports/timings
+    params:
+      - params.yaml:
+    outs:
+      - reports/tables.md:
+          cache: false
+    plots:  # PNG images: `dvc plots show` / `dvc plots diff` put them side by side
+      - reports/figures/results:
+          cache: false
+
 # Long-horizon dynamics MSE per step (the paper's Figure 5), one plot per default garment and input.
 # Columns also hold <method>_cd_mm, <method>_emd_mm and every _ci95 half-width; add entries for other garments.
 plots:

@@ -203,6 +203,94 @@ def cmd_plan(args) -> int:
     return 0
 
 
+def cmd_report(args) -> int:
+    """The paper's tables (reports/tables.md) and figures (reports/figures/results/) from this run's outputs."""
+    from .report import build_report
+
+    params = load_params(args.params)
+    r = build_report(params, Path(args.reports), Path(args.data))
+    print(f"report: tables for {', '.join(r['garments'])} and {r['figures']} figures in {r['wall_s']:.1f} s -> "
+          f"{Path(args.reports) / 'tables.md'}")
+    return 0
+
+
+def cmd_deploy(args) -> int:
+    """Bundle the DPM, DDM, templates and planner params for a robot host (models/bundle), checked in a fresh process."""
+    from .serve.bundle import MODELS
+    from .serve.stage import deploy
+
+    params = load_params(args.params)
+    models, assets, fuse = Path(args.models), Path(args.assets), Path(args.fuse)
+    need = {}
+    for g in params.garments:
+        need.update({str(assets / f"{g}.npz"): "assets", str(fuse / g / "manifest.json"): f"fuse@{g}",
+                     **_model_inputs(models, MODELS.values(), g)})
+    for path, stage in need.items():
+        if not Path(path).exists():
+            raise MissingInput(f"{path}: missing (run `dvc repro {stage}` first)")
+    m = deploy(params, models, assets, fuse, Path(args.out), Path(args.metrics), args.threads)
+    checks = ", ".join(f"{g} grasp {r['grasp_vertex']} (plan {r['plan_s']:.2f} s)" for g, r in m["garments"].items())
+    print(f"deploy: bundle {m['bundle_id']} ({m['files']} files, {m['bytes'] / 1e6:.1f} MB) -> {args.out}; "
+          f"a fresh process reproduced every plan ({checks}); {m['wall_s']:.1f} s")
+    return 0
+
+
+def cmd_serve(args) -> int:
+    """Serve /v1/estimate and /v1/plan over HTTP from a bundle (loopback unless a bearer token is set)."""
+    from .serve.server import serve
+
+    serve(args.bundle, args.host, args.port, args.token_file, args.threads, args.log_level, args.self_check)
+    return 0
+
+
+def cmd_plan_once(args) -> int:
+    """Plan once for a capture file (segmented cloud: PLY, PCD or NPZ `points`, base frame) towards a goal file."""
+    import json
+
+    from .data.npz import write_json
+    from .serve.stage import plan_request, read_state_file
+
+    budget = {k: getattr(args, k) for k in ("method", "iterations", "samples", "horizon") if getattr(args, k)}
+    req = plan_request(args.garment, read_state_file(args.capture), read_state_file(args.goal),
+                       embodiment=args.embodiment, budget=budget or None, seed=args.seed,
+                       uncertainty=args.uncertainty or None, return_states=args.states or None)
+    if args.url:
+        from .serve.client import Client, ServiceError
+        from .serve.server import read_token
+
+        import httpx
+
+        try:
+            with Client(args.url, token=read_token(args.token_file)) as client:
+                r = client.post("/v1/plan", req, arrays=False)
+        except ServiceError as err:
+            raise ValueError(f"{args.url}: refused with {err.status}: {err.detail}") from None
+        except httpx.HTTPError as err:
+            raise ValueError(f"{args.url}: {type(err).__name__}: {err}") from None
+    else:
+        from .serve.bundle import load_bundle
+        from .serve.engine import Engine
+
+        engine = Engine(load_bundle(args.bundle), args.threads)
+        r = engine.plan(engine.plan_request(req)).model_dump(mode="json")
+    if args.urdf:
+        from .serve.trajectory import joint_trajectory
+
+        qpos0 = [float(v) for v in args.initial_qpos.split(",")] if args.initial_qpos else None
+        t = joint_trajectory(args.urdf, args.ee_link, [r["grasp"]["position"], *r["waypoints"]], qpos0)
+        r["joint_trajectory"] = {"joints": t["joints"], "qpos": t["qpos"].tolist(),
+                                 "note": "first row: at the grasp point; then one row per waypoint"}
+    if args.out:
+        write_json(Path(args.out), r)
+    else:
+        print(json.dumps(r))
+    g = r["grasp"]
+    print(f"plan-once {args.garment}: grasp vertex {g['vertex']} at {[round(v, 3) for v in g['position']]} m, "
+          f"{len(r['waypoints'])} waypoints, cost {r['cost']:.4g}, {r['timing']['total_s']:.2f} s"
+          + (f" -> {args.out}" if args.out else ""), file=sys.stderr)
+    return 0
+
+
 def _write_timing(args, wall_s: float) -> None:
     """The stage's wall time and the machine it ran on, for the report's header (a DVC metric)."""
     from .data.npz import write_json
@@ -264,6 +352,53 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--params", default="params.yaml")
     s.add_argument("--out", default="data/captures")
     s.set_defaults(func=cmd_ingest)
+    s = sub.add_parser("report", help=cmd_report.__doc__)
+    s.add_argument("--params", default="params.yaml")
+    s.add_argument("--reports", default="reports", help="reads metrics/, plots/, timings/; writes tables.md, figures/")
+    s.add_argument("--data", default="data", help="reads assets/ and the simulate and fuse manifests")
+    s.set_defaults(func=cmd_report)
+    s = sub.add_parser("deploy", help=cmd_deploy.__doc__)
+    s.add_argument("--params", default="params.yaml")
+    s.add_argument("--models", default="models")
+    s.add_argument("--assets", default="data/assets")
+    s.add_argument("--fuse", default="data/fuse", help="held-out observations for the fresh-process check")
+    s.add_argument("--out", default="models/bundle")
+    s.add_argument("--metrics", default="reports/deploy.json")
+    s.add_argument("--threads", type=int, default=1, help="torch threads of the check (in-process and fresh)")
+    s.set_defaults(func=cmd_deploy)
+    s = sub.add_parser("serve", help=cmd_serve.__doc__)
+    s.add_argument("--bundle", default="models/bundle")
+    s.add_argument("--host", default="127.0.0.1", help="anything but loopback needs a token")
+    s.add_argument("--port", type=int, default=8000)
+    s.add_argument("--token-file", default=None, help="file whose first line is the bearer token (else "
+                                                       "$UNICLOTHDIFF_TOKEN)")
+    s.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
+    s.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"])
+    s.add_argument("--self-check", action="store_true", help="before serving, repeat the bundle's check plans "
+                                                             "here and refuse to start if they differ")
+    s.set_defaults(func=cmd_serve)
+    s = sub.add_parser("plan-once", help=cmd_plan_once.__doc__)
+    s.add_argument("capture", metavar="CAPTURE", help="PLY / PCD / NPZ `points` cloud (or NPZ `mesh`)")
+    s.add_argument("--goal", required=True, help="NPZ `mesh` (V, 3), or a cloud file like CAPTURE")
+    s.add_argument("--garment", required=True)
+    where = s.add_mutually_exclusive_group()
+    where.add_argument("--bundle", default="models/bundle", help="plan in this process from a bundle (default)")
+    where.add_argument("--url", default=None, help="or ask a running service, e.g. http://127.0.0.1:8000")
+    s.add_argument("--token-file", default=None, help="with --url: bearer token file (else $UNICLOTHDIFF_TOKEN)")
+    s.add_argument("--embodiment", default="gripper", choices=["gripper", "hand"])
+    s.add_argument("--method", default=None, choices=["cem", "mppi"])
+    s.add_argument("--iterations", type=int, default=None)
+    s.add_argument("--samples", type=int, default=None)
+    s.add_argument("--horizon", type=int, default=None)
+    s.add_argument("--seed", type=int, default=None)
+    s.add_argument("--uncertainty", action="store_true", help="add the per-vertex spread of DDM samples")
+    s.add_argument("--states", action="store_true", help="add the predicted states")
+    s.add_argument("--threads", type=int, default=None, help="torch threads (local planning)")
+    s.add_argument("--urdf", default=None, help="also solve joint positions for the waypoints (SAPIEN Pinocchio)")
+    s.add_argument("--ee-link", default=None, help="with --urdf: the end-effector link")
+    s.add_argument("--initial-qpos", default=None, help="with --urdf: comma-separated start joint positions")
+    s.add_argument("--out", default=None, help="write the plan JSON here (default: stdout)")
+    s.set_defaults(func=cmd_plan_once)
     for s in sub.choices.values():  # every stage verb can record its wall time
         s.add_argument("--timing", default=None, metavar="JSON", help="write the run's wall time here")
     return p

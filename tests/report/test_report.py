@@ -1,0 +1,130 @@
+"""The report stage on synthetic stage outputs: tables, figures, missing inputs."""
+import numpy as np
+import pytest
+from synthetic import write_study
+
+from uniclothdiff.report import build_report
+from uniclothdiff.report import figures as F
+from uniclothdiff.report import tables as T
+from uniclothdiff.report.inputs import load_garment
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    root = tmp_path_factory.mktemp("study")
+    params = write_study(root)
+    summary = build_report(params, root / "reports", root / "data", root)
+    return root, params, summary, (root / "reports" / "tables.md").read_text()
+
+
+def _rows(md: str, heading: str) -> list[list[str]]:
+    """The cells of the first markdown table after a heading."""
+    block = md.split(heading, 1)[1]
+    lines = [ln for ln in block.splitlines() if ln.startswith("|")]
+    out = []
+    for ln in lines[2:]:
+        out.append([c.strip() for c in ln.strip("|").split("|")])
+        if block.split(ln, 1)[1].startswith("\n\n") or block.split(ln, 1)[1].startswith("\n#"):
+            break
+    return out
+
+
+def test_formatting_helpers():
+    assert T.number(1234.5) == "1234" and T.number(12.345) == "12.3" and T.number(1.2345) == "1.23"
+    assert T.number(0.01234) == "0.012" and T.number(float("nan")) == "n/a"
+    assert T.ours({"mean": 6035.4, "ci95": 944.2, "n": 32}) == "6035 ± 944"
+    assert T.ours({"mean": 5.0, "ci95": None, "n": 1}) == "5.00 (n = 1)"
+    lo, hi = T.wilson(9, 10)
+    assert 0.59 < lo < 0.60 and 0.98 < hi < 0.99  # the textbook Wilson interval of 9/10
+    assert T.rate({"success": 9, "trials": 10}) == "9/10 [60%, 98%]"
+    assert T.md_table(["a", "b"], [[1, 2]]) == "| a | b |\n|---|---|\n| 1 | 2 |"
+
+
+def test_table1_has_our_values_next_to_the_papers_and_says_why_cells_are_empty(study):
+    md = study[3]
+    rows = {r[1]: r for r in _rows(md, "## Table 1")}
+    assert rows["**DPM**"][2:4] == ["1234 ± 100", "2.32 ± 0.21"]
+    assert rows["Transformer (DPM w/o diffusion)"][2:8] == ["2469 ± 200", "5.44 ± 0.41", "14.0 ± 1.00",
+                                                           "2.17 ± 0.19", "25.0 ± 3.00", "1.61 ± 0.45"]
+    assert rows["**DPM**"][8].startswith("not measured [")
+    assert "GarmentNets" not in rows  # the paper lists it for the T-shirt only, and we did not run it
+    note = rows["**DPM**"][8].split("[")[1].rstrip("]")
+    assert f"[{note}] real-world captures: not ingested" in md
+
+
+def test_dynamics_tables_and_ratios(study):
+    md = study[3]
+    t4 = {r[1]: r for r in _rows(md, "## Table 4")}
+    assert t4["**DDM**"][2:4] == ["100 ± 10.0", "0.05 ± 0.04"]
+    assert t4["GNN (AdaptiGraph-style)"][2] == "300 ± 30.0" and t4["No motion (reference)"][3] == "—"
+    t5 = {r[1]: r for r in _rows(md, "## Table 5")}
+    assert t5["Analytical simulator"][2] == "1200 ± 120" and "Analytical simulator" not in t4
+    assert "the DPM history itself is 777 mm² (cloth)" in md
+    ratios = {r[0]: r for r in _rows(md, "## Ratios")}
+    assert ratios["GNN / DDM, ground-truth input"][1:] == ["3.00", "15.0"]  # ours 300/100, the paper's 0.75/0.05
+    assert ratios["Transformer / DPM, state estimation"][1] == "2.00"
+
+
+def test_manipulation_tables(study):
+    md = study[3]
+    t2 = {r[1]: r for r in _rows(md, "## Table 2")}
+    assert t2["Self"][2:4] == ["3/4 [30%, 95%]", "9"] and t2["Comb."][5] == "3"
+    assert t2["Self"][4].startswith("1/1") and t2["Ext."][4].startswith("0/1")  # GNN trials by occlusion
+    t3 = {r[0]: r for r in _rows(md, "## Table 3")}
+    assert t3["**DDM + DPM**"][1:] == ["1/2 [9%, 91%]", "9"]
+    assert "| cloth | 0% | 40% |" in md
+
+
+def test_header_and_figure_links(study):
+    root, params, summary, md = study
+    assert "commit `unknown (not a git checkout)`" in md or "commit `" in md
+    from uniclothdiff.report.provenance import params_hash
+    assert f"hash `{params_hash(params)}`" in md and len(params_hash(params)) == 12
+    assert "| simulate@cloth | 1.0 |" in md and "| **total** | **10.0** |" in md
+    assert "| cloth | " in md.split("**Data**")[1] and "12 (3 held out)" in md
+    figs = sorted((root / "reports" / "figures" / "results").glob("*.png"))
+    assert summary["figures"] == len(figs) == 6
+    for f in figs:
+        assert f.stat().st_size > 5000 and f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+        assert f"(figures/results/{f.name})" in md
+
+
+def test_each_figure_builder_writes_a_png_on_synthetic_inputs(study, tmp_path):
+    root = study[0]
+    r = load_garment("cloth", root / "reports", root / "data")
+    faces = r.template.faces
+    made = [F.dynamics_curves({("cloth", "ground-truth"): r.curves["dynamics_gt"]}, tmp_path / "a.png"),
+            F.qualitative_rollouts(r.examples, "dynamics_perceived", faces, tmp_path / "b.png", "t"),
+            F.state_estimation(r.examples, faces, tmp_path / "c.png", "t"),
+            F.planning_curves({"cloth": r.plan_emd_mean}, {"cloth": r.plan_threshold}, {"cloth": 45.0},
+                              tmp_path / "d.png"),
+            F.planning_strip(r.plan_example, faces, tmp_path / "e.png", "t")]
+    for p in made:
+        assert p.stat().st_size > 5000
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["a.png", "b.png", "c.png", "d.png", "e.png"]  # no temp files
+
+
+def test_a_figure_that_fails_leaves_no_file(tmp_path):
+    with pytest.raises(KeyError):
+        F.state_estimation({}, np.zeros((1, 3), int), tmp_path / "x.png", "t")
+    assert not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("missing, stage", [("reports/metrics/cloth/plan.json", "plan@cloth"),
+                                            ("reports/plots/cloth/examples.npz", "evaluate@cloth"),
+                                            ("data/fuse/cloth/manifest.json", "fuse@cloth"),
+                                            ("reports/metrics/train_gnn-cloth.json", "train_gnn@cloth")])
+def test_a_missing_input_names_the_stage_to_run(tmp_path, missing, stage):
+    params = write_study(tmp_path)
+    (tmp_path / missing).unlink()
+    with pytest.raises(FileNotFoundError, match=rf"{missing}: missing \(run `dvc repro {stage}` first\)"):
+        build_report(params, tmp_path / "reports", tmp_path / "data", tmp_path)
+    assert not (tmp_path / "reports" / "tables.md").exists()
+
+
+def test_the_report_is_deterministic(tmp_path):
+    params = write_study(tmp_path)
+    build_report(params, tmp_path / "reports", tmp_path / "data", tmp_path)
+    first = (tmp_path / "reports" / "tables.md").read_text()
+    build_report(params, tmp_path / "reports", tmp_path / "data", tmp_path)
+    assert (tmp_path / "reports" / "tables.md").read_text() == first

@@ -1,0 +1,269 @@
+"""reports/tables.md: the paper's Tables 1-5 in its layouts, our value next to the published one.
+
+Every number in "ours" columns comes from the evaluate and plan stages' metric files (also DVC
+metrics, so `dvc metrics diff` compares them across commits). The paper's columns are its printed
+values with its own scale; a cell our run cannot fill says why.
+"""
+from __future__ import annotations
+
+import math
+
+from . import paper
+
+PERCEPTION_NAMES = {"garmentnets": "GarmentNets", "medor": "MEDOR", "template_fit": "Template fit (TRTM-style)",
+                    "transformer": "Transformer (DPM w/o diffusion)", "dpm": "**DPM**"}
+DYNAMICS_NAMES = {"gnn": "GNN (AdaptiGraph-style)", "transformer": "Transformer (DDM w/o diffusion)",
+                  "ddm": "**DDM**", "analytical": "Analytical simulator", "no_motion": "No motion (reference)"}
+VARIANT_NAMES = {"ddm+dpm": "**DDM + DPM**", "transformer+dpm": "Transformer + DPM", "gnn+dpm": "GNN + DPM",
+                 "ddm+transformer": "DDM + Transformer", "transformer+transformer": "Transformer + Transformer",
+                 "gnn+transformer": "GNN + Transformer"}
+OCCLUSIONS = {"self": "Self", "external": "Ext.", "combined": "Comb."}
+NOT_IN_PAPER = "—"
+NO_CAPTURES = "real-world captures: not ingested (`uniclothdiff ingest`, then `evaluate --captures`; README)."
+GNN_TRIALS = ("the default study runs the GNN only in the fold trials of Table 3 (plan.variant_trials), "
+              "with occlusion types in turn.")
+NO_VARIANTS = "plan.variant_trials = 0: the variant trials were not run."
+
+
+def md_table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def number(x: float) -> str:
+    """Three significant figures, without exponents for the sizes the tables hold."""
+    if x is None or not math.isfinite(x):
+        return "n/a"
+    a = abs(x)
+    digits = 0 if a >= 100 else 1 if a >= 10 else 2 if a >= 1 else 3
+    return f"{x:.{digits}f}"
+
+
+def ours(s: dict | None) -> str:
+    """A metric summary {mean, ci95, n} as 'mean ± ci'."""
+    if not s or s.get("mean") is None:
+        return "n/a"
+    ci = s.get("ci95")
+    return f"{number(s['mean'])} ± {number(ci)}" if ci is not None else f"{number(s['mean'])} (n = {s.get('n', 1)})"
+
+
+def published(v: tuple | None) -> str:
+    return NOT_IN_PAPER if v is None else f"{v[0]:g} ± {v[1]:g}"
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """Wilson score 95% interval of a success rate k / n."""
+    if n == 0:
+        return (math.nan, math.nan)
+    p = k / n
+    d = 1 + z * z / n
+    mid = (p + z * z / (2 * n)) / d
+    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
+    return (max(0.0, mid - half), min(1.0, mid + half))
+
+
+def rate(cell: dict | None) -> str:
+    """Successes / trials with the Wilson 95% interval of the rate."""
+    if not cell or not cell.get("trials"):
+        return "no trials"
+    k, n = cell["success"], cell["trials"]
+    lo, hi = wilson(k, n)
+    return f"{k}/{n} [{lo:.0%}, {hi:.0%}]"
+
+
+class Notes:
+    """Numbered footnotes for cells the run cannot fill."""
+
+    def __init__(self):
+        self.items: list[str] = []
+
+    def __call__(self, text: str) -> str:
+        if text not in self.items:
+            self.items.append(text)
+        return f"[{self.items.index(text) + 1}]"
+
+    def markdown(self) -> str:
+        return "\n".join(f"[{k + 1}] {t}  " for k, t in enumerate(self.items))
+
+
+def table1(results: dict, notes: Notes) -> str:
+    """State estimation: simulation MSE / CD / EMD and real-world CD / EMD per garment and method."""
+    s = paper.TABLE1_SCALE
+    header = ["Garment", "Method", "MSE mm²", f"paper MSE {s}", "CD mm", f"paper CD {s}", "EMD mm",
+              f"paper EMD {s}", "real CD mm", f"paper real CD {s}", "real EMD mm", f"paper real EMD {s}"]
+    rows = []
+    for g, r in results.items():
+        pub = paper.TABLE1.get(g, {})
+        methods, skipped = r.perception["methods"], r.perception.get("not_reproduced", {})
+        real = r.perception.get("real_world")
+        for name in PERCEPTION_NAMES:
+            if name not in methods and name not in pub:
+                continue
+            p = pub.get(name, {})
+            if name in methods:
+                m = methods[name]
+                sim = [ours(m["mse_mm2"]), ours(m["cd_mm"]), ours(m["emd_mm"])]
+                if isinstance(real, dict) and name in real:
+                    rw = [ours(real[name]["cd_mm"]), ours(real[name]["emd_mm"])]
+                else:
+                    rw = [f"not measured {notes(NO_CAPTURES)}"] * 2
+            else:
+                why = skipped.get(name, "not part of this study")
+                cell = f"not reproduced {notes(f'{PERCEPTION_NAMES[name]}: {why}.')}"
+                sim, rw = [cell] * 3, [cell] * 2
+            rows.append([g, PERCEPTION_NAMES[name], sim[0], published(p.get("mse")), sim[1], published(p.get("cd")),
+                         sim[2], published(p.get("emd")), rw[0], published(p.get("real_cd")), rw[1],
+                         published(p.get("real_emd"))])
+    return md_table(header, rows)
+
+
+def _dynamics_table(results: dict, key: str, pub_table: dict) -> str:
+    sc = paper.DYNAMICS_SCALE
+    header = ["Garment", "Method", "MSE mm²", f"paper MSE {sc['mse']}", "CD mm", f"paper CD {sc['cd']}", "EMD mm",
+              f"paper EMD {sc['emd']}", "final-step MSE mm²"]
+    rows = []
+    for g, r in results.items():
+        methods, pub = r.dynamics[key]["methods"], pub_table.get(g, {})
+        for name in DYNAMICS_NAMES:
+            if name not in methods:
+                continue
+            m, p = methods[name], pub.get(name, {})
+            rows.append([g, DYNAMICS_NAMES[name], ours(m["mse_mm2"]), published(p.get("mse")), ours(m["cd_mm"]),
+                         published(p.get("cd")), ours(m["emd_mm"]), published(p.get("emd")),
+                         ours(m.get("final_step_mse_mm2"))])
+    return md_table(header, rows)
+
+
+def table4(results: dict) -> str:
+    """Dynamics from ground-truth (simulator) states."""
+    return _dynamics_table(results, "dynamics_gt", paper.TABLE4)
+
+
+def table5(results: dict) -> str:
+    """Dynamics from the DPM's estimates of the fused clouds."""
+    return _dynamics_table(results, "dynamics_perceived", paper.TABLE5)
+
+
+def dynamics_protocol(results: dict, key: str) -> str:
+    parts = []
+    for g, r in results.items():
+        d = r.dynamics[key]
+        parts.append(f"{g}: {d['episodes']} held-out episodes, {d['horizon']} actions from frame {d['start_frame']}")
+    extra = ""
+    if key == "dynamics_perceived":
+        extra = "; the DPM history itself is " + ", ".join(
+            f"{number(r.dynamics[key]['perceived_history_mse_mm2'])} mm² ({g})" for g, r in results.items()) + \
+            " from the truth"
+    return "Mean over the rollout's steps, then mean ± 95% CI over episodes (" + "; ".join(parts) + extra + ")."
+
+
+def table2(results: dict, notes: Notes) -> str:
+    """Success by occlusion type: ours (simulated trials) next to the paper's real-world trials."""
+    n = paper.TABLE2_TRIALS
+    header = ["Garment", "Occlusion", "DDM + DPM (ours)", f"paper Ours /{n}", "GNN + DPM (ours, fold trials)",
+              f"paper GNN /{n}"]
+    rows = []
+    for g, r in results.items():
+        t2 = r.plan["table2_task_occlusion"]
+        pub = paper.TABLE2.get(g)
+        gnn = [t for t in r.plan_trials if t["dynamics"] == "gnn" and t["perception"] == "dpm"
+               and t["embodiment"] == "gripper" and not t["spread_weight"]]
+        for k, occ in enumerate(OCCLUSIONS):
+            cells = [t2[task][occ] for task in t2 if occ in t2[task]]
+            main = {"success": sum(c["success"] for c in cells), "trials": sum(c["trials"] for c in cells)}
+            gr = [t for t in gnn if t["occlusion"] == occ]
+            g_cell = {"success": sum(t["success"] for t in gr), "trials": len(gr)}
+            rows.append([g, OCCLUSIONS[occ], rate(main), str(pub["ddm"][k]) if pub else NOT_IN_PAPER,
+                         rate(g_cell) if gr else f"no trials {notes(GNN_TRIALS)}",
+                         str(pub["gnn"][k]) if pub else NOT_IN_PAPER])
+    return md_table(header, rows)
+
+
+def table2_tasks(results: dict) -> str:
+    """Our per-task breakdown of Table 2 (the paper's trials are real-world and not split by task)."""
+    header = ["Garment", "Task", *OCCLUSIONS.values(), "all", "mean final EMD mm"]
+    rows = []
+    for g, r in results.items():
+        for task, cells in r.plan["table2_task_occlusion"].items():
+            rows.append([g, task, *(rate(cells.get(o)) for o in OCCLUSIONS), rate(cells["all"]),
+                         number(cells["all"]["final_emd_mm"])])
+    return md_table(header, rows)
+
+
+def table3(results: dict, notes: Notes) -> str:
+    """Success of each dynamics + perception variant on the fold task."""
+    header = ["Dynamics + Perception"]
+    for g in results:
+        header += [f"{g} (ours)", f"{g} paper /10"]
+    rows = []
+    for v, label in VARIANT_NAMES.items():
+        row = [label]
+        for g, r in results.items():
+            t3 = r.plan.get("table3_variants")
+            row.append(rate(t3.get(v)) if t3 else f"not run {notes(NO_VARIANTS)}")
+            pub = paper.TABLE3.get(g)
+            row.append(str(pub[v]) if pub else NOT_IN_PAPER)
+        rows.append(row)
+    return md_table(header, rows)
+
+
+RATIOS = [  # (label, table key, numerator, denominator)
+    ("GNN / DDM, ground-truth input", "dynamics_gt", "gnn", "ddm"),
+    ("Transformer / DDM, ground-truth input", "dynamics_gt", "transformer", "ddm"),
+    ("GNN / DDM, perceived input", "dynamics_perceived", "gnn", "ddm"),
+    ("Transformer / DDM, perceived input", "dynamics_perceived", "transformer", "ddm"),
+    ("Transformer / DPM, state estimation", "perception", "transformer", "dpm"),
+    ("Template fit / DPM, state estimation", "perception", "template_fit", "dpm"),
+]
+
+
+def ratios(results: dict) -> str:
+    """MSE ratios: unitless, so ours and the paper's are directly comparable."""
+    header = ["MSE ratio"]
+    for g in results:
+        header += [f"{g} (ours)", f"{g} paper"]
+    rows = []
+    pub_tables = {"dynamics_gt": paper.TABLE4, "dynamics_perceived": paper.TABLE5}
+    for label, key, a, b in RATIOS:
+        row = [label]
+        for g, r in results.items():
+            methods = (r.perception if key == "perception" else r.dynamics[key])["methods"]
+            mine = (methods[a]["mse_mm2"]["mean"] / methods[b]["mse_mm2"]["mean"]
+                    if a in methods and b in methods and methods[b]["mse_mm2"]["mean"] else None)
+            pub = (paper.TABLE1 if key == "perception" else pub_tables[key]).get(g, {})
+            their = pub[a]["mse"][0] / pub[b]["mse"][0] if a in pub and b in pub else None
+            row += [number(mine) if mine is not None else "n/a", number(their) if their is not None else NOT_IN_PAPER]
+        rows.append(row)
+    return md_table(header, rows)
+
+
+def uncertainty(results: dict) -> str:
+    """Does the diffusion samples' spread flag the error? Spearman of per-vertex spread vs error."""
+    header = ["Garment", "Model", "input", "samples", "mean spread mm", "Spearman (pooled)", "Spearman per item"]
+    rows = []
+    for g, r in results.items():
+        blocks = [("DPM", "fused cloud", r.perception.get("uncertainty", {}).get("dpm"))]
+        blocks += [("DDM", label, r.dynamics[k].get("uncertainty", {}).get("ddm"))
+                   for k, label in (("dynamics_gt", "ground truth"), ("dynamics_perceived", "perceived"))]
+        for model, inp, u in blocks:
+            if u:
+                rows.append([g, model, inp, str(u["samples"]), number(u["mean_spread_mm"]),
+                             number(u["spearman_pooled"]), ours(u["spearman_per_item"])])
+    return md_table(header, rows)
+
+
+def planning_extras(results: dict) -> str:
+    """Gripper vs hand, uncertainty-aware planning, success against the EMD threshold."""
+    header = ["Garment", "gripper", "hand", "uncertainty-aware off", "uncertainty-aware on"]
+    rows = []
+    for g, r in results.items():
+        e, u = r.plan.get("embodiment", {}), r.plan.get("uncertainty_aware", {})
+        rows.append([g, rate(e.get("gripper")), rate(e.get("hand")),
+                     rate(u.get("off")) if u else "not run", rate(u.get("on")) if u else "not run"])
+    out = md_table(header, rows)
+    thr = list(next(iter(results.values())).plan["success_vs_threshold"])
+    rows = [[g, *(f"{r.plan['success_vs_threshold'].get(t, float('nan')):.0%}" for t in thr)]
+            for g, r in results.items()]
+    return out + "\n\nSuccess rate of the Table 2 trials against the EMD threshold:\n\n" + md_table(
+        ["Garment", *[f"EMD < {t}" for t in thr]], rows)
