@@ -127,6 +127,22 @@ def test_plan_writes_the_manipulation_tables_and_curves(project):
     assert rates[0] == "threshold_mm,success_rate" and len(rates) == 1 + len(plan["success_vs_threshold"])
 
 
+def test_report_writes_every_table_and_figure_from_the_run(project):
+    md = (project / "reports" / "tables.md").read_text()
+    for heading in ("## Table 1", "## Table 2", "## Table 3", "## Table 4", "## Table 5", "## Ratios"):
+        assert heading in md
+    assert "| simulate@cloth |" in md and "| plan@cloth |" in md  # the stages' wall times
+    t4 = md.split("## Table 4")[1].split("## Table 5")[0]
+    assert "| cloth | **DDM** | " in t4 and "n/a" not in t4
+    figures = project / "reports" / "figures" / "results"
+    for name in ("dynamics_mse", "rollouts_gt_cloth", "rollouts_perceived_cloth", "state_estimation_cloth",
+                 "plan_trial_cloth", "planning"):
+        assert (figures / f"{name}.png").stat().st_size > 5000
+        assert f"figures/results/{name}.png" in md
+    plots = json.JSONDecoder().raw_decode(_run(["dvc", "plots", "show", "--json"], project))[0]
+    assert any("figures/results/planning.png" in key for key in plots["data"])
+
+
 def test_changing_the_ddm_learning_rate_retrains_only_the_ddms(project):
     p = yaml.safe_load((project / "params.yaml").read_text())
     p["ddm"]["lr"] = 5e-4

@@ -59,7 +59,7 @@ def dynamics_curves(curves: dict, path: Path, metric: str = "mse_mm2") -> Path:
     """
     garments = list(dict.fromkeys(g for g, _ in curves))
     inputs = list(dict.fromkeys(i for _, i in curves))
-    with figure(path, figsize=(4.2 * len(garments), 3.2 * len(inputs))) as fig:
+    with figure(path, figsize=(4.2 * len(garments), 3.2 * len(inputs) + 0.4), layout="constrained") as fig:
         axes = np.atleast_2d(fig.subplots(len(inputs), len(garments), squeeze=False))
         for (g, inp), df in curves.items():
             ax = axes[inputs.index(inp), garments.index(g)]
@@ -73,7 +73,11 @@ def dynamics_curves(curves: dict, path: Path, metric: str = "mse_mm2") -> Path:
                     ax.fill_between(df["step"], y - ci, y + ci, color=COLORS.get(m), alpha=0.15, lw=0)
             ax.set(title=f"{g}: {inp} input", xlabel="prediction step", ylabel="vertex MSE (mm²)")
             ax.set_ylim(bottom=0)
-        axes[0, 0].legend(loc="upper left")
+        handles = {}
+        for ax in axes.ravel():  # one legend for every method of every panel
+            for h, label in zip(*ax.get_legend_handles_labels()):
+                handles.setdefault(label, h)
+        fig.legend(handles.values(), handles.keys(), loc="outside lower center", ncols=len(handles))
     return path
 
 
@@ -161,14 +165,15 @@ def state_estimation(examples: dict, faces: np.ndarray, path: Path, title: str) 
     return path
 
 
-def planning_curves(emd_mean: dict, threshold: dict, success_mm: dict, path: Path) -> Path:
+def planning_curves(emd_mean: dict, threshold: dict, success_mm: dict, path: Path,
+                    variant_task: dict | None = None) -> Path:
     """Per garment: mean EMD to the goal after each action per system variant, and success vs threshold.
 
     emd_mean / threshold: {garment: DataFrame} (plan_emd_mean.csv / plan_threshold.csv);
-    success_mm: {garment: the success threshold of the study}.
+    success_mm: {garment: the success threshold of the study}; variant_task: {garment: task of the variant trials}.
     """
     garments = list(emd_mean)
-    with figure(path, figsize=(8.4, 3.0 * len(garments))) as fig:
+    with figure(path, figsize=(8.4, 3.0 * len(garments)), layout="constrained") as fig:
         axes = fig.subplots(len(garments), 2, squeeze=False)
         for i, g in enumerate(garments):
             ax = axes[i, 0]
@@ -178,7 +183,8 @@ def planning_curves(emd_mean: dict, threshold: dict, success_mm: dict, path: Pat
                 ax.plot(df["step"], df[col], marker="o", ms=2.5, color=COLORS.get(dyn),
                         ls="-" if per == "dpm" else ":", label=f"{LABELS.get(dyn, dyn)} + {LABELS.get(per, per)}")
             ax.axhline(success_mm[g], color="k", lw=0.8, ls="--", label="success threshold")
-            ax.set(title=f"{g}: EMD to the goal (fold trials)", xlabel="executed actions", ylabel="EMD (mm)")
+            task = (variant_task or {}).get(g, "variant")
+            ax.set(title=f"{g}: EMD to the goal ({task} trials)", xlabel="executed actions", ylabel="EMD (mm)")
             ax.set_ylim(bottom=0)
             ax.legend(fontsize=7)
             ax = axes[i, 1]

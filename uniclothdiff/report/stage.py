@@ -38,7 +38,8 @@ def build_figures(results: dict, out: Path) -> dict[str, Path]:
                                    f"{g}: {rec['task']} trial {int(rec['index'])}, {rec['occlusion']} occlusion")
     made["Planning: EMD to the goal per action and success against the threshold"] = figures.planning_curves(
         {g: r.plan_emd_mean for g, r in results.items()}, {g: r.plan_threshold for g, r in results.items()},
-        {g: r.plan["success_emd_mm"] for g, r in results.items()}, out / "planning.png")
+        {g: r.plan["success_emd_mm"] for g, r in results.items()}, out / "planning.png",
+        {g: next((t["task"] for t in r.plan_trials if t["dynamics"] != "ddm"), "variant") for g, r in results.items()})
     return made
 
 
