@@ -294,6 +294,41 @@ stages:
         - reports/plots/${item}/plan_example.npz:  # one trial's states, for the report's image strip
             cache: false
 
+  deploy:  # the robot-host bundle (DPM, DDM, templates, planner params, manifest) checked in a fresh process
+    cmd: >-
+      python stages/deploy.py --params params.yaml --models models --assets data/assets --fuse data/fuse
+      --out models/bundle --metrics reports/deploy.json --timing reports/timings/deploy.json
+    deps:
+      - stages/deploy.py
+      - uniclothdiff/serve
+      - uniclothdiff/planning
+      - uniclothdiff/rollouts.py
+      - uniclothdiff/perception
+      - uniclothdiff/models
+      - uniclothdiff/fitting.py
+      - uniclothdiff/checkpoint.py
+      - uniclothdiff/data
+      - uniclothdiff/assets/template.py
+      - data/assets
+      - data/fuse
+      - models/dpm
+      - models/ddm
+    params:
+      - seed
+      - garments
+      - simulate
+      - fuse
+      - plan
+      - ddm
+      - deploy
+    outs:
+      - models/bundle
+    metrics:
+      - reports/deploy.json:
+          cache: false
+      - reports/timings/deploy.json:
+          cache: false
+
   report:  # the paper's tables and figures from the stages' outputs (no model runs); see reports/README.md
     cmd: python stages/report.py --params params.yaml --reports reports --data data
     deps:

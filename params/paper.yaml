@@ -178,3 +178,20 @@ plan:
   success_emd_mm: 20.0
   thresholds_mm: [5.0, 10.0, 15.0, 20.0, 30.0, 45.0, 60.0, 80.0]
   emd_points: 1024
+deploy:                   # the robot-host bundle (models/bundle) and `uniclothdiff serve`
+  max_points: 200000      # points per cloud in a request (413 above)
+  min_points: 64          # fewest points, also after the fuse.voxel_m grid (422 below)
+  max_body_bytes: 33554432  # 32 MiB request body (413 above)
+  max_pending: 32         # requests waiting for the engine (429 above)
+  max_history: 8          # previous observations a plan request may carry
+  workspace_min_m: [-1.0, -1.0, -0.3]    # robot base frame, z up; every cloud and mesh must lie inside
+  workspace_max_m: [1.0, 1.0, 1.0]       # (catches millimetres and camera frames; cloth may hang off the table)
+  floor_m: 0.0            # table surface height in the base frame: the grasped point stays above it
+  max_iterations: 10      # caps of a request's planner budget (defaults: plan.iterations / samples / horizon)
+  max_samples: 32
+  max_horizon: 10
+  uncertainty_samples: 8  # samples of the spread returned when a request asks for uncertainty
+  scale_range: [0.8, 1.25]  # scale + ICP alignment of an estimate to its cloud
+  icp_max_distance_m: 0.02
+  icp_iterations: 30
+  icp_max_rotation_deg: 30.0

@@ -215,7 +215,7 @@ def cmd_report(args) -> int:
 
 
 def cmd_deploy(args) -> int:
-    """Bundle the DPM, DDM, templates and planner params for a robot host (models/bundle), checked in a fresh process."""
+    """Bundle the DPM, DDM, templates and planner params for a robot host (models/bundle), checked afresh."""
     from .serve.bundle import MODELS
     from .serve.stage import deploy
 

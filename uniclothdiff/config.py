@@ -332,6 +332,45 @@ class PlanParams(_Section):
         return self
 
 
+class DeployParams(_Section):
+    """The deploy stage's bundle and the planning service (`uniclothdiff serve`): request limits,
+    the robot's workspace and table height in its base frame, planner budget caps, alignment."""
+
+    max_points: int = Field(200_000, ge=16, le=10_000_000, description="points per cloud in a request")
+    min_points: int = Field(64, ge=1, le=1_000_000,
+                            description="fewest points of a cloud, also after the fuse.voxel_m grid")
+    max_body_bytes: int = Field(33_554_432, ge=1024, le=2**31 - 1, description="request body limit (bytes)")
+    max_pending: int = Field(32, ge=1, le=10_000, description="requests waiting for the engine; more get 429")
+    max_history: int = Field(8, ge=0, le=64, description="previous observations a plan request may carry")
+    workspace_min_m: tuple[float, float, float] = (-1.0, -1.0, -0.3)
+    workspace_max_m: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    floor_m: float = Field(0.0, ge=-10.0, le=10.0,
+                           description="table surface height in the robot base frame (the grasp path stays above)")
+    max_iterations: int = Field(10, ge=1, le=1000, description="cap of a request's planner iterations")
+    max_samples: int = Field(32, ge=2, le=100_000, description="cap of a request's action samples per iteration")
+    max_horizon: int = Field(10, ge=1, le=64, description="cap of a request's planning horizon")
+    uncertainty_samples: int = Field(8, ge=2, le=256, description="DDM / DPM samples of a request's spread")
+    scale_range: tuple[float, float] = (0.8, 1.25)
+    icp_max_distance_m: float = Field(0.02, gt=0.0, le=1.0, description="ICP correspondence distance")
+    icp_iterations: int = Field(30, ge=1, le=1000)
+    icp_max_rotation_deg: float = Field(30.0, ge=0.0, le=180.0, description="larger ICP rotations are refused")
+
+    @model_validator(mode="after")
+    def _ranges(self):
+        if any(a >= b for a, b in zip(self.workspace_min_m, self.workspace_max_m)):
+            raise ValueError(f"workspace_min_m = {list(self.workspace_min_m)} must be below "
+                             f"workspace_max_m = {list(self.workspace_max_m)} on every axis")
+        if not self.workspace_min_m[2] <= self.floor_m <= self.workspace_max_m[2]:
+            raise ValueError(f"floor_m = {self.floor_m} must lie within the workspace heights "
+                             f"[{self.workspace_min_m[2]}, {self.workspace_max_m[2]}]")
+        if self.min_points > self.max_points:
+            raise ValueError(f"min_points = {self.min_points} must be <= max_points = {self.max_points}")
+        _range(0.1, 10.0, "scale_range")(self.scale_range)
+        if not self.scale_range[0] <= 1.0 <= self.scale_range[1]:
+            raise ValueError(f"scale_range = {list(self.scale_range)} must contain 1.0")
+        return self
+
+
 class Params(_Section):
     seed: int = Field(0, ge=0, le=2**31 - 1)
     garments: list[str] = Field(..., min_length=1)
@@ -345,6 +384,7 @@ class Params(_Section):
     template_fit: TemplateFitParams = TemplateFitParams()
     evaluate: EvaluateParams = EvaluateParams()
     plan: PlanParams = PlanParams()
+    deploy: DeployParams = DeployParams()
 
     @model_validator(mode="after")
     def _garments_have_specs(self):

@@ -1,0 +1,40 @@
+"""The engine: per-request seeds, history, the uncertainty-aware planner, and one code path for every caller."""
+import numpy as np
+
+from uniclothdiff.serve.wire import NPZ, JSON, decode_body, encode_json, encode_npz
+
+
+def _plan(engine, body):
+    return engine.plan(engine.plan_request(body))
+
+
+def test_the_same_request_gives_the_same_plan_and_another_seed_another(engine, study):
+    body = {"garment": "cloth", "observation": {"points": study.cloud}, "goal": {"mesh": study.goal}}
+    a, b, c = _plan(engine, body), _plan(engine, body), _plan(engine, {**body, "seed": 7})
+    np.testing.assert_array_equal(a.waypoints, b.waypoints)
+    assert a.seed == engine.bundle.seed and c.seed == 7
+    assert not np.array_equal(a.actions, c.actions)
+
+
+def test_json_and_npz_bodies_validate_to_the_same_request(engine, study):
+    body = {"garment": "cloth", "observation": {"points": study.cloud}, "history": [{"mesh": study.now}],
+            "goal": {"mesh": study.goal}, "budget": {"samples": 4}, "seed": 2}
+    limit = engine.bundle.deploy.max_body_bytes
+    via_json = engine.plan_request(decode_body(encode_json(body), JSON, limit))
+    via_npz = engine.plan_request(decode_body(encode_npz(body), NPZ, limit))
+    np.testing.assert_array_equal(via_json.observation.points, via_npz.observation.points)
+    np.testing.assert_array_equal(via_json.history[0].mesh, via_npz.history[0].mesh)
+    assert via_json.budget == via_npz.budget and via_json.seed == via_npz.seed == 2
+    np.testing.assert_array_equal(engine.plan(via_json).waypoints, engine.plan(via_npz).waypoints)
+
+
+def test_only_the_last_history_frames_count_and_uncertainty_aware_planning_runs(engine, study):
+    h = engine.bundle.garments["cloth"].history
+    body = {"garment": "cloth", "observation": {"mesh": study.now}, "goal": {"mesh": study.goal}}
+    older = [{"mesh": study.goal}] * 3  # beyond the DDM's history: ignored
+    recent = [{"mesh": study.now}] * (h - 1)
+    a = _plan(engine, {**body, "history": recent})
+    b = _plan(engine, {**body, "history": older + recent})
+    np.testing.assert_array_equal(a.waypoints, b.waypoints)
+    aware = _plan(engine, {**body, "uncertainty_aware": True, "uncertainty": True})
+    assert np.isfinite(aware.cost) and aware.uncertainty.spread_m.shape == (len(aware.actions), 64)

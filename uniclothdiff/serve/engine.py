@@ -1,0 +1,245 @@
+"""The in-process estimator and planner over a loaded bundle: one code path for the HTTP service,
+`uniclothdiff plan-once` and the deploy stage's check.
+
+Estimate: the cloud is voxelised and resampled to the DPM's input size exactly as `uniclothdiff
+ingest` does (fuse.voxel_m, fuse.points, no augmentation), estimated with the DPM (first sample, as
+in the closed-loop trials), then fitted onto the cloud by scale + ICP (alignment.py).
+
+Plan: the current state (a cloud's estimate or a given mesh), earlier observations if any (the
+oldest repeated to fill the DDM's history, as the trials do at their start) and the goal go through
+the CEM / MPPI planner with the DDM, at the bundle's plan params or the request's budget. A held
+vertex is kept until its estimate is within plan.regrasp_m of its goal (the trials' rule).
+
+Every random draw is seeded from the request's seed (fresh generators and a fresh LearnedDynamics
+per request), and requests are served one at a time under a lock, so the same request gives the
+same answer however many arrive together.
+
+Where the model work runs: by default on the caller's thread. The service instead hands it to one
+thread that runs `serve_forever` (the main thread, see server.Service): with torch's CPU threads
+the same plan took about 1.7x longer when driven from a worker thread than from the main thread
+(measured on the default study's 2-core machine).
+"""
+from __future__ import annotations
+
+import queue
+import threading
+import time
+import zlib
+from concurrent.futures import Future
+from dataclasses import replace
+
+import numpy as np
+import torch
+
+from ..perception.fusion import augment_points
+from ..planning.planner import Planner
+from ..planning.stage import planner_config
+from ..planning.trials import estimate as dpm_estimate
+from ..rollouts import LearnedDynamics
+from .alignment import AlignConfig, align_to_cloud
+from .schema import (Alignment, EstimateRequest, EstimateResponse, Grasp, Limits, PlanBudget, PlanRequest,
+                     PlanResponse, RequestError, Timing, Uncertainty, validate)
+
+# Stream tags of the per-request seeds (any fixed, distinct numbers).
+_RESAMPLE, _DPM, _DPM_SPREAD, _PLANNER, _DDM, _DDM_SPREAD = range(6)
+
+
+def _seed(seed: int, garment: str, stream: int, index: int = 0) -> int:
+    return int(np.random.SeedSequence([seed, zlib.crc32(garment.encode()), stream, index]).generate_state(1)[0])
+
+
+def spread_m(samples: np.ndarray) -> np.ndarray:
+    """Per-vertex spread over the first axis: sqrt of the summed per-axis variance (m)."""
+    return np.sqrt(np.asarray(samples, dtype=np.float64).var(axis=0).sum(axis=-1))
+
+
+class Engine:
+    """Estimates and plans over a loaded bundle; thread-safe (one request at a time)."""
+
+    def __init__(self, bundle, threads: int | None = None):
+        self.bundle = bundle
+        self.limits = Limits.of(bundle)
+        self.align_config = AlignConfig.from_params(bundle.deploy)
+        self._lock = threading.Lock()
+        self._jobs: queue.Queue | None = None  # set while a thread runs serve_forever
+        self._worker: threading.Thread | None = None
+        if threads:
+            torch.set_num_threads(threads)
+
+    def serve_forever(self, stop: threading.Event, poll_s: float = 0.05) -> None:
+        """Run every request's model work on the calling thread until stop is set."""
+        jobs: queue.Queue = queue.Queue()
+        self._jobs, self._worker = jobs, threading.current_thread()
+        try:
+            while not stop.is_set():
+                try:
+                    fn, req, since, future = jobs.get(timeout=poll_s)
+                except queue.Empty:
+                    continue
+                if future.set_running_or_notify_cancel():
+                    try:
+                        future.set_result(self._locked(fn, req, since=since))
+                    except Exception as err:  # handed to the waiting request (RequestError -> 4xx)
+                        future.set_exception(err)
+                    except BaseException:  # Ctrl+C: the request fails, the interrupt goes on
+                        future.set_exception(RuntimeError("the engine stopped"))
+                        raise
+        finally:
+            self._jobs = self._worker = None
+            while not jobs.empty():
+                jobs.get_nowait()[3].set_exception(RuntimeError("the engine stopped"))
+
+    # ------------------------------------------------------------------ requests
+
+    def estimate_request(self, obj) -> EstimateRequest:
+        """A decoded body as a validated estimate request (RequestError otherwise)."""
+        return validate(EstimateRequest, obj, self.limits)
+
+    def plan_request(self, obj) -> PlanRequest:
+        """A decoded body as a validated plan request (RequestError otherwise)."""
+        return validate(PlanRequest, obj, self.limits)
+
+    def health(self) -> dict:
+        b = self.bundle
+        return {"status": "ok", "bundle_id": b.bundle_id, "commit": b.manifest.get("commit"),
+                "device": "cpu", "threads": torch.get_num_threads(),
+                "garments": {g: {"vertices": m.n_vertices, "history": m.history, "embodiment": m.embodiment}
+                             for g, m in b.garments.items()},
+                "limits": {"max_points": b.deploy.max_points, "min_points": b.deploy.min_points,
+                           "max_body_bytes": b.deploy.max_body_bytes,
+                           "workspace_min_m": list(b.deploy.workspace_min_m),
+                           "workspace_max_m": list(b.deploy.workspace_max_m),
+                           "max_iterations": b.deploy.max_iterations, "max_samples": b.deploy.max_samples,
+                           "max_horizon": b.deploy.max_horizon, "max_history": b.deploy.max_history},
+                "plan_defaults": {"method": b.plan.method, "iterations": b.plan.iterations,
+                                  "samples": b.plan.samples, "horizon": b.plan.horizon}}
+
+    # ------------------------------------------------------------------ estimate
+
+    def _cloud_to_mesh(self, garment: str, points: np.ndarray, seed: int, index: int, align: bool, name: str):
+        """(vertices (V, 3), resampled cloud, distinct points, alignment info | None) of one cloud."""
+        fp, dp = self.bundle.fuse, self.bundle.deploy
+        rng = np.random.default_rng(_seed(seed, garment, _RESAMPLE, index))
+        pts, info = augment_points(rng, points, (0.0, 0.0), 0.0, fp.voxel_m, fp.points)
+        if info["n_unique"] < dp.min_points:
+            raise RequestError(422, f"{name}: {info['n_unique']} distinct points "
+                                    f"on the {fp.voxel_m * 1e3:g} mm voxel grid, fewer than deploy.min_points = "
+                                    f"{dp.min_points}")
+        vertices = dpm_estimate(self.bundle.garments[garment].dpm, pts, _seed(seed, garment, _DPM, index))
+        vertices = np.asarray(vertices, dtype=np.float64)
+        if not np.isfinite(vertices).all():
+            raise RuntimeError(f"DPM of {garment} gave non-finite vertices")
+        aligned = None
+        if align:
+            vertices, aligned = align_to_cloud(vertices, pts, self.align_config)
+        return vertices, pts, info["n_unique"], aligned
+
+    def _locked(self, fn, req, since: float | None = None):
+        t0 = time.perf_counter() if since is None else since
+        with self._lock:
+            queued = time.perf_counter() - t0
+            with torch.inference_mode():
+                return fn(req, queued)
+
+    def _run(self, fn, req):
+        """fn(req) on the serving thread if one runs (waiting for it), else here; one request at a time."""
+        jobs = self._jobs
+        if jobs is None or threading.current_thread() is self._worker:
+            return self._locked(fn, req)
+        future: Future = Future()
+        since = time.perf_counter()
+        jobs.put((fn, req, since, future))
+        while True:
+            try:
+                return future.result(timeout=1.0)
+            except TimeoutError:
+                if self._jobs is jobs:
+                    continue
+                try:  # the serving thread stopped: run it here unless it took it already
+                    claimed = future.set_running_or_notify_cancel()
+                except RuntimeError:
+                    claimed = False
+                if claimed:
+                    return self._locked(fn, req, since=since)
+
+    def estimate(self, req: EstimateRequest) -> EstimateResponse:
+        """POST /v1/estimate."""
+        return self._run(self._estimate, req)
+
+    def _estimate(self, req: EstimateRequest, queued: float) -> EstimateResponse:
+        t0 = time.perf_counter()
+        g, seed = req.garment, self.bundle.seed if req.seed is None else req.seed
+        vertices, pts, used, aligned = self._cloud_to_mesh(g, req.points, seed, 0, req.align, "points")
+        spread = None
+        if req.uncertainty:
+            k = self.bundle.deploy.uncertainty_samples
+            gen = torch.Generator().manual_seed(_seed(seed, g, _DPM_SPREAD))
+            samples = self.bundle.garments[g].dpm.predict(torch.from_numpy(pts[None]), samples=k, generator=gen)
+            spread = spread_m(samples[:, 0].numpy())
+        dt = time.perf_counter() - t0
+        return EstimateResponse(bundle_id=self.bundle.bundle_id, garment=g, seed=seed, vertices=vertices,
+                                points_used=used, alignment=Alignment(**aligned) if aligned else None,
+                                spread_m=spread, timing=Timing(queue_s=queued, estimate_s=dt, total_s=dt))
+
+    # ------------------------------------------------------------------ plan
+
+    def plan(self, req: PlanRequest) -> PlanResponse:
+        """POST /v1/plan."""
+        return self._run(self._plan, req)
+
+    def _state(self, garment, state, seed, index, align, name):
+        if state.mesh is not None:
+            return state.mesh, None
+        vertices, _, _, aligned = self._cloud_to_mesh(garment, state.points, seed, index, align, f"{name}.points")
+        return vertices, aligned
+
+    def _plan(self, req: PlanRequest, queued: float) -> PlanResponse:
+        t0 = time.perf_counter()
+        b, g = self.bundle, req.garment
+        models, pp = b.garments[g], b.plan
+        seed = b.seed if req.seed is None else req.seed
+        current, aligned = self._state(g, req.observation, seed, 0, req.align, "observation")
+        goal, _ = self._state(g, req.goal, seed, 1, req.align, "goal")
+        earlier = [self._state(g, s, seed, 2 + k, req.align, f"history.{k}")[0] for k, s in enumerate(req.history)]
+        h = models.history
+        frames = (earlier + [current])[-h:]
+        history = np.stack([frames[0]] * (h - len(frames)) + frames)
+        t1 = time.perf_counter()
+
+        budget = {k: v for k, v in req.budget.model_dump().items() if v is not None}
+        pp = pp.model_copy(update={**budget, "elites": min(pp.elites, budget.get("samples", pp.samples))})
+        spread_weight = pp.uncertainty_weight if req.uncertainty_aware else 0.0
+        config = replace(planner_config(pp, b.simulate, spread_weight), floor_m=b.deploy.floor_m)
+        dynamics = LearnedDynamics(models.ddm, pp.uncertainty_samples if req.uncertainty_aware else 1, b.ddm.commit,
+                                   _seed(seed, g, _DDM), sample_steps=pp.sample_steps)
+        held = req.held_vertex
+        keep = held is not None and np.linalg.norm(goal[held] - current[held]) > pp.regrasp_m
+        rng = np.random.default_rng(_seed(seed, g, _PLANNER))
+        plan = Planner(dynamics, config, models.n_vertices).plan(history, goal, rng, grasp=held if keep else None)
+        if not (np.isfinite(plan.cost) and np.isfinite(plan.predicted).all()):
+            raise RequestError(422, "the DDM's predictions diverged for every candidate: no finite plan for this "
+                                    "observation and goal")
+
+        uncertainty = None
+        if req.uncertainty:
+            k = b.deploy.uncertainty_samples
+            sampler = LearnedDynamics(models.ddm, k, b.ddm.commit, _seed(seed, g, _DDM_SPREAD),
+                                      sample_steps=pp.sample_steps)
+            grasps = np.full((1, len(plan.actions)), plan.grasp, dtype=np.int64)
+            s = spread_m(sampler(history[None], grasps, plan.actions[None])[:, 0])
+            uncertainty = Uncertainty(samples=k, spread_m=s, final_mean_spread_m=float(s[-1].mean()))
+        t2 = time.perf_counter()
+
+        start = current[plan.grasp]
+        radius = models.ddm.hand_radius_m
+        held_set = (np.flatnonzero(np.linalg.norm(current - start, axis=1) <= radius).tolist() if radius > 0
+                    else [plan.grasp])
+        return PlanResponse(
+            bundle_id=b.bundle_id, garment=g, embodiment=req.embodiment, seed=seed,
+            grasp=Grasp(vertex=plan.grasp, position=start, vertices=held_set),
+            waypoints=start + np.cumsum(plan.actions, axis=0), actions=plan.actions, cost=plan.cost,
+            costs_per_iteration=[c if np.isfinite(c) else None for c in plan.costs_per_iteration],
+            budget=PlanBudget(method=pp.method, iterations=pp.iterations, samples=pp.samples, horizon=pp.horizon),
+            current=current, alignment=Alignment(**aligned) if aligned else None,
+            predicted=plan.predicted if req.return_states else None, uncertainty=uncertainty,
+            timing=Timing(queue_s=queued, estimate_s=t1 - t0, plan_s=t2 - t1, total_s=t2 - t0))
