@@ -6,7 +6,7 @@ from uniclothdiff.assets import build_template
 from uniclothdiff.config import SquareSpec
 from uniclothdiff.metrics import emd_mm
 from uniclothdiff.planning.costs import CostWeights
-from uniclothdiff.planning.informed import check_goal, grasp_probabilities, informed_direction
+from uniclothdiff.planning.informed import check_goal, grasp_probabilities, informed_direction, keeps_grasp
 from uniclothdiff.planning.planner import Planner, PlannerConfig, clip_actions
 from uniclothdiff.rollouts import AnalyticalDynamics
 from uniclothdiff.sim.episodes import _new_scene
@@ -77,3 +77,12 @@ def test_with_the_simulator_as_model_and_the_true_state_the_planner_solves_a_one
     executed = model(np.stack([start, start])[None], np.array([[plan.grasp]]), plan.actions[None])[0, 0, -1]
     before, after = emd_mm(start, goal), emd_mm(executed, goal)
     assert after < 0.25 * before and after < 5.0, (before, after)
+
+
+def test_the_held_vertex_is_kept_until_it_is_near_its_goal():
+    current = np.zeros((4, 3))
+    goal = current.copy()
+    goal[2] = [0.05, 0.0, 0.0]
+    assert keeps_grasp(2, current, goal, 0.02)  # 5 cm to go
+    assert not keeps_grasp(2, current, goal, 0.06)  # close enough: regrasp
+    assert not keeps_grasp(-1, current, goal, 0.0) and not keeps_grasp(None, current, goal, 0.0)

@@ -11,6 +11,11 @@ from __future__ import annotations
 import numpy as np
 
 
+def keeps_grasp(held, current: np.ndarray, goal: np.ndarray, regrasp_m: float) -> bool:
+    """Keep the held vertex (index, or None / -1 for none) until it is within regrasp_m of its goal."""
+    return held is not None and held >= 0 and bool(np.linalg.norm(goal[held] - current[held]) > regrasp_m)
+
+
 def check_goal(goal, n_vertices: int) -> np.ndarray:
     """A goal state as (V, 3) float64, or a one-line ValueError naming what is wrong."""
     g = np.asarray(goal, dtype=np.float64)

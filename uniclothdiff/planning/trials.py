@@ -19,6 +19,7 @@ import torch
 from ..metrics import emd_mm
 from ..perception.dataset import observe
 from ..sim.episodes import _new_scene
+from .informed import keeps_grasp
 from .planner import Planner
 from .tasks import execute_task, task_moves
 
@@ -90,7 +91,7 @@ def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynam
         if hasattr(dynamics, "rigid_geometry"):  # the analytical model sees the current rigid scene
             dynamics.rigid_geometry = scene.world.geometry()
         held = scene.grasp_vertex
-        keep = held >= 0 and np.linalg.norm(goal[held] - est[-1][held]) > pp.regrasp_m
+        keep = keeps_grasp(held, est[-1], goal, pp.regrasp_m)
         plan = planner.plan(np.stack(est[-h:]), goal, rng, grasp=held if keep else None)
         if scene.grasped is not None and scene.grasp_vertex != plan.grasp:
             scene.release()  # regrasp elsewhere

@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from ..perception.fusion import augment_points
+from ..planning.informed import keeps_grasp
 from ..planning.planner import Planner
 from ..planning.stage import planner_config
 from ..planning.trials import estimate as dpm_estimate
@@ -213,7 +214,7 @@ class Engine:
         dynamics = LearnedDynamics(models.ddm, pp.uncertainty_samples if req.uncertainty_aware else 1, b.ddm.commit,
                                    _seed(seed, g, _DDM), sample_steps=pp.sample_steps)
         held = req.held_vertex
-        keep = held is not None and np.linalg.norm(goal[held] - current[held]) > pp.regrasp_m
+        keep = keeps_grasp(held, current, goal, pp.regrasp_m)
         rng = np.random.default_rng(_seed(seed, g, _PLANNER))
         plan = Planner(dynamics, config, models.n_vertices).plan(history, goal, rng, grasp=held if keep else None)
         if not (np.isfinite(plan.cost) and np.isfinite(plan.predicted).all()):
