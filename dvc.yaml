@@ -206,6 +206,7 @@ stages:
       deps:
         - stages/evaluate.py
         - uniclothdiff/evaluation
+        - uniclothdiff/model_folders.py
         - uniclothdiff/rollouts.py
         - uniclothdiff/baselines
         - uniclothdiff/metrics.py
@@ -256,6 +257,7 @@ stages:
       deps:
         - stages/plan.py
         - uniclothdiff/planning
+        - uniclothdiff/model_folders.py
         - uniclothdiff/rollouts.py
         - uniclothdiff/baselines
         - uniclothdiff/perception
@@ -301,6 +303,7 @@ stages:
     deps:
       - stages/deploy.py
       - uniclothdiff/serve
+      - uniclothdiff/model_folders.py
       - uniclothdiff/planning
       - uniclothdiff/rollouts.py
       - uniclothdiff/perception

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import model_folders
 from ..data.episodes import read_episodes
 from ..data.npz import write_json, write_npz, write_text
 from ..data.observations import read_observations
@@ -24,9 +25,8 @@ from .examples import dynamics_examples, perception_examples
 from .perception import estimate, perception_table
 from .scoring import METRICS
 
-PERCEPTION_MODELS = {"dpm": "dpm/{g}-diffusion", "transformer": "dpm/{g}-regression",
-                     "template_fit": "template_fit/{g}"}
-DYNAMICS_MODELS = {"ddm": "ddm/{g}-diffusion", "transformer": "ddm/{g}-regression", "gnn": "gnn/{g}"}
+PERCEPTION_MODELS = model_folders.PERCEPTION  # every perception method of Table 1
+DYNAMICS_MODELS = model_folders.DYNAMICS  # every learned dynamics method of Tables 4 and 5
 
 
 def _pick(items: list, max_items: int) -> list:

@@ -17,14 +17,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .. import flows
+from .. import flows, model_folders
 from ..data.npz import write_json, write_npz, write_text
 from .costs import CostWeights
 from .planner import PlannerConfig
 from .trials import TrialSpec, run_trial
 
-PERCEPTION = {"dpm": "dpm/{g}-diffusion", "transformer": "dpm/{g}-regression"}
-DYNAMICS = {"ddm": "ddm/{g}-diffusion", "transformer": "ddm/{g}-regression", "gnn": "gnn/{g}"}
+PERCEPTION = {k: model_folders.PERCEPTION[k] for k in ("dpm", "transformer")}  # the paper's Table 3 variants
+DYNAMICS = model_folders.DYNAMICS
 MAIN = ("ddm", "dpm", "gripper", 0.0)  # the paper's system: DDM + DPM on a gripper
 
 

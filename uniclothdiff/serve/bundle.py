@@ -25,9 +25,10 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..data.npz import sha256_file, write_json
+from ..model_folders import DYNAMICS, PERCEPTION
 
 FORMAT = "uniclothdiff-bundle/1"
-MODELS = {"dpm": "dpm/{g}-diffusion", "ddm": "ddm/{g}-diffusion"}  # kind -> train stage output folder
+MODELS = {"dpm": PERCEPTION["dpm"], "ddm": DYNAMICS["ddm"]}  # kind -> train stage output folder
 MODEL_FILES = ("model.json", "model.safetensors")
 PARAM_SECTIONS = ("seed", "garments", "simulate", "fuse", "plan", "ddm", "deploy")
 MANIFEST = "manifest.json"
