@@ -304,6 +304,7 @@ stages:
       - stages/deploy.py
       - uniclothdiff/serve
       - uniclothdiff/model_folders.py
+      - uniclothdiff/gitinfo.py
       - uniclothdiff/planning
       - uniclothdiff/rollouts.py
       - uniclothdiff/perception
@@ -337,6 +338,8 @@ stages:
     deps:
       - stages/report.py
       - uniclothdiff/report
+      - uniclothdiff/model_folders.py
+      - uniclothdiff/gitinfo.py
       - data/assets
       - data/simulate
       - data/fuse

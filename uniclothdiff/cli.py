@@ -59,6 +59,13 @@ class MissingInput(FileNotFoundError):
     """An upstream stage's output that is not there yet."""
 
 
+def _require(upstream: dict[str, str]) -> None:
+    """Every path of upstream ({path: stage that makes it}) exists, or a MissingInput naming the stage."""
+    for need, stage in upstream.items():
+        if not Path(need).exists():
+            raise MissingInput(f"{need}: missing (run `dvc repro {stage}` first)")
+
+
 def _garment_inputs(args, upstream: dict[str, str]):
     """Validated params, and the garment's template, after checking the upstream outputs exist.
 
@@ -70,9 +77,7 @@ def _garment_inputs(args, upstream: dict[str, str]):
     if args.garment not in params.garments:
         raise ConfigError(f"--garment {args.garment!r}: not in garments = {params.garments}")
     template_path = Path(args.assets) / f"{args.garment}.npz"
-    for need, stage in {str(template_path): "assets", **upstream}.items():
-        if not Path(need).exists():
-            raise MissingInput(f"{need}: missing (run `dvc repro {stage}` first)")
+    _require({str(template_path): "assets", **upstream})
     return params, load_template(template_path), template_path
 
 
@@ -225,9 +230,7 @@ def cmd_deploy(args) -> int:
     for g in params.garments:
         need.update({str(assets / f"{g}.npz"): "assets", str(fuse / g / "manifest.json"): f"fuse@{g}",
                      **_model_inputs(models, MODELS.values(), g)})
-    for path, stage in need.items():
-        if not Path(path).exists():
-            raise MissingInput(f"{path}: missing (run `dvc repro {stage}` first)")
+    _require(need)
     m = deploy(params, models, assets, fuse, Path(args.out), Path(args.metrics), args.threads)
     checks = ", ".join(f"{g} grasp {r['grasp_vertex']} (plan {r['plan_s']:.2f} s)" for g, r in m["garments"].items())
     print(f"deploy: bundle {m['bundle_id']} ({m['files']} files, {m['bytes'] / 1e6:.1f} MB) -> {args.out}; "

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 
+from .. import model_folders
 from ..data.npz import read_npz
 
 
@@ -48,8 +49,9 @@ class GarmentResults:
     training: dict  # model folder name (e.g. train_dpm-cloth-diffusion) -> its metrics
 
 
-TRAINED = ("train_dpm-{g}-diffusion", "train_dpm-{g}-regression", "train_ddm-{g}-diffusion",
-           "train_ddm-{g}-regression", "train_gnn-{g}", "train_template_fit-{g}")
+# Each train stage's metrics file is named after its model folder: dpm/{g}-diffusion -> train_dpm-{g}-diffusion.
+TRAINED = tuple(f"train_{folder.replace('/', '-')}" for folder in (*model_folders.PERCEPTION.values(),
+                                                                    *model_folders.DYNAMICS.values()))
 
 
 def load_garment(g: str, reports: Path, data: Path) -> GarmentResults:

@@ -3,20 +3,17 @@ from __future__ import annotations
 
 import hashlib
 import json
-import subprocess
 from pathlib import Path
+
+from ..gitinfo import source_commit
 
 
 def code_commit(root: Path) -> str:
     """The git commit of the code the report was built from ("unknown" outside a git checkout)."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "--short=12", "HEAD"], cwd=root, capture_output=True, text=True,
-                              check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "uniclothdiff", "stages", "dvc.yaml"],
-                               cwd=root, capture_output=True, text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
+    c = source_commit(root)
+    if c["commit"] is None:
         return "unknown (not a git checkout)"
-    return f"{head} (with uncommitted code changes)" if dirty else head
+    return f"{c['commit'][:12]} (with uncommitted code changes)" if c["dirty"] else c["commit"][:12]
 
 
 def params_hash(params) -> str:

@@ -20,11 +20,11 @@ import hashlib
 import json
 import os
 import shutil
-import subprocess
 from dataclasses import dataclass
 from pathlib import Path
 
 from ..data.npz import sha256_file, write_json
+from ..gitinfo import source_commit
 from ..model_folders import DYNAMICS, PERCEPTION
 
 FORMAT = "uniclothdiff-bundle/1"
@@ -36,21 +36,6 @@ MANIFEST = "manifest.json"
 
 class BundleError(ValueError):
     """A bundle that is missing, incomplete, tampered with or inconsistent (message is one line)."""
-
-
-def _git(*args: str) -> str | None:
-    try:
-        out = subprocess.run(["git", *args], capture_output=True, text=True, timeout=30, check=True)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return out.stdout.strip()
-
-
-def source_commit() -> dict:
-    """The git commit the bundle is built from (None outside a repository) and whether tracked files differ."""
-    commit = _git("rev-parse", "HEAD")
-    status = _git("status", "--porcelain", "--untracked-files=no") if commit else None
-    return {"commit": commit, "dirty": bool(status) if status is not None else None}
 
 
 def bundle_params(params) -> dict:

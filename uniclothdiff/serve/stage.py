@@ -7,7 +7,7 @@
    --self-check`), and rewrite the manifest;
 3. run `uniclothdiff plan-once` on the stored request in a fresh Python process against the
    finished folder, and compare: the same grasp vertex and waypoints within 1e-6 m;
-4. only then rename the folder to models/bundle, and write reports/metrics/deploy.json.
+4. only then rename the folder to models/bundle, and write the metrics (reports/deploy.json).
 """
 from __future__ import annotations
 
