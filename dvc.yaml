@@ -302,17 +302,7 @@ stages:
       --out models/bundle --metrics reports/deploy.json --timing reports/timings/deploy.json
     deps:
       - stages/deploy.py
-      - uniclothdiff/serve
-      - uniclothdiff/model_folders.py
-      - uniclothdiff/gitinfo.py
-      - uniclothdiff/planning
-      - uniclothdiff/rollouts.py
-      - uniclothdiff/perception
-      - uniclothdiff/models
-      - uniclothdiff/fitting.py
-      - uniclothdiff/checkpoint.py
-      - uniclothdiff/data
-      - uniclothdiff/assets/template.py
+      - uniclothdiff  # all of it: the manifest names the package source's hash (code_sha256)
       - data/assets
       - data/fuse
       - models/dpm
@@ -337,9 +327,7 @@ stages:
     cmd: python stages/report.py --params params.yaml --reports reports --data data
     deps:
       - stages/report.py
-      - uniclothdiff/report
-      - uniclothdiff/model_folders.py
-      - uniclothdiff/gitinfo.py
+      - uniclothdiff  # all of it: the header names the package source's hash
       - data/assets
       - data/simulate
       - data/fuse

@@ -200,11 +200,12 @@ def cmd_plan(args) -> int:
     g, models = args.garment, Path(args.models)
     params, template, path = _garment_inputs(args, _model_inputs(models, (*PERCEPTION.values(), *DYNAMICS.values()), g))
     r = plan_garment(params, g, path, models, Path(args.metrics) / g, Path(args.plots) / g)
+    args.stage_timings = {"mean_trial_wall_s": round(r["timings"]["mean_trial_wall_s"], 2)}
     t2 = r["table2_task_occlusion"]
     cells = ", ".join(f"{t} {v['all']['success']}/{v['all']['trials']}" for t, v in t2.items())
     var = "; variants " + ", ".join(f"{k} {v['success']}/{v['trials']}" for k, v in r.get("table3_variants", {}).items())
     print(f"plan {g}: {r['trials']} trials; DDM+DPM success ({cells}){var if 'table3_variants' in r else ''}; "
-          f"{r['wall_s']:.1f} s")
+          f"{r['timings']['wall_s']:.1f} s")
     return 0
 
 
@@ -216,6 +217,21 @@ def cmd_report(args) -> int:
     r = build_report(params, Path(args.reports), Path(args.data))
     print(f"report: tables for {', '.join(r['garments'])} and {r['figures']} figures in {r['wall_s']:.1f} s -> "
           f"{Path(args.reports) / 'tables.md'}")
+    return 0
+
+
+def cmd_provenance(args) -> int:
+    """The code hash of this checkout, or (given CODE_HASH) the commits whose committed report names it."""
+    from .report.provenance import REPORT, code_hash, commits_with_code
+
+    if not args.code_hash:
+        print(code_hash())
+        return 0
+    found = commits_with_code(args.code_hash)
+    if not found:
+        raise ValueError(f"code hash {args.code_hash}: no committed {REPORT} names it (run this in the repository)")
+    for commit, subject in found:
+        print(f"{commit[:12]} {subject}")
     return 0
 
 
@@ -231,10 +247,12 @@ def cmd_deploy(args) -> int:
         need.update({str(assets / f"{g}.npz"): "assets", str(fuse / g / "manifest.json"): f"fuse@{g}",
                      **_model_inputs(models, MODELS.values(), g)})
     _require(need)
-    m = deploy(params, models, assets, fuse, Path(args.out), Path(args.metrics), args.threads)
-    checks = ", ".join(f"{g} grasp {r['grasp_vertex']} (plan {r['plan_s']:.2f} s)" for g, r in m["garments"].items())
+    m, timings = deploy(params, models, assets, fuse, Path(args.out), Path(args.metrics), args.threads)
+    args.stage_timings = {"garments": timings}
+    checks = ", ".join(f"{g} grasp {r['grasp_vertex']} (plan {timings[g]['plan_s']:.2f} s)"
+                       for g, r in m["garments"].items())
     print(f"deploy: bundle {m['bundle_id']} ({m['files']} files, {m['bytes'] / 1e6:.1f} MB) -> {args.out}; "
-          f"a fresh process reproduced every plan ({checks}); {m['wall_s']:.1f} s")
+          f"a fresh process reproduced every plan ({checks})")
     return 0
 
 
@@ -295,14 +313,15 @@ def cmd_plan_once(args) -> int:
 
 
 def _write_timing(args, wall_s: float) -> None:
-    """The stage's wall time and the machine it ran on, for the report's header (a DVC metric)."""
+    """The stage's wall time and the machine it ran on, for the report's header (a DVC metric), with any
+    finer timings the verb left in args.stage_timings (wall times stay out of the result metrics)."""
     from .data.npz import write_json
 
     path = Path(args.timing)
     path.parent.mkdir(parents=True, exist_ok=True)
     write_json(path, {"verb": args.verb, "garment": getattr(args, "garment", None),
                       "variant": getattr(args, "variant", None), "wall_s": round(wall_s, 1),
-                      "cpu_count": os.cpu_count()})
+                      "cpu_count": os.cpu_count(), **getattr(args, "stage_timings", {})})
 
 
 def _garment_verb(sub, name: str, func):
@@ -360,6 +379,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--reports", default="reports", help="reads metrics/, plots/, timings/; writes tables.md, figures/")
     s.add_argument("--data", default="data", help="reads assets/ and the simulate and fuse manifests")
     s.set_defaults(func=cmd_report)
+    s = sub.add_parser("provenance", help=cmd_provenance.__doc__)
+    s.add_argument("code_hash", nargs="?", metavar="CODE_HASH", help="a report's or a bundle's code hash")
+    s.set_defaults(func=cmd_provenance)
     s = sub.add_parser("deploy", help=cmd_deploy.__doc__)
     s.add_argument("--params", default="params.yaml")
     s.add_argument("--models", default="models")

@@ -1,19 +1,24 @@
 """The report stage on synthetic stage outputs: tables, figures, missing inputs."""
+import subprocess
+
 import numpy as np
 import pytest
 from synthetic import write_study
 
+from uniclothdiff.cli import main
+from uniclothdiff.fitting import code_fingerprint
 from uniclothdiff.report import build_report
 from uniclothdiff.report import figures as F
 from uniclothdiff.report import tables as T
 from uniclothdiff.report.inputs import load_garment
+from uniclothdiff.report.provenance import code_hash, commits_with_code, params_hash
 
 
 @pytest.fixture(scope="module")
 def study(tmp_path_factory):
     root = tmp_path_factory.mktemp("study")
     params = write_study(root)
-    summary = build_report(params, root / "reports", root / "data", root)
+    summary = build_report(params, root / "reports", root / "data")
     return root, params, summary, (root / "reports" / "tables.md").read_text()
 
 
@@ -77,8 +82,7 @@ def test_manipulation_tables(study):
 
 def test_header_and_figure_links(study):
     root, params, summary, md = study
-    assert "commit `unknown (not a git checkout)`" in md or "commit `" in md
-    from uniclothdiff.report.provenance import params_hash
+    assert f"- **Code:** source hash `{code_fingerprint()[:12]}`" in md and "commit `" not in md
     assert f"hash `{params_hash(params)}`" in md and len(params_hash(params)) == 12
     assert "| simulate@cloth | 1.0 |" in md and "| **total** | **10.0** |" in md
     assert "| cloth | " in md.split("**Data**")[1] and "12 (3 held out)" in md
@@ -118,13 +122,45 @@ def test_a_missing_input_names_the_stage_to_run(tmp_path, missing, stage):
     params = write_study(tmp_path)
     (tmp_path / missing).unlink()
     with pytest.raises(FileNotFoundError, match=rf"{missing}: missing \(run `dvc repro {stage}` first\)"):
-        build_report(params, tmp_path / "reports", tmp_path / "data", tmp_path)
+        build_report(params, tmp_path / "reports", tmp_path / "data")
     assert not (tmp_path / "reports" / "tables.md").exists()
 
 
 def test_the_report_is_deterministic(tmp_path):
     params = write_study(tmp_path)
-    build_report(params, tmp_path / "reports", tmp_path / "data", tmp_path)
+    build_report(params, tmp_path / "reports", tmp_path / "data")
     first = (tmp_path / "reports" / "tables.md").read_text()
-    build_report(params, tmp_path / "reports", tmp_path / "data", tmp_path)
+    build_report(params, tmp_path / "reports", tmp_path / "data")
     assert (tmp_path / "reports" / "tables.md").read_text() == first
+
+
+def test_the_commits_of_a_code_hash_are_those_whose_committed_report_names_it(study, tmp_path, monkeypatch, capsys):
+    md = study[3]
+    digest = md.split("source hash `", 1)[1][:12]  # the header's code hash
+    repo = tmp_path / "checkout"
+    (repo / "reports").mkdir(parents=True)
+    monkeypatch.chdir(repo)
+
+    def commit(files: dict, message: str) -> str:
+        for name, text in files.items():
+            (repo / name).write_text(text)
+        git = ["git", "-c", "user.name=test", "-c", "user.email=test@example.com"]
+        subprocess.run(git + ["add", *files], check=True, capture_output=True)
+        subprocess.run(git + ["commit", "-qm", message], check=True, capture_output=True)
+        return subprocess.run(["git", "rev-parse", "HEAD"], check=True, capture_output=True, text=True).stdout.strip()
+
+    subprocess.run(["git", "init", "-q"], check=True)
+    older = md.replace(digest, "0123456789ab")  # a report of other code
+    first = commit({"reports/tables.md": older}, "report of older code")
+    ours = commit({"reports/tables.md": md}, "report of this code")
+    commit({"notes.txt": "later\n"}, "a commit that leaves the report alone")
+    assert commits_with_code(digest) == [(ours, "report of this code")]
+    assert commits_with_code(digest + "5" * 52) == [(ours, "report of this code")]  # a bundle's full code_sha256
+    assert commits_with_code("0123456") == [(first, "report of older code")]
+    assert commits_with_code("fedcba9876") == []
+    assert main(["provenance", digest]) == 0
+    assert capsys.readouterr().out == f"{ours[:12]} report of this code\n"
+    assert main(["provenance"]) == 0 and capsys.readouterr().out == code_hash() + "\n"
+    assert main(["provenance", "fedcba9876"]) == 2
+    assert "no committed reports/tables.md names it" in capsys.readouterr().err
+    assert main(["provenance", "xyz"]) == 2 and "at least 7 hex digits" in capsys.readouterr().err

@@ -1,6 +1,7 @@
 """The bundle: every file hashed in the manifest, and a bundle that does not match it refuses to load."""
 import json
 import shutil
+import subprocess
 
 import numpy as np
 import pytest
@@ -8,18 +9,20 @@ from serve_helpers import _save, tiny_params
 
 from uniclothdiff.cli import main
 from uniclothdiff.data.datasets import DynamicsStats
+from uniclothdiff.fitting import code_fingerprint
 from uniclothdiff.serve.bundle import BundleError, build_bundle, load_bundle, verify_bundle, write_manifest
 from uniclothdiff.serve.engine import Engine
 
 
-def test_the_manifest_lists_every_file_with_its_hash_commit_and_params(bundle_dir, study):
+def test_the_manifest_lists_every_file_with_its_hash_and_the_code_and_params_hashes(bundle_dir, study):
     m = json.loads((bundle_dir / "manifest.json").read_text())
     files = sorted(p.relative_to(bundle_dir).as_posix() for p in bundle_dir.rglob("*") if p.is_file())
     assert sorted(m["files"]) == [f for f in files if f != "manifest.json"]
     need = {"cloth/dpm/model.safetensors", "cloth/ddm/model.json", "cloth/template.npz", "params.json"}
     assert need <= set(m["files"])
     assert all(len(v["sha256"]) == 64 and v["bytes"] > 0 for v in m["files"].values())
-    assert "commit" in m and "dirty" in m and len(m["params_sha256"]) == 64 and m["garments"] == ["cloth"]
+    assert m["code_sha256"] == code_fingerprint() and len(m["params_sha256"]) == 64 and m["garments"] == ["cloth"]
+    assert "commit" not in m and "dirty" not in m
     params = json.loads((bundle_dir / "params.json").read_text())
     assert set(params) == {"seed", "garments", "simulate", "fuse", "plan", "ddm", "deploy"}
     assert params["plan"]["samples"] == study.params.plan.samples
@@ -31,6 +34,28 @@ def test_the_manifest_lists_every_file_with_its_hash_commit_and_params(bundle_di
 def test_the_same_inputs_give_the_same_bundle(bundle_dir, study, tmp_path):
     again = build_bundle(study.params, study.models, study.assets, tmp_path / "b")
     assert again["bundle_id"] == json.loads((bundle_dir / "manifest.json").read_text())["bundle_id"]
+
+
+def test_a_bundle_built_on_another_commit_is_byte_identical(study, tmp_path, monkeypatch):
+    """The manifest names the code by content, not the commit: a rebuild on a new commit changes no byte."""
+    repo = tmp_path / "checkout"
+    repo.mkdir()
+    monkeypatch.chdir(repo)
+
+    def git(*args):
+        subprocess.run(["git", "-c", "user.name=test", "-c", "user.email=test@example.com", *args], check=True,
+                       capture_output=True)
+
+    git("init", "-q")
+    builds = []
+    for n in range(2):
+        (repo / "notes.txt").write_text(f"commit {n}\n")
+        git("add", "notes.txt")
+        git("commit", "-qm", f"commit {n}")
+        out = tmp_path / f"bundle-{n}"
+        build_bundle(study.params, study.models, study.assets, out)
+        builds.append({f.relative_to(out).as_posix(): f.read_bytes() for f in sorted(out.rglob("*")) if f.is_file()})
+    assert "manifest.json" in builds[0] and builds[0] == builds[1]
 
 
 def _copy(bundle_dir, tmp_path):
@@ -84,7 +109,7 @@ def test_a_consistent_manifest_over_wrong_models_is_refused(bundle_dir, tmp_path
     shutil.copyfile(b / "cloth" / "ddm" / "model.json", b / "cloth" / "dpm" / "model.json")
     shutil.copyfile(b / "cloth" / "ddm" / "model.safetensors", b / "cloth" / "dpm" / "model.safetensors")
     m = json.loads((b / "manifest.json").read_text())
-    write_manifest(b, {k: m[k] for k in ("garments", "sources", "commit", "dirty")})
+    write_manifest(b, {k: m[k] for k in ("garments", "sources", "code_sha256")})
     with pytest.raises(BundleError, match="a ddm diffusion model, expected the dpm diffusion model"):
         load_bundle(b)
 

@@ -35,15 +35,23 @@ def deployed(study, tmp_path_factory):
     (root / "params.yaml").write_text(yaml.safe_dump(tiny_deploy_params_dict()))
     rc = main(["deploy", "--params", str(root / "params.yaml"), "--models", str(study.models), "--assets",
                str(study.assets), "--fuse", str(study.fuse), "--out", str(root / "bundle"), "--metrics",
-               str(root / "deploy.json")])
+               str(root / "deploy.json"), "--timing", str(root / "timing.json")])
     assert rc == 0
     return root
 
 
 def test_deploy_builds_the_bundle_and_a_fresh_process_reproduces_its_plan(deployed, capsys):
     m = json.loads((deployed / "deploy.json").read_text())
+    manifest = json.loads((deployed / "bundle" / "manifest.json").read_text())
     assert m["check_passed"] and m["garments"]["cloth"]["max_waypoint_difference_m"] <= 1e-6
-    assert m["files"] == len(json.loads((deployed / "bundle" / "manifest.json").read_text())["files"])
+    assert m["files"] == len(manifest["files"])
+    # The metrics are content (a rerun anywhere writes the same file); the wall times go to the timing file.
+    assert m["code_sha256"] == manifest["code_sha256"] and m["params_sha256"] == manifest["params_sha256"]
+    assert set(m) == {"bundle_id", "code_sha256", "params_sha256", "files", "bytes", "check_passed", "garments"}
+    assert set(m["garments"]["cloth"]) == {"grasp_vertex", "max_waypoint_difference_m"}
+    t = json.loads((deployed / "timing.json").read_text())
+    assert t["verb"] == "deploy" and t["wall_s"] > 0
+    assert set(t["garments"]["cloth"]) == {"plan_s", "estimate_s", "fresh_process_s"}
     assert not (deployed / "bundle.partial").exists()
     assert {"check/cloth-observation.npz", "check/cloth-goal.npz", "check/cloth-plan.json"} <= set(
         json.loads((deployed / "bundle" / "manifest.json").read_text())["files"])

@@ -30,9 +30,14 @@ def same_plan(a: dict, b: dict) -> bool:
             and np.array_equal(a["current"], b["current"]))
 
 
-def test_healthz_names_the_bundle_garments_and_device_and_no_secret(url, engine):
+def test_healthz_names_the_bundle_its_code_and_params_hashes_garments_and_device_and_no_secret(url, engine):
     h = httpx.get(f"{url}/healthz").json()
     assert h["status"] == "ok" and h["bundle_id"] == engine.bundle.bundle_id and h["device"] == "cpu"
+    m = engine.bundle.manifest
+    assert h["code_sha256"] == m["code_sha256"] and len(m["code_sha256"]) == 64 and h["code_matches_bundle"] is True
+    assert h["params_sha256"] == m["params_sha256"] and "commit" not in h
+    other = replace(engine.bundle, manifest={**m, "code_sha256": "0" * 64})  # a bundle built by other code
+    assert Engine(other).health()["code_matches_bundle"] is False
     assert h["garments"]["cloth"] == {"vertices": 64, "history": 2, "embodiment": "gripper"}
     assert h["auth"] == "none" and h["limits"]["max_points"] == MAX_POINTS
     docs = httpx.get(f"{url}/docs")

@@ -139,7 +139,6 @@ def tables(pp, garment: str, results: list[dict]) -> dict:
     finals = np.array([r["final_emd_mm"] for r in cells])
     out["success_vs_threshold"] = {f"{t:g}mm": float(np.mean(finals < t)) if len(finals) else None
                                    for t in pp.thresholds_mm}
-    out["mean_trial_wall_s"] = float(np.mean([r["wall_s"] for r in results]))
     return out
 
 
@@ -175,7 +174,8 @@ def _emd_mean_csv(pp, garment: str, results: list[dict]) -> str:
 
 def plan_garment(params, garment: str, template_path: Path, models_dir: Path, metrics_dir: Path,
                  plots_dir: Path) -> dict:
-    """Run every trial of the garment and write plan.json and the curves."""
+    """Run every trial of the garment and write plan.json and the curves; returns plan.json's content and,
+    under "timings", the stage's wall time and the mean per trial (for reports/timings/, not the metrics)."""
     pp, c = params.plan, params.compute
     t0 = time.time()
     specs = trial_specs(pp, garment)
@@ -188,8 +188,8 @@ def plan_garment(params, garment: str, template_path: Path, models_dir: Path, me
     results = [r for rows in flows.map_items(run_plan_job, jobs, workers=c.workers, dask_address=c.dask_address,
                                              retries=c.retries, desc=f"plan {garment}") for r in rows]
     records = [(r, r.pop("record")) for r in results if "record" in r]
+    trial_s = [r.pop("wall_s") for r in results]  # timings go to reports/timings/, not the metrics or plots
     out = tables(pp, garment, results)
-    out["wall_s"] = time.time() - t0
     thr = ["threshold_mm,success_rate"] + [f"{t:g},{out['success_vs_threshold'][f'{t:g}mm']:.4g}"
                                            for t in pp.thresholds_mm]
     Path(metrics_dir).mkdir(parents=True, exist_ok=True)
@@ -205,4 +205,4 @@ def plan_garment(params, garment: str, template_path: Path, models_dir: Path, me
                    "index": np.int64(r["index"]), "emd_per_step_mm": np.array(r["emd_per_step_mm"]),
                    "final_emd_mm": np.float64(r["final_emd_mm"]), "success": np.bool_(r["success"]),
                    "success_emd_mm": np.float64(pp.success_emd_mm)})
-    return out
+    return {**out, "timings": {"wall_s": time.time() - t0, "mean_trial_wall_s": float(np.mean(trial_s))}}

@@ -1,19 +1,64 @@
-"""The report's header: which code, which params, how much data, how long each stage took."""
+"""The report's header: which code, which params, how much data, how long each stage took.
+
+Provenance is content, not git state: the header names the hash of the package source (the fingerprint
+the training checkpoints carry) and of the params, so the same inputs and code give the same header on
+any machine and commit. The commit that holds a code hash is the one whose committed report names it
+(`commits_with_code`, the `uniclothdiff provenance` verb).
+"""
 from __future__ import annotations
 
 import hashlib
 import json
+import re
+import subprocess
 from pathlib import Path
 
-from ..gitinfo import source_commit
+REPORT = "reports/tables.md"
+DIGITS = 12  # hex digits of a hash in the header
+_CODE_LINE = re.compile(r"^- \*\*Code:\*\* source hash `([0-9a-f]+)`", re.MULTILINE)
 
 
-def code_commit(root: Path) -> str:
-    """The git commit of the code the report was built from ("unknown" outside a git checkout)."""
-    c = source_commit(root)
-    if c["commit"] is None:
-        return "unknown (not a git checkout)"
-    return f"{c['commit'][:12]} (with uncommitted code changes)" if c["dirty"] else c["commit"][:12]
+def code_hash() -> str:
+    """sha256 (first 12 hex digits) of the package source: the training checkpoints' code fingerprint."""
+    from ..fitting import code_fingerprint
+
+    return code_fingerprint()[:DIGITS]
+
+
+def code_line(digest: str) -> str:
+    """The header's code line (commits_with_code reads it back)."""
+    return (f"- **Code:** source hash `{digest[:DIGITS]}` (sha256 of the package's `.py` files; "
+            f"`uniclothdiff provenance {digest[:DIGITS]}` names the commits holding this report)")
+
+
+def _git(root: Path, *args: str) -> str:
+    try:
+        return subprocess.run(["git", *args], cwd=root, capture_output=True, text=True, timeout=60,
+                              check=True).stdout
+    except (OSError, subprocess.SubprocessError) as err:
+        detail = (getattr(err, "stderr", None) or str(err)).strip().splitlines() or [type(err).__name__]
+        raise ValueError(f"git {args[0]} in {root}: {detail[0]}") from None
+
+
+def commits_with_code(digest: str, root: Path | str = ".", report: str = REPORT) -> list[tuple[str, str]]:
+    """(commit, subject) of every commit, oldest first, that committed a report naming this code hash.
+
+    digest: the header's 12 hex digits, a longer hash (a bundle's code_sha256) or a prefix of 7 or more.
+    """
+    want = digest.strip().lower()[:DIGITS]
+    if not re.fullmatch(r"[0-9a-f]{7,}", want):
+        raise ValueError(f"code hash {digest!r}: expected at least 7 hex digits")
+    found = []
+    for line in _git(Path(root), "log", "--reverse", "--format=%H %s", "--", report).splitlines():
+        commit, _, subject = line.partition(" ")
+        try:
+            text = _git(Path(root), "show", f"{commit}:{report}")
+        except ValueError:  # the commit deleted the report
+            continue
+        m = _CODE_LINE.search(text)
+        if m and m.group(1).startswith(want):
+            found.append((commit, subject))
+    return found
 
 
 def params_hash(params) -> str:

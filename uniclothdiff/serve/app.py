@@ -150,7 +150,7 @@ def create_app(engine, token: str | None = None) -> FastAPI:
             state["pending"] -= 1
         return JSONResponse(result.model_dump(mode="json"))
 
-    @app.get("/healthz", summary="bundle id, garments, device, limits (no authentication)")
+    @app.get("/healthz", summary="bundle id, code and params hashes, garments, device, limits (no authentication)")
     async def healthz() -> dict:
         return {**engine.health(), "auth": "bearer" if token else "none"}
 

@@ -2,7 +2,8 @@
 
 Layout (models/bundle/ by default)::
 
-    manifest.json                 format, bundle id, commit, params hash, sha256 + size of every file
+    manifest.json                 format, bundle id, code hash (the package source's sha256), params hash,
+                                  sha256 + size of every file
     params.json                   the params sections the service uses (seed, garments, simulate, fuse,
                                   plan, ddm, deploy), exactly as validated at build time
     <garment>/template.npz        the garment template (no pickles)
@@ -13,6 +14,10 @@ Layout (models/bundle/ by default)::
 Loading verifies every file against the manifest and refuses (BundleError, one line naming the file)
 a missing file, a changed byte, a link or any file the manifest does not list. Nothing is unpickled:
 weights are safetensors, templates and arrays npz with allow_pickle=False, the rest JSON.
+
+The manifest names no commit, host or time: the same inputs and code give the same bytes on any
+machine and commit. `code_sha256` is the checkpoints' fingerprint of the package source; the commit
+holding that code is found with `uniclothdiff provenance CODE_HASH` (docs/deploy.md).
 """
 from __future__ import annotations
 
@@ -24,7 +29,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..data.npz import sha256_file, write_json
-from ..gitinfo import source_commit
 from ..model_folders import DYNAMICS, PERCEPTION
 
 FORMAT = "uniclothdiff-bundle/1"
@@ -72,6 +76,13 @@ def write_manifest(folder: Path, info: dict) -> dict:
     return manifest
 
 
+def code_sha256() -> str:
+    """sha256 of the package source: the fingerprint the training checkpoints carry."""
+    from ..fitting import code_fingerprint
+
+    return code_fingerprint()
+
+
 def check_budget_caps(plan, deploy, source: str = "params") -> None:
     """The service's default budget (the plan params) must lie within its caps (deploy.max_*)."""
     for key in ("iterations", "samples", "horizon"):
@@ -107,7 +118,7 @@ def build_bundle(params, models_dir: Path, assets_dir: Path, out: Path) -> dict:
                 shutil.copyfile(src, out / g / kind / name)
                 sources[f"{g}/{kind}/{name}"] = str(src)
     write_json(out / "params.json", bundle_params(params))
-    return write_manifest(out, {"garments": list(params.garments), "sources": sources, **source_commit()})
+    return write_manifest(out, {"garments": list(params.garments), "sources": sources, "code_sha256": code_sha256()})
 
 
 def _safe_relative(folder: Path, rel: str) -> Path:

@@ -38,6 +38,7 @@ from ..planning.stage import planner_config
 from ..planning.trials import estimate as dpm_estimate
 from ..rollouts import LearnedDynamics
 from .alignment import AlignConfig, align_to_cloud
+from .bundle import code_sha256
 from .schema import (Alignment, EstimateRequest, EstimateResponse, Grasp, Limits, PlanBudget, PlanRequest,
                      PlanResponse, RequestError, Timing, Uncertainty, validate)
 
@@ -61,6 +62,8 @@ class Engine:
         self.bundle = bundle
         self.limits = Limits.of(bundle)
         self.align_config = AlignConfig.from_params(bundle.deploy)
+        # Whether this process runs the code the bundle was built with (the package source's hash).
+        self.code_matches_bundle = bundle.manifest.get("code_sha256") == code_sha256()
         self._lock = threading.Lock()
         self._jobs: queue.Queue | None = None  # set while a thread runs serve_forever
         self._worker: threading.Thread | None = None
@@ -102,7 +105,8 @@ class Engine:
 
     def health(self) -> dict:
         b = self.bundle
-        return {"status": "ok", "bundle_id": b.bundle_id, "commit": b.manifest.get("commit"),
+        return {"status": "ok", "bundle_id": b.bundle_id, "code_sha256": b.manifest.get("code_sha256"),
+                "params_sha256": b.manifest["params_sha256"], "code_matches_bundle": self.code_matches_bundle,
                 "device": "cpu", "threads": torch.get_num_threads(),
                 "garments": {g: {"vertices": m.n_vertices, "history": m.history, "embodiment": m.embodiment}
                              for g, m in b.garments.items()},

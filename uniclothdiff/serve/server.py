@@ -76,6 +76,9 @@ def serve(bundle: str | Path, host: str = "127.0.0.1", port: int = 8000, token_f
     token = resolve_token(host, token_file)  # before anything slow: a refusal is immediate
     engine = Engine(load_bundle(bundle), threads)
     b = engine.bundle
+    if not engine.code_matches_bundle:
+        print(f"warning: this checkout's code differs from the bundle's (code_sha256 {b.manifest.get('code_sha256')}; "
+              f"`uniclothdiff provenance HASH` names its commit)", file=sys.stderr)
     if self_check:
         from .stage import self_check as check
 

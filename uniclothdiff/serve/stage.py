@@ -8,6 +8,9 @@
 3. run `uniclothdiff plan-once` on the stored request in a fresh Python process against the
    finished folder, and compare: the same grasp vertex and waypoints within 1e-6 m;
 4. only then rename the folder to models/bundle, and write the metrics (reports/deploy.json).
+
+The bundle and the metrics hold no commit, host or clock reading, so a rerun from the same inputs gives
+the same bytes; the stage's wall times and plan latencies are returned apart, for reports/timings/.
 """
 from __future__ import annotations
 
@@ -124,15 +127,14 @@ def self_check(engine: Engine, atol: float = 1e-4) -> dict[str, float]:
 
 
 def deploy(params, models_dir: Path, assets_dir: Path, fuse_dir: Path, out: Path, metrics_path: Path,
-           threads: int = 1) -> dict:
-    """Build, check and publish the bundle; returns the metrics written to metrics_path."""
-    t0 = time.time()
+           threads: int = 1) -> tuple[dict, dict]:
+    """Build, check and publish the bundle: (the metrics written to metrics_path, the timings per garment)."""
     out = Path(out)
     tmp = out.with_name(out.name + ".partial")
     manifest = build_bundle(params, models_dir, assets_dir, tmp)
     engine = Engine(load_bundle(tmp), threads)
     (tmp / "check").mkdir()
-    expected, report = {}, {}
+    expected, report, timings = {}, {}, {}
     for g in params.garments:
         points, goal = held_out_pair(Path(fuse_dir) / g, np.asarray(params.deploy.workspace_min_m),
                                      np.asarray(params.deploy.workspace_max_m))
@@ -142,19 +144,20 @@ def deploy(params, models_dir: Path, assets_dir: Path, fuse_dir: Path, out: Path
         response = engine.plan(engine.plan_request(plan_request(g, {"points": points}, {"mesh": goal})))
         expected[g] = expected_plan(response.model_dump(mode="json"))
         write_json(paths["plan"], expected[g])
-        report[g] = {"grasp_vertex": expected[g]["grasp_vertex"], "plan_s": response.timing.total_s,
-                     "estimate_s": response.timing.estimate_s}
-    info = {k: manifest[k] for k in ("garments", "sources", "commit", "dirty")}
+        report[g] = {"grasp_vertex": expected[g]["grasp_vertex"]}
+        timings[g] = {"plan_s": response.timing.total_s, "estimate_s": response.timing.estimate_s}
+    info = {k: manifest[k] for k in ("garments", "sources", "code_sha256")}
     info["check"] = {g: {k: str(p.relative_to(tmp)) for k, p in check_paths(tmp, g).items()} for g in params.garments}
     manifest = write_manifest(tmp, info)
     for g in params.garments:
         got, wall = fresh_process_plan(tmp, g, threads)
         report[g]["max_waypoint_difference_m"] = compare_plans(g, expected[g], got, CHECK_ATOL_M)
-        report[g]["fresh_process_s"] = wall
+        timings[g]["fresh_process_s"] = wall
     replace_folder(tmp, out)
     files, size = bundle_size(manifest)
-    metrics = {"bundle_id": manifest["bundle_id"], "commit": manifest["commit"], "files": files, "bytes": size,
-               "check_passed": True, "garments": report, "wall_s": time.time() - t0}
+    metrics = {"bundle_id": manifest["bundle_id"], "code_sha256": manifest["code_sha256"],
+               "params_sha256": manifest["params_sha256"], "files": files, "bytes": size, "check_passed": True,
+               "garments": report}
     Path(metrics_path).parent.mkdir(parents=True, exist_ok=True)
     write_json(metrics_path, metrics)
-    return metrics
+    return metrics, timings
