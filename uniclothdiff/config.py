@@ -52,8 +52,12 @@ class ShirtSpec(_Section):
 class MeshSpec(_Section):
     kind: Literal["mesh"]
     path: str = Field(..., min_length=1, description="OBJ or PLY file, relative to the project root")
-    target_vertices: int | None = Field(None, ge=16, le=100_000)
+    target_vertices: int | None = Field(None, ge=16, le=100_000,
+                                        description="resample to about this many vertices; null keeps the file's")
     scale: float = Field(1.0, gt=0.0, le=100.0)
+    resample: Literal["remesh", "decimate"] = Field(
+        "remesh", description="how target_vertices is reached: ACVD remesh (well-shaped triangles, boundary "
+                              "loops kept) or quadric decimation (coarsens only, can leave slivers)")
 
 
 GarmentSpec = Annotated[Union[SquareSpec, ShirtSpec, MeshSpec], Field(discriminator="kind")]

@@ -55,7 +55,7 @@ def test_decimation_hits_target(tmp_path):
     v[:, 2] = 0.05 * np.sin(4 * v[:, 0]) * np.cos(3 * v[:, 1])  # 3-D so quadrics have work to do
     trimesh.Trimesh(v, f, process=False).export(tmp_path / "big.obj")
     target = 400
-    dv, df, report = load_user_mesh(tmp_path / "big.obj", target_vertices=target)
+    dv, df, report = load_user_mesh(tmp_path / "big.obj", target_vertices=target, resample="decimate")
     assert abs(len(dv) - target) <= 0.1 * target
     assert any("decimated" in line for line in report)
     assert df.max() < len(dv) and dv[:, 2].min() == 0.0

@@ -37,7 +37,7 @@ def build_template(name: str, spec, n_patches: int, density_kg_m3: float, thickn
         target = _get(spec, "target_vertices", name)
         vertices, faces, report = load_user_mesh(
             _get(spec, "path", name), None if target is None else int(target),
-            float(_get(spec, "scale", name)))
+            float(_get(spec, "scale", name)), str(getattr(spec, "resample", "remesh")))
     else:
         raise ValueError(f"template '{name}': unknown kind {kind!r} "
                          "(expected square, tshirt, longsleeve or mesh)")
