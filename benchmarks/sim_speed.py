@@ -90,7 +90,7 @@ def main() -> None:
                   for _ in range(mj_repeats)]
             mj_rates = sorted(r["sim_s"] / r["wall_s"] for r in mj)
             print(f"  MuJoCo {mujoco_flex.version()} flex, same scene (timestep {dt:g} s, selfcollide auto): "
-                  f"{mj_rates[-1]:.2f} simulated s per wall s (best of {mj_repeats}); "
+                  f"{mj_rates[-1]:.3f} simulated s per wall s (best of {mj_repeats}); "
                   f"ours / MuJoCo = {rates[-1] / mj_rates[-1]:.2f}")
             print_check("MuJoCo", mj[-1])
     g = params.garments[0]
