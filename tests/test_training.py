@@ -125,6 +125,11 @@ def _loss_rows(live: Path) -> str:
     return (live / "plots" / "metrics" / "train" / "loss.tsv").read_text()
 
 
+def _curves(live: Path) -> dict[str, bytes]:
+    """Every file dvclive wrote (the plots folder DVC tracks, and metrics.json)."""
+    return {str(p.relative_to(live)): p.read_bytes() for p in sorted(live.rglob("*")) if p.is_file()}
+
+
 def test_resume_is_bitwise_exact(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)  # keep dvclive away from this repository's .dvc
     cfg = cfg_(steps=40, checkpoint_every=10, log_every=5)
@@ -149,11 +154,17 @@ def test_resume_is_bitwise_exact(tmp_path, monkeypatch):
     assert states_equal(model.state_dict(), ref_model.state_dict())
     assert states_equal(res.model.state_dict(), ref.model.state_dict())
     assert res.final_loss == ref.final_loss
-    assert _loss_rows(live) == _loss_rows(tmp_path / "ref_live")  # rows after the kill were trimmed
+    assert res.history[:-1] == ref.history[:-1]  # the rows logged before the resume come from the checkpoint
+    assert _loss_rows(live).count("\n25\t") == 1  # step 25, logged by the killed run, is not doubled
+    assert _curves(live) == _curves(tmp_path / "ref_live") and len(_curves(live)) == 5
 
-    again = train(h.make_model(seed=5, dropout=0.2), h.Regression(), out_dir=out, **run)
+    # A finished checkpoint trains nothing but gives back everything: weights, loss, history, curves.
+    shutil.rmtree(live)
+    again = train(h.make_model(seed=5, dropout=0.2), h.Regression(), out_dir=out, live_dir=live, **run)
     assert again.resumed_from == 40 and again.steps_done == 40
     assert states_equal(again.model.state_dict(), ref.model.state_dict())
+    assert (again.final_loss, again.history[:-1], again.train_s) == (res.final_loss, res.history[:-1], res.train_s)
+    assert again.train_s > 0 and _curves(live) == _curves(tmp_path / "ref_live")
 
     folder = out / "checkpoint"
     assert sorted(p.name for p in folder.iterdir()) == sorted(

@@ -6,7 +6,6 @@ import inspect
 import json
 import os
 import shutil
-import time
 from pathlib import Path
 
 import numpy as np
@@ -183,12 +182,10 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     if int(os.environ.get("RANK", "0")) == 0:
         _fresh_checkpoints(work_dir, fingerprint)
     val_kind = "dpm" if kind in PERCEPTION else "ddm"
-    t0 = time.time()
     result = train(net, train_ds, predictor.loss, train_config(mp, params.seed), work_dir,
                    val_fn=lambda ema: validate(val_kind, make_predictor(kind, ema, variant, train_ds.stats, diffusion,
                                                                         hand), val_ds),
                    live_dir=live_dir)
-    wall = time.time() - t0
     if int(os.environ.get("RANK", "0")) != 0:
         return {}
     val = validate(val_kind, make_predictor(kind, result.model, variant, train_ds.stats, diffusion, hand), val_ds)
@@ -197,7 +194,8 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
                "train_items": len(train_ds), "val_items": len(val_ds) if val_ds else 0,
                "test_items": len(test_ds) if test_ds else 0,
                "parameters": sum(p.numel() for p in net.parameters()),
-               "train_samples_per_s": result.steps_done * mp.batch_size / wall if wall > 0 else None}
+               # The checkpoint's training time: a rerun from a finished checkpoint writes the same file.
+               "train_samples_per_s": result.steps_done * mp.batch_size / result.train_s if result.train_s else None}
     metrics_path.parent.mkdir(parents=True, exist_ok=True)
     write_json(metrics_path, metrics)
     return metrics

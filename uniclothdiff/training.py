@@ -7,7 +7,10 @@ bf16 autocast, rank-0 checkpoints in ``out_dir/checkpoint/`` (safetensors + JSON
 function of (seed, step, rank, micro-batch): the data order, the generator handed to
 ``loss_fn`` and the global torch RNG (reseeded every step, so dropout is reproducible
 too).  Hence a run resumed from a checkpoint ends with bitwise the same weights as an
-uninterrupted one on the same hardware and world size.
+uninterrupted one on the same hardware and world size.  The checkpoint also holds every
+logged row, and the dvclive folder is rewritten from them on every run, so the curves
+survive a resume, and a run that finds a finished checkpoint trains nothing but still
+returns the same model, loss and history (and rewrites the same curves).
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import json
 import math
 import os
 import sys
+import time
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -89,6 +93,7 @@ class TrainResult:
     history: list[dict] = field(default_factory=list)
     steps_done: int = 0
     resumed_from: int | None = None
+    train_s: float = 0.0  # seconds the steps up to the last checkpoint took, summed over resumed runs
 
 
 # ----------------------------------------------------------------------------- pure pieces
@@ -235,23 +240,28 @@ def _check_resume(state: dict, cfg: TrainConfig, folder: Path) -> None:
                               f"use a new out_dir or delete the checkpoint")
 
 
-def _trim_live(live_dir: Path, step: int) -> None:
-    # Rows logged after the checkpoint were lost with the killed run and will be logged again.
-    for tsv in (live_dir / "plots" / "metrics").rglob("*.tsv"):
-        lines = tsv.read_text(encoding="utf-8").splitlines(keepends=True)
-        col = lines[0].rstrip("\n").split("\t").index("step") if lines else 0
-        keep = lines[:1] + [ln for ln in lines[1:] if ln.strip() and int(ln.split("\t")[col]) <= step]
-        if len(keep) != len(lines):
-            tsv.write_text("".join(keep), encoding="utf-8")
+def _open_live(live_dir, logged: list[dict]):
+    """A fresh dvclive folder holding the rows logged up to the checkpoint (none on a fresh run).
 
-
-def _open_live(live_dir, resume_step: int):
+    Curves are always rewritten from the checkpoint's log, never appended to, so a resumed run,
+    a forced rerun of a finished one and an uninterrupted one write the same bytes.
+    """
     from dvclive import Live  # imports dvc: slow, and only rank 0 with a live_dir needs it
 
-    if resume_step:
-        _trim_live(Path(live_dir), resume_step)
+    # resume=False: dvclive deletes the old curves (rows after the checkpoint died with a killed run).
     # dvcyaml=False: never write dvc.yaml; save_dvc_exp=False: never create a DVC experiment.
-    return Live(dir=str(live_dir), resume=bool(resume_step), save_dvc_exp=False, dvcyaml=False, report=None)
+    live = Live(dir=str(live_dir), resume=False, save_dvc_exp=False, dvcyaml=False, report=None)
+    for row in logged:
+        _log_row(live, row)
+    return live
+
+
+def _log_row(live, row: dict) -> None:
+    live.step = row["step"]
+    for k in sorted(row):  # the checkpoint's JSON sorts keys; metrics.json keeps the logging order
+        if k != "step":
+            live.log_metric(k, row[k])
+    live.next_step()
 
 
 def _all_same(value: int, device: torch.device) -> bool:
@@ -303,9 +313,10 @@ def _train(model, dataset, loss_fn, cfg, out_dir, val_fn, live_dir, device, stop
         raise CheckpointError(f"ranks found different checkpoints in {out_dir} (is it on a shared filesystem?)")
     stop = cfg.steps if stop_after is None else max(start, min(cfg.steps, stop_after))
 
-    history: list[dict] = []
+    history: list[dict] = list(state.get("log", [])) if state else []  # every row logged since step 0
     final_loss = float(state.get("loss", math.nan)) if state else math.nan
-    live = _open_live(live_dir, start) if dd.rank == 0 and live_dir is not None and start < stop else None
+    train_s = float(state.get("train_s", 0.0)) if state else 0.0
+    live = _open_live(live_dir, history) if dd.rank == 0 and live_dir is not None else None
     if dd.rank == 0:
         out_dir.mkdir(parents=True, exist_ok=True)
         ckpt.remove_stale(out_dir)
@@ -315,6 +326,7 @@ def _train(model, dataset, loss_fn, cfg, out_dir, val_fn, live_dir, device, stop
                desc="train", dynamic_ncols=True, mininterval=1.0)
     params = [p for p in raw.parameters() if p.requires_grad]
     fwd.train()
+    t0 = time.perf_counter() - train_s  # train_s counts on from the checkpoint's
     try:
         for step in range(start, stop):
             done = step + 1
@@ -350,14 +362,13 @@ def _train(model, dataset, loss_fn, cfg, out_dir, val_fn, live_dir, device, stop
             if row:
                 history.append({"step": done, **row})
                 if live is not None:
-                    live.step = done
-                    for k, v in row.items():
-                        live.log_metric(k, v)
-                    live.next_step()
+                    _log_row(live, history[-1])
             if is_ckpt and dd.rank == 0:
+                train_s = time.perf_counter() - t0
                 ckpt.save_training(out_dir, model=raw, ema=ema.model, optimizer=opt, scheduler=sched, state={
                     "step": done, "epoch": done * cfg.batch_size // n_items, "loss": final_loss,
-                    "world_size": dd.world, "config": _config_json(cfg)})
+                    "world_size": dd.world, "config": _config_json(cfg), "log": history,
+                    "train_s": train_s})
             bar.update(1)
     finally:
         bar.close()
@@ -371,7 +382,7 @@ def _train(model, dataset, loss_fn, cfg, out_dir, val_fn, live_dir, device, stop
         f"{f' (resumed from {start})' if state else ''}: loss {final_loss:.4g}, global batch "
         f"{cfg.batch_size} = {dd.world} rank(s) x {cfg.grad_accum} micro-batch(es) x "
         f"{micro_batch_size(cfg, dd.world)}, {'bf16' if bf16 else 'fp32'} on {device.type}")})
-    return TrainResult(ema.model, final_loss, history, done, start if state else None)
+    return TrainResult(ema.model, final_loss, history, done, start if state else None, train_s)
 
 
 def _accumulate(fwd, dataset, loss_fn, cfg, step, dd, device, bf16) -> torch.Tensor:
