@@ -1,54 +1,28 @@
 """A tiny end-to-end `dvc repro` in a scratch copy of the project."""
 import json
-import os
-import shutil
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 import yaml
-from helpers import ROOT, tiny_params_dict
+from helpers import run, scratch_study, tiny_params_dict
 
 from uniclothdiff.data import read_episodes, read_observations
 
 
-def _run(cmd, cwd):
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}")
-    r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
-    assert r.returncode == 0, r.stdout + r.stderr
-    return r.stdout + r.stderr
-
-
 @pytest.fixture(scope="module")
 def project(tmp_path_factory):
-    dst = tmp_path_factory.mktemp("study")
-    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True,
-                           text=True, check=True).stdout.split()
-    for f in files:
-        if f.startswith(("data/", "reports/")) or f == "dvc.lock" or not (ROOT / f).is_file():
-            continue
-        (dst / f).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(ROOT / f, dst / f)
     d = tiny_params_dict()
     d["garments"] = ["cloth"]
-    (dst / "params.yaml").write_text(yaml.safe_dump(d))
-    _run(["git", "init", "-q"], dst)
-    # dvclive reads the current commit, as in any real checkout of the project.
-    _run(["git", "add", "-A"], dst)
-    _run(["git", "-c", "user.name=test", "-c", "user.email=test@example.com", "commit", "-qm", "scratch"], dst)
-    _run(["dvc", "config", "core.analytics", "false"], dst)
-    return dst
+    return scratch_study(tmp_path_factory.mktemp("study"), d)
 
 
 def test_dvc_repro_runs_the_study_and_a_second_repro_is_a_no_op(project):
-    out = _run(["dvc", "repro"], project)
+    out = run(["dvc", "repro"], project)
     assert "Traceback" not in out and "ERROR" not in out
     episodes = list(read_episodes(project / "data" / "simulate" / "cloth"))
     assert len(episodes) == 4
     # Two perception states, plus the first two frames of the one held-out episode.
     assert len(list(read_observations(project / "data" / "fuse" / "cloth"))) == 2 + 2
-    again = _run(["dvc", "repro"], project)
+    again = run(["dvc", "repro"], project)
     assert "Running stage" not in again
 
 
@@ -56,7 +30,7 @@ def test_changing_the_episode_count_reruns_only_simulate(project):
     p = yaml.safe_load((project / "params.yaml").read_text())
     p["simulate"]["episodes"] = 5
     (project / "params.yaml").write_text(yaml.safe_dump(p))
-    out = _run(["dvc", "repro"], project)
+    out = run(["dvc", "repro"], project)
     assert "Running stage 'simulate@cloth'" in out
     assert "Running stage 'assets'" not in out
     assert len(list(read_episodes(project / "data" / "simulate" / "cloth"))) == 5
@@ -66,7 +40,7 @@ def test_changing_a_camera_parameter_reruns_fuse_and_not_simulate(project):
     p = yaml.safe_load((project / "params.yaml").read_text())
     p["fuse"]["cameras"] = 2
     (project / "params.yaml").write_text(yaml.safe_dump(p))
-    out = _run(["dvc", "repro"], project)
+    out = run(["dvc", "repro"], project)
     assert "Running stage 'fuse@cloth'" in out
     assert "Running stage 'simulate@cloth'" not in out and "Running stage 'assets'" not in out
     obs = list(read_observations(project / "data" / "fuse" / "cloth"))
@@ -101,12 +75,12 @@ def test_baselines_are_trained_and_evaluate_writes_every_table(project):
             assert all(row[m]["mean"] >= 0 for m in ("mse_mm2", "cd_mm", "emd_mm"))
         lines = (project / "reports" / "plots" / "cloth" / f"{key}.csv").read_text().splitlines()
         assert lines[0].startswith("step,") and len(lines) == 1 + table["horizon"]
-    shown = json.JSONDecoder().raw_decode(_run(["dvc", "metrics", "show", "--json"], project))[0]
+    shown = json.JSONDecoder().raw_decode(run(["dvc", "metrics", "show", "--json"], project))[0]
     text = json.dumps(shown)
     for name in ("perception.json", "dynamics_gt.json", "dynamics_perceived.json", "template_fit", "analytical"):
         assert name in text
     # (The plots of the T-shirt, not in this scratch study's garments, are reported missing after the JSON.)
-    plots = json.JSONDecoder().raw_decode(_run(["dvc", "plots", "show", "--json"], project))[0]
+    plots = json.JSONDecoder().raw_decode(run(["dvc", "plots", "show", "--json"], project))[0]
     assert "dynamics_gt_cloth" in plots["data"] and "dynamics_perceived_cloth" in plots["data"]
 
 
@@ -127,7 +101,7 @@ def test_plan_writes_the_manipulation_tables_and_curves(project):
     assert rates[0] == "threshold_mm,success_rate" and len(rates) == 1 + len(plan["success_vs_threshold"])
 
 
-def test_report_writes_every_table_and_figure_from_the_run(project):
+def test_report_writes_every_table_and_figure_from_therun(project):
     md = (project / "reports" / "tables.md").read_text()
     for heading in ("## Table 1", "## Table 2", "## Table 3", "## Table 4", "## Table 5", "## Ratios"):
         assert heading in md
@@ -139,7 +113,7 @@ def test_report_writes_every_table_and_figure_from_the_run(project):
                  "plan_trial_cloth", "planning"):
         assert (figures / f"{name}.png").stat().st_size > 5000
         assert f"figures/results/{name}.png" in md
-    plots = json.JSONDecoder().raw_decode(_run(["dvc", "plots", "show", "--json"], project))[0]
+    plots = json.JSONDecoder().raw_decode(run(["dvc", "plots", "show", "--json"], project))[0]
     assert any("figures/results/planning.png" in key for key in plots["data"])
 
 
@@ -147,7 +121,7 @@ def test_changing_the_ddm_learning_rate_retrains_only_the_ddms(project):
     p = yaml.safe_load((project / "params.yaml").read_text())
     p["ddm"]["lr"] = 5e-4
     (project / "params.yaml").write_text(yaml.safe_dump(p))
-    out = _run(["dvc", "repro"], project)
+    out = run(["dvc", "repro"], project)
     assert "Running stage 'train_ddm@cloth-diffusion'" in out and "Running stage 'train_ddm@cloth-regression'" in out
     assert "Running stage 'train_dpm" not in out and "Running stage 'fuse" not in out
     assert "Running stage 'train_gnn" not in out and "Running stage 'train_template_fit" not in out
