@@ -20,14 +20,18 @@ assets:
 simulate:
   dt_s: 0.02
   substeps: 5
-  pd_iterations: 6
+  pd_iterations: 6         # fewest local/global iterations per step
+  pd_max_iterations: 12    # most, until contact converges (pd_tolerance_m)
+  pd_tolerance_m: 0.0005
   stretch_stiffness: 1000.0
   bend_stiffness: 0.001
   damping: 0.01
   gravity_m_s2: -9.81
   friction: 0.5
   collision_margin_m: 0.001
-  collision_radius_m: 0.008
+  collision_thickness_m: 0.004   # distance layers keep (vertex-triangle, edge-edge); see docs/architecture.md
+  max_stretch: 0.08        # strain limit on every triangle
+  warm_start: false        # true: contact forces carried across steps (not Markov in positions)
   self_collision: true
   embodiment: gripper
   hand_radius_m: 0.02
@@ -44,7 +48,7 @@ simulate:
   drop_height_m: [0.1, 0.3]
   settle_s: 1.0
   episodes_per_shard: 256
-  max_strain: 0.35
+  max_strain: 0.10         # reject a state with an edge stretched beyond this
   max_attempts: 8
   table_half_size_m: [0.6, 0.4]
 fuse:

@@ -86,14 +86,22 @@ class SimulateParams(_Section):
     # Physics (the paper's table where it gives a value).
     dt_s: float = Field(0.02, gt=1e-4, le=0.05)
     substeps: int = Field(5, ge=1, le=100, description="time steps per recorded action step")
-    pd_iterations: int = Field(6, ge=1, le=200)
+    pd_iterations: int = Field(6, ge=1, le=200, description="fewest local/global iterations per time step")
+    pd_max_iterations: int = Field(12, ge=1, le=1000, description="most iterations, until contacts converge")
+    pd_tolerance_m: float = Field(5e-4, gt=0.0, le=0.01,
+                                  description="contacts converged: no penetration deeper than this")
     stretch_stiffness: float = Field(1e3, gt=0.0, le=1e7)
     bend_stiffness: float = Field(1e-3, ge=0.0, le=10.0)
     damping: float = Field(1e-2, ge=0.0, lt=1.0)
     gravity_m_s2: float = Field(-9.81, ge=-50.0, le=0.0)
     friction: float = Field(0.5, ge=0.0, le=5.0)
     collision_margin_m: float = Field(1e-3, ge=0.0, le=0.05)
-    collision_radius_m: float = Field(8e-3, gt=0.0, le=0.1)
+    collision_thickness_m: float = Field(4e-3, gt=0.0, le=0.05,
+                                         description="distance cloth layers keep (vertex-triangle and edge-edge)")
+    max_stretch: float = Field(0.08, gt=0.0, le=1.0, description="strain limit: largest principal stretch - 1")
+    warm_start: bool = Field(False, description="carry contact forces across steps (state beyond positions "
+                                                "and velocities, which the models and the analytical "
+                                                "baseline cannot see)")
     self_collision: bool = True
     # Embodiment.
     embodiment: Literal["gripper", "hand"] = "gripper"
@@ -115,7 +123,7 @@ class SimulateParams(_Section):
     settle_s: float = Field(1.0, ge=0.0, le=30.0)
     # Output and rejection.
     episodes_per_shard: int = Field(16, ge=1, le=100_000)
-    max_strain: float = Field(0.35, gt=0.0, le=10.0, description="reject an episode above this edge strain")
+    max_strain: float = Field(0.10, gt=0.0, le=10.0, description="reject an episode above this edge strain")
     max_attempts: int = Field(8, ge=1, le=100, description="redraws before an item is given up")
     table_half_size_m: tuple[float, float] = (0.6, 0.4)
 
@@ -128,6 +136,9 @@ class SimulateParams(_Section):
         _range(0.001, 2.0, "drop_height_m")(self.drop_height_m)
         if min(self.table_half_size_m) <= 0.05:
             raise ValueError(f"table_half_size_m = {list(self.table_half_size_m)} must be > 0.05 m each")
+        if self.pd_iterations > self.pd_max_iterations:
+            raise ValueError(f"pd_iterations = {self.pd_iterations} must be <= pd_max_iterations = "
+                             f"{self.pd_max_iterations}")
         return self
 
 

@@ -29,7 +29,7 @@ def episode(template, sim):
     scene = _new_scene(template, sim, rng)
     scene.settle(0.1)
     grasp, actions = plan_actions("directional", rng, scene.x, template.boundary, STEPS, sim.action_min_m,
-                                  sim.action_max_m, sim.collision_radius_m)
+                                  sim.action_max_m, sim.collision_thickness_m)
     x, v, geometry = [scene.x.copy()], [scene.v.copy()], [scene.world.geometry()]
     for t in range(STEPS):
         scene.apply_action(grasp[t], actions[t], sim.substeps)

@@ -37,7 +37,7 @@ def test_after_a_vertex_pair_fold_far_apart_vertices_stay_apart(cloth_template, 
     scene.carry(corner, scene.x[opposite] + [0, 0, 0.016], steps=60)
     scene.settle(1.0)
     x, rest = scene.x, cloth_template.vertices
-    r = sim_params.collision_radius_m
+    r = sim_params.collision_thickness_m
     folded = (x[:, 2] > 0.004).mean()
     assert folded > 0.3, "the corner should have been carried over the cloth"
     i, j = np.triu_indices(len(x), 1)
@@ -51,7 +51,7 @@ def test_the_tshirt_layers_stay_apart_when_pressed_together(tshirt_template, sim
     solver = _solver(tshirt_template, sim_params)
     x = _flat(tshirt_template, 1e-3)
     scene = ClothScene(solver, x)
-    r = sim_params.collision_radius_m
+    r = sim_params.collision_thickness_m
     front = np.flatnonzero(tshirt_template.layer == 1)
     back = np.flatnonzero(tshirt_template.layer == 0)
     # Each front vertex lies above one back vertex in the template.
@@ -105,7 +105,8 @@ def test_nothing_goes_non_finite_over_a_200_step_random_episode(tshirt_template,
         target = np.clip(ee + rng.uniform(-0.05, 0.05, 3), [-0.3, -0.2, 0.005], [0.3, 0.2, 0.3])
         scene.move(target - ee, 1)
         assert np.all(np.isfinite(scene.x)) and np.all(np.isfinite(scene.v))
-    assert scene.x[:, 2].min() > -1e-3
+    # Dragged about, the shirt may hang over the table's edge, but never inside the table.
+    assert scene.world.colliders()[0].signed_distance(scene.x)[0].min() > -1e-3
 
 
 def test_a_released_cloth_falls(cloth_template, sim_params):

@@ -1,18 +1,23 @@
-"""Projective-dynamics cloth (Bouaziz et al. 2014) with contact forces that keep the factorisation.
+"""Projective-dynamics cloth (Bouaziz et al. 2014) with converged contact and intersection-free self-collision.
 
 Implicit Euler is solved by local/global iterations. The global matrix
-    A = M / h^2 + sum_e w_e S_e^T S_e + L^T W_b L
-never changes for a mesh, so it is factorised once. Everything that changes from
-step to step (grasp pins, table and obstacle contact with Coulomb friction,
-self-collision) enters as forces on the right-hand side:
+    A = M / h^2 + sum_t w_t G_t G_t^T + L^T W_b L
+(triangle strain elements, Laplacian bending) never changes for a mesh, so it is factorised
+once. Everything that changes from step to step enters as forces on the right-hand side:
 - pins are exact: the k x k block of A^-1 for the pinned vertices is computed once
   per grasp set and turns the free solution into one that meets the targets;
-- contacts follow Ly et al. 2020: per-node (or per-pair) forces updated by a
-  projected Jacobi step, clamped to the Signorini condition and the Coulomb cone. The
-  local stiffness is the mass term m/h^2 (the softest any mode of A can be), so the
-  update never overshoots; the diagonal of A diverges when a whole sheet lands at once.
-After the iterations a position projection removes any residual penetration, so
-no vertex ends a step inside the table or an obstacle.
+- contacts (table, obstacles, cloth-cloth proximity pairs) follow Ly et al. 2020: per-contact
+  forces updated by a projected Jacobi step, clamped to the Signorini condition and the
+  Coulomb cone. The local stiffness comes from the prefactored system itself: one solve
+  r = A^-1 c with c counting the active contacts of each vertex gives the displacement per
+  unit force of each contact when all push together, an upper bound of the true compliance
+  (A^-1 is nonnegative), so the update neither overshoots nor crawls: an isolated contact is
+  resolved in one iteration. Forces are warm-started from the previous step and the
+  iterations stop on a residual (deepest penetration and position change).
+After the iterations, a Gauss-Seidel pass limits every triangle's principal stretch
+(strain limiting), a position projection removes residual penetration (its impulse is part
+of the force handed to the rigid bodies), and continuous collision detection with impact
+zones (`self_collision.py`) guarantees that the cloth never passes through itself.
 """
 from __future__ import annotations
 
@@ -32,15 +37,22 @@ class ClothParams:
     """Physical and numerical parameters of the cloth (SI units)."""
 
     dt_s: float = 0.02
-    pd_iterations: int = 6
+    pd_iterations: int = 6          # fewest local/global iterations per step
+    pd_max_iterations: int = 12     # most, when contacts have not converged
+    pd_tolerance_m: float = 5e-4    # contacts converged: no penetration deeper than this
     stretch_stiffness: float = 1e3
     bend_stiffness: float = 1e-3
     damping: float = 1e-2
     gravity_m_s2: float = -9.81
     friction: float = 0.5
     collision_margin_m: float = 1e-3
-    collision_radius_m: float = 8e-3
+    collision_thickness_m: float = 4e-3
+    max_stretch: float = 0.08       # strain limit: no triangle stretched more than this
+    warm_start: bool = False        # carry contact forces from step to step (hidden state: see docs)
     self_collision: bool = True
+
+
+PROJECTION_ROUNDS = 3  # Gauss-Seidel rounds of strain limit, self-collision and rigid contact after the solve
 
 
 def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -76,11 +88,27 @@ def boundary_vertices(faces: np.ndarray) -> np.ndarray:
     return np.unique(uniq[count == 1])
 
 
+def triangle_frames(vertices: np.ndarray, faces: np.ndarray):
+    """Per triangle: the rest edge matrix Dm (2x2, in the triangle's own plane) and G = [[-1,-1],[1,0],[0,1]] Dm^-1.
+
+    With X the 3x3 matrix of corner positions (one per row), X^T G is the deformation gradient (3x2).
+    """
+    a, b, c = (vertices[faces[:, k]] for k in range(3))
+    e1, e2 = b - a, c - a
+    t1 = e1 / np.linalg.norm(e1, axis=1, keepdims=True)
+    nrm = np.cross(e1, e2)
+    t2 = np.cross(nrm / np.linalg.norm(nrm, axis=1, keepdims=True), t1)
+    dm = np.stack([np.stack([np.einsum("ij,ij->i", e1, t1), np.einsum("ij,ij->i", e2, t1)], 1),
+                   np.stack([np.einsum("ij,ij->i", e1, t2), np.einsum("ij,ij->i", e2, t2)], 1)], 1)
+    corner = np.array([[-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]])
+    g = corner[None] @ np.linalg.inv(dm)
+    return np.ascontiguousarray(dm), np.ascontiguousarray(g)
+
+
 class ClothSolver:
     """One cloth mesh: factorised PD system plus per-step contact handling."""
 
-    def __init__(self, rest_vertices, faces, edges, mass_kg, params: ClothParams,
-                 self_collision_exclusion_m: float | None = None):
+    def __init__(self, rest_vertices, faces, edges, mass_kg, params: ClothParams):
         self.params = params
         self.rest = np.asarray(rest_vertices, dtype=np.float64)
         self.faces = np.asarray(faces, dtype=np.int64)
@@ -89,53 +117,53 @@ class ClothSolver:
         n = len(self.rest)
         h = params.dt_s
 
-        # Stretch: one spring-like PD constraint per edge, weight from membrane stiffness.
         areas = triangle_areas(self.rest, self.faces)
         vertex_area = np.zeros(n)
         for k in range(3):
             np.add.at(vertex_area, self.faces[:, k], areas / 3.0)
         self.vertex_area = vertex_area
-        edge_vec = self.rest[self.edges[:, 0]] - self.rest[self.edges[:, 1]]
-        self.rest_length = np.linalg.norm(edge_vec, axis=1)
-        # Area of the triangles beside each edge: on a regular grid this makes w_e ~ stiffness (N/m).
-        face_edges = np.sort(np.r_[self.faces[:, [0, 1]], self.faces[:, [1, 2]], self.faces[:, [2, 0]]], axis=1)
-        key = face_edges[:, 0] * n + face_edges[:, 1]
-        edge_key = np.minimum(self.edges[:, 0], self.edges[:, 1]) * n + np.maximum(self.edges[:, 0], self.edges[:, 1])
-        order = np.argsort(edge_key)
-        pos = order[np.searchsorted(edge_key[order], key)]
-        edge_area = np.bincount(pos, np.tile(areas, 3), minlength=len(self.edges))
-        self.w_stretch = params.stretch_stiffness * edge_area / np.maximum(self.rest_length, 1e-9) ** 2
+        self.rest_length = np.linalg.norm(self.rest[self.edges[:, 0]] - self.rest[self.edges[:, 1]], axis=1)
         e = len(self.edges)
         ar = np.arange(e)
-        self.e0 = np.ascontiguousarray(self.edges[:, 0])
-        self.e1 = np.ascontiguousarray(self.edges[:, 1])
-        self.inv_mass = 1.0 / self.mass
         self.D = sp.csr_matrix((np.r_[np.ones(e), -np.ones(e)], (np.r_[ar, ar], np.r_[self.edges[:, 0], self.edges[:, 1]])),
                                shape=(e, n))
-        self.Dt_w = (self.D.T @ sp.diags(self.w_stretch)).tocsr()
+        # Stretch: one PD strain constraint per triangle (deformation gradient -> closest rotation),
+        # weight = membrane stiffness x area.
+        self.Dm, self.G = triangle_frames(self.rest, self.faces)
+        self.w_stretch = params.stretch_stiffness * areas
+        blocks = self.w_stretch[:, None, None] * (self.G @ self.G.transpose(0, 2, 1))  # (F,3,3)
+        rows = np.repeat(self.faces, 3, axis=1).ravel()
+        cols = np.tile(self.faces, (1, 3)).ravel()
+        K_stretch = sp.csr_matrix((blocks.ravel(), (rows, cols)), shape=(n, n))
+        self.inv_mass = 1.0 / self.mass
 
-        # Bending: keep the magnitude of the rest mean-curvature normal (zero for flat rest shapes).
+        # Bending: keep the rest mean-curvature normal. Interior vertices keep its magnitude (zero on
+        # a flat rest shape); boundary vertices, whose Laplacian has an in-plane part even on a flat
+        # sheet, keep the rest vector turned with their one-ring (a best-fit rotation).
         self.L = cotangent_laplacian(self.rest, self.faces, vertex_area)
-        # Boundary vertices have an in-plane Laplacian even on a flat sheet: bending acts on interior ones.
-        interior = np.ones(n, dtype=bool)
-        interior[boundary_vertices(self.faces)] = False
-        self.w_bend = params.bend_stiffness * vertex_area * interior
+        self.boundary = boundary_vertices(self.faces)
+        self.w_bend = params.bend_stiffness * vertex_area
         rest_curv = self.L @ self.rest
-        self.rest_curvature = np.linalg.norm(rest_curv, axis=1) * interior
-        self.curved_rest = bool(np.any(self.rest_curvature > 1e-6))
+        self.rest_curvature = np.linalg.norm(rest_curv, axis=1)
+        self.rest_curvature[self.boundary] = 0.0
+        self.rest_curv_boundary = rest_curv[self.boundary]
+        ring = sp.csr_matrix((np.ones(2 * e), (np.r_[self.edges[:, 0], self.edges[:, 1]],
+                                               np.r_[self.edges[:, 1], self.edges[:, 0]])), shape=(n, n))
+        self.ring = ring[self.boundary].tocsr()
+        self.has_boundary_bending = bool(len(self.boundary)) and params.bend_stiffness > 0
+        self.curved_rest = bool(np.any(self.rest_curvature > 1e-6)) or self.has_boundary_bending
         self.Lt_w = (self.L.T @ sp.diags(self.w_bend)).tocsr()
 
         self.M_h2 = self.mass / h**2
-        A = sp.diags(self.M_h2) + self.Dt_w @ self.D + self.Lt_w @ self.L
+        A = sp.diags(self.M_h2) + K_stretch + self.Lt_w @ self.L
         self.A = A.tocsc()
         # Minimum degree on A + A^T with symmetric pivoting: ~30% less fill than COLAMD on cloth meshes.
         self.lu = splu(self.A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
         self._pin_cache: dict[tuple, tuple[np.ndarray, np.ndarray]] = {}
-        exclusion = self_collision_exclusion_m
-        if exclusion is None:
-            exclusion = max(2.0 * params.collision_radius_m, 1.5 * float(np.mean(self.rest_length)))
-        self.self_collision = SelfCollision(self.rest, self.edges, params.collision_radius_m, exclusion) \
+        self.self_collision = SelfCollision(self.rest, self.faces, self.edges, params.collision_thickness_m) \
             if params.self_collision else None
+        self.last_zone_vertices = 0
+        self.last_iterations = 0
 
     # -- pins -------------------------------------------------------------------------------
     def _pin_operator(self, pinned: np.ndarray):
@@ -151,11 +179,13 @@ class ClothSolver:
         return self._pin_cache[key]
 
     # -- one implicit Euler step --------------------------------------------------------------
-    def step(self, x, v, colliders: list[Collider] = (), pinned=None, pin_targets=None):
+    def step(self, x, v, colliders: list[Collider] = (), pinned=None, pin_targets=None, warm: dict | None = None):
         """Advance positions and velocities by one time step.
 
-        Returns (x_new, v_new, contact_forces) where contact_forces[c] is the total force (N)
-        the cloth receives from collider c this step.
+        warm: the contact forces of the previous step of the same cloth (a dict this call reads and
+        refills; a scene keeps its own); None starts every contact from zero.
+        Returns (x_new, v_new, wrenches) where wrenches[c] = (force, torque about the collider's
+        position) is what the cloth receives from collider c this step (N, N m).
         """
         p = self.params
         h = p.dt_s
@@ -164,52 +194,133 @@ class ClothSolver:
         y[:, 2] += h * h * p.gravity_m_s2
         b_inertia = self.M_h2[:, None] * y
 
-        # How far a node may travel this step: against a still collider its own motion counts,
-        # between two cloth nodes only motion relative to the whole cloth (a falling sheet
-        # does not collide with itself).
-        motion = y - x0
-        slack = float(np.max(np.linalg.norm(motion, axis=1))) + p.collision_margin_m
-        rel_slack = float(np.max(np.linalg.norm(motion - motion.mean(axis=0), axis=1))) + p.collision_margin_m
-        contacts = [c.detect(x0, slack, h) for c in colliders]
-        pairs = self.self_collision.detect(x0, rel_slack) if self.self_collision is not None else None
-
         pin_cols = pin_inv = None
         if pinned is not None and len(pinned):
             pinned = np.asarray(pinned, dtype=np.int64)
             pin_cols, pin_inv = self._pin_operator(pinned)
             y[pinned] = pin_targets
 
+        # Contacts that may act this step: everything the predicted motion (inertia and pin
+        # targets) can reach, plus a margin.
+        slack = float(np.max(np.linalg.norm(y - x0, axis=1))) + p.collision_margin_m
+        contacts = [c.detect(x0, slack, h) for c in colliders]
+        pairs = broad = None
+        if self.self_collision is not None:
+            pairs, broad = self.self_collision.detect(x0, [y], p.collision_margin_m)
+        if warm:
+            self._warm_start(warm, contacts, pairs)
+
         xk = y.copy()
         rhs = np.empty_like(xk)
         force = np.zeros_like(xk)
-        for _ in range(p.pd_iterations):
-            kernels.stretch_rhs(xk, self.e0, self.e1, self.rest_length, self.w_stretch, b_inertia, rhs)
+        for c in contacts + ([pairs] if pairs is not None else []):
+            c.apply(force)
+        compliance = None
+        it = 0
+        # Boundary bending targets turn with their one-ring; within one step the turn is taken as fixed.
+        ring_targets = self._boundary_bending_targets(x0) if self.has_boundary_bending else None
+        for it in range(1, p.pd_max_iterations + 1):
+            kernels.stretch_rhs(xk, self.faces, self.G, self.w_stretch, b_inertia, rhs)
             rhs += force
             if self.curved_rest:
-                rhs += self.Lt_w @ self._project_bending(xk)
+                rhs += self.Lt_w @ self._project_bending(xk, ring_targets)
             xk = self.lu.solve(rhs)
             if pin_cols is not None:
                 xk += pin_cols @ (pin_inv @ (pin_targets - xk[pinned]))
+            if it == 1 and self.self_collision is not None:
+                # The first solve shows where the gripper drags the cloth: pairs along that motion too.
+                carried = pairs.state() if pairs is not None else None
+                pairs, broad = self.self_collision.detect(x0, [y, xk], p.collision_margin_m)
+                if pairs is not None:
+                    pairs.warm_start(carried)
+            # The compliance must cover every contact that acts: recompute it when one joins.
+            load = self._contact_load(xk, contacts, pairs)
+            if compliance is None or (load > covered).any():
+                covered = np.maximum(load, covered if compliance is not None else 0.0)
+                compliance = self._compliance(covered)
             force[:] = 0.0
+            deepest = 0.0
             for c in contacts:
-                c.update(xk, x0, self.M_h2, p.friction, force)
+                deepest = max(deepest, c.update(xk, x0, compliance, p.friction, force))
             if pairs is not None:
-                pairs.update(xk, self.M_h2, force)
+                deepest = max(deepest, pairs.update(xk, x0, compliance, p.friction, force))
+            if it >= p.pd_iterations and deepest < p.pd_tolerance_m:
+                break
+        self.last_iterations = it
 
-        # Rigid contact has the last word: a pair separation must not push a vertex into the table.
-        if pairs is not None:
-            pairs.project(xk, self.inv_mass)
-        for c in contacts:
-            c.project(xk)
+        # A Gauss-Seidel position projection of what the forces left (strain limit, self pairs and rigid
+        # contact in turn, rigid contact last), then the no-crossing guarantee; pins stay exact.
+        inv_mass = self.inv_mass.copy()
         if pin_cols is not None:
             xk[pinned] = pin_targets
+            inv_mass[pinned] = 0.0
+        for _ in range(PROJECTION_ROUNDS if pairs is not None else 0):
+            kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, 2)
+            pairs.project(xk, inv_mass, self.M_h2, sweeps=2)
+            for c in contacts:
+                c.project(xk, self.M_h2)
+        kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, 4)
+        for c in contacts:
+            c.project(xk, self.M_h2)
+        if pin_cols is not None:
+            xk[pinned] = pin_targets
+        self.last_zone_vertices = 0
+        if self.self_collision is not None:
+            xk, self.last_zone_vertices = self.self_collision.resolve(x0, xk, pinned, broad)
+            if self.last_zone_vertices:  # zones moved rigidly against their neighbours: limit strain again
+                kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, 4)
+                for c in contacts:
+                    c.project(xk, self.M_h2)
+                xk, again = self.self_collision.resolve(x0, xk, pinned, broad)
+                self.last_zone_vertices = max(self.last_zone_vertices, again)
+        if warm is not None:
+            self._keep_warm(warm, contacts, pairs)
         v_new = (xk - x0) / h
-        return xk, v_new, [c.total_force() for c in contacts]
+        return xk, v_new, [c.wrench(np.asarray(col.position, dtype=np.float64)) for c, col in zip(contacts, colliders)]
 
-    def _project_bending(self, x):
+    @staticmethod
+    def _contact_load(x, contacts, pairs) -> np.ndarray:
+        """How many active or penetrating contacts act on each vertex (stencils by |weight|)."""
+        load = np.zeros(len(x))
+        for c in contacts:
+            c.load(x, load)
+        if pairs is not None:
+            pairs.load(x, load)
+        return load
+
+    def _compliance(self, load) -> np.ndarray:
+        """Displacement per unit force at each vertex when every contact of the load pattern pushes at once
+        (A^-1 load). A vertex outside the pattern has no contact acting on it yet; should one join, the
+        pattern grows and this is recomputed."""
+        if not load.any():
+            return np.full(len(load), 1e30)
+        return np.maximum(self.lu.solve(load), 1e-12)
+
+    @staticmethod
+    def _warm_start(warm, contacts, pairs) -> None:
+        for k, c in enumerate(contacts):
+            c.warm_start(warm.get(("c", k)))
+        if pairs is not None:
+            pairs.warm_start(warm.get("pairs"))
+
+    @staticmethod
+    def _keep_warm(warm, contacts, pairs) -> None:
+        warm.clear()
+        warm.update({("c", k): c.state() for k, c in enumerate(contacts)})
+        if pairs is not None:
+            warm["pairs"] = pairs.state()
+
+    def _boundary_bending_targets(self, x):
+        return kernels.rotate_ring_vectors(x, self.rest, self.boundary, self.ring.indptr, self.ring.indices,
+                                           self.rest_curv_boundary)
+
+    def _project_bending(self, x, ring_targets=None):
         q = self.L @ x
         mag = np.linalg.norm(q, axis=1, keepdims=True)
-        return q * (self.rest_curvature[:, None] / np.maximum(mag, 1e-12))
+        target = q * (self.rest_curvature[:, None] / np.maximum(mag, 1e-12))
+        if ring_targets is not None:
+            target[self.boundary] = ring_targets
+        return target
 
     def edge_strain(self, x) -> np.ndarray:
         """Relative stretch of every edge (|l| / l0 - 1)."""

@@ -76,30 +76,80 @@ class Contacts:
     """Contact forces between the cloth nodes idx and one collider during one step."""
 
     def __init__(self, idx, normals, points, surface_velocity, dt_s, n_vertices):
-        self.idx, self.n, self.vs, self.dt_s = idx, normals, surface_velocity, dt_s
+        self.idx, self.vs, self.dt_s = idx, surface_velocity, dt_s
+        self.points = points
         self.surface = np.ascontiguousarray(points + surface_velocity * dt_s)  # surface at the end of the step
         self.slide = np.ascontiguousarray(surface_velocity * dt_s)
         self.n = np.ascontiguousarray(normals)
         self.n_vertices = n_vertices
         self.lam = np.zeros(len(idx))
         self.tangential = np.zeros((len(idx), 3))
+        self.impulse = np.zeros((len(idx), 3))  # force equivalent of the final position projection
 
-    def update(self, x, x0, stiffness, friction, force):
-        """One projected Jacobi update of normal and friction forces, added to force (V,3)."""
+    def warm_start(self, state) -> None:
+        """Start from the forces the same nodes carried at the end of the previous step."""
+        if state is None or len(self.idx) == 0 or len(state[0]) == 0:
+            return
+        idx, lam, tangential = state
+        pos = np.searchsorted(idx, self.idx)
+        pos = np.minimum(pos, len(idx) - 1)
+        same = idx[pos] == self.idx
+        self.lam[same] = lam[pos[same]]
+        self.tangential[same] = tangential[pos[same]]
+
+    def state(self):
+        """(sorted node ids, normal forces, friction forces) for the next step's warm start.
+
+        The normal force includes what the final projection had to add, so a resting cloth
+        starts the next step from the force that holds it."""
+        order = np.argsort(self.idx)
+        lam = self.lam + np.einsum("ij,ij->i", self.impulse, self.n)
+        return self.idx[order], lam[order], self.tangential[order]
+
+    def apply(self, force) -> None:
+        """Add the current forces to force (V,3)."""
         if len(self.idx):
-            kernels.contact_update(x, x0, self.idx, self.n, self.surface, self.slide, stiffness, friction,
-                                   self.lam, self.tangential, force)
+            np.add.at(force, self.idx, self.lam[:, None] * self.n + self.tangential)
 
-    def project(self, x):
-        """Move any node still inside the collider back onto its surface (in place)."""
+    def load(self, x, out) -> None:
+        """Count the active or penetrating contacts of each node into out (V,)."""
+        if len(self.idx):
+            gap = np.einsum("ij,ij->i", x[self.idx] - self.surface, self.n)
+            np.add.at(out, self.idx[(self.lam > 0) | (gap < 0)], 1.0)
+
+    def update(self, x, x0, compliance, friction, force) -> float:
+        """One projected Jacobi update of normal and friction forces, added to force (V,3).
+
+        Returns the deepest penetration at x (m)."""
+        if len(self.idx) == 0:
+            return 0.0
+        return kernels.contact_update(x, x0, self.idx, self.n, self.surface, self.slide, compliance, friction,
+                                      self.lam, self.tangential, force)
+
+    def project(self, x, mass_h2=None):
+        """Move any node still inside the collider back onto its surface (in place).
+
+        With mass_h2 (m / h^2 per node), the projection's momentum change is kept as a force."""
         if len(self.idx) == 0:
             return
         gap = np.einsum("ij,ij->i", x[self.idx] - self.surface, self.n)
         inside = gap < 0
-        x[self.idx[inside]] -= gap[inside, None] * self.n[inside]
+        push = -gap[inside, None] * self.n[inside]
+        x[self.idx[inside]] += push
+        if mass_h2 is not None:
+            self.impulse[inside] += mass_h2[self.idx[inside], None] * push
+
+    def forces(self) -> np.ndarray:
+        """Force (N) on each contact node from the collider: normal, friction and projection."""
+        return self.lam[:, None] * self.n + self.tangential + self.impulse
 
     def total_force(self) -> np.ndarray:
         """Total force (N) the collider exerts on the cloth."""
+        return self.forces().sum(axis=0) if len(self.idx) else np.zeros(3)
+
+    def wrench(self, centre) -> tuple[np.ndarray, np.ndarray]:
+        """Total force (N) and torque about centre (N m) the collider exerts on the cloth."""
         if len(self.idx) == 0:
-            return np.zeros(3)
-        return (self.lam[:, None] * self.n + self.tangential).sum(axis=0)
+            return np.zeros(3), np.zeros(3)
+        f = self.forces()
+        return f.sum(axis=0), np.cross(self.points - np.asarray(centre), f).sum(axis=0)

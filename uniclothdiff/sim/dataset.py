@@ -11,7 +11,7 @@ import numpy as np
 from .. import flows
 from ..data.episodes import pack_episodes, pack_perception
 from ..data.npz import sha256_file, write_json, write_npz
-from .episodes import simulate_item
+from .episodes import REJECTION_REASONS, simulate_item
 
 
 @dataclass(frozen=True)
@@ -37,6 +37,16 @@ def _jobs(template, sim, seed, garment, kind, count):
             for a in range(0, count, per)]
 
 
+def rejection_counts(rejected: list) -> dict:
+    """How many rejected attempts each reason (REJECTION_REASONS) accounts for."""
+    counts = {r: 0 for r in REJECTION_REASONS}
+    for r in rejected:
+        text = r["reason"].split(": ", 1)[-1]  # episodes prefix the step ("step 3: ...")
+        key = next((k for k in REJECTION_REASONS if text.startswith(k)), "other")
+        counts[key] = counts.get(key, 0) + 1
+    return counts
+
+
 def test_indices(n_episodes: int, test_fraction: float) -> set[int]:
     """Held-out items: the last ceil(fraction * n) indices."""
     n_test = int(np.ceil(test_fraction * n_episodes)) if test_fraction > 0 else 0
@@ -60,8 +70,9 @@ def simulate_garment(params, garment: str, template, template_path: Path, out_di
                 "seed_rule": "SeedSequence([seed, crc32(garment), kind (1 episode, 2 perception), index, attempt])",
                 "n_vertices": template.n_vertices, "episode_shards": [], "perception_shards": [], "sha256": {},
                 "rejected": [], "failed": [], "counts": {}}
-    n_ep = n_pc = steps = 0
+    n_ep = n_pc = steps = first_ok = 0
     for job, items in zip(jobs, results):
+        first_ok += sum(1 for it in items if it.arrays is not None and it.attempt == 0)
         manifest["rejected"] += [r for it in items for r in it.rejected]
         manifest["failed"] += [it.index for it in items if it.arrays is None]
         good = [it for it in items if it.arrays is not None]
@@ -81,7 +92,9 @@ def simulate_garment(params, garment: str, template, template_path: Path, out_di
         manifest["sha256"][name] = write_npz(tmp / name, arrays)
     manifest["counts"] = {"episodes": n_ep, "perception_states": n_pc, "transitions": steps,
                           "test_episodes": len([i for i in held_out if i not in manifest["failed"]]),
-                          "rejected_attempts": len(manifest["rejected"])}
+                          "rejected_attempts": len(manifest["rejected"]),
+                          "rejected_by_reason": rejection_counts(manifest["rejected"]),
+                          "accepted_first_attempt": first_ok, "given_up": len(manifest["failed"])}
     manifest["shapes"] = {"positions": ["T+1", template.n_vertices, 3], "actions": ["T", 3], "grasp": ["T"]}
     write_json(tmp / "manifest.json", manifest)
     shutil.rmtree(out_dir, ignore_errors=True)

@@ -12,10 +12,12 @@ import numpy as np
 
 from . import strategies
 from .cloth import ClothSolver
+from .intersection import crossings
 from .rigid import ObstacleSpec
 from .scene import ClothScene, cloth_params
 
 KIND_CODE = {"episode": 1, "perception": 2}
+REJECTION_REASONS = ("non-finite", "overstretched", "self-intersecting", "penetrates")
 _SOLVERS: dict[tuple, ClothSolver] = {}
 
 
@@ -64,13 +66,16 @@ def random_obstacles(rng, x, probability: float, table_half) -> list[ObstacleSpe
 
 
 def rejection_reason(scene: ClothScene, max_strain: float) -> str | None:
-    """Why a state may not be saved (non-finite, overstretched, inside the table or an obstacle), or None."""
+    """Why a state may not be saved, or None. The reason starts with one of REJECTION_REASONS."""
     x = scene.x
     if not np.all(np.isfinite(x)):
         return "non-finite positions"
     strain = float(scene.solver.edge_strain(x).max())
     if strain > max_strain:
         return f"overstretched (edge strain {strain:.2f} > {max_strain})"
+    n_cross = crossings(x, scene.solver.faces, scene.solver.edges)
+    if n_cross:
+        return f"self-intersecting ({n_cross} edge-triangle crossings)"
     for k, c in enumerate(scene.world.colliders()):
         phi = c.signed_distance(x)[0].min()
         if phi < -1e-3:
@@ -105,7 +110,7 @@ def _episode_once(template, sim, rng):
     w = np.array([mix.directional, mix.lift_relocate, mix.pair_fold])
     name = strategies.STRATEGIES[int(rng.choice(3, p=w / w.sum()))]
     grasp, actions = strategies.plan_actions(name, rng, scene.x, template.boundary, steps, sim.action_min_m,
-                                             sim.action_max_m, sim.collision_radius_m)
+                                             sim.action_max_m, sim.collision_thickness_m)
     frames, ee, geometry = [scene.x.copy()], [scene.x[grasp[0]].copy()], [scene.world.geometry()]
     for t in range(steps):
         scene.apply_action(grasp[t], actions[t], sim.substeps)

@@ -8,34 +8,145 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+# Contact stiffness is 1 / (an upper bound of the compliance), so the Jacobi iteration matrix has
+# its spectrum in (0, 1]; over-relaxation below 2 stays convergent and speeds up the slow modes.
+OVER_RELAX = 1.6
+
 
 @njit(cache=True)
-def stretch_rhs(x, e0, e1, rest_length, weight, base, out):
-    """out = base + sum_e w_e S_e^T p_e with p_e the edge projected to its rest length."""
+def _polar_2(F, out_u, out_s, out_v):
+    """Thin SVD of a 3x2 matrix F = U diag(s) V^T (s descending), from the 2x2 eigenproblem of F^T F."""
+    a = F[0, 0] * F[0, 0] + F[1, 0] * F[1, 0] + F[2, 0] * F[2, 0]
+    b = F[0, 0] * F[0, 1] + F[1, 0] * F[1, 1] + F[2, 0] * F[2, 1]
+    d = F[0, 1] * F[0, 1] + F[1, 1] * F[1, 1] + F[2, 1] * F[2, 1]
+    half = 0.5 * (a + d)
+    disc = np.sqrt(max(0.25 * (a - d) * (a - d) + b * b, 0.0))
+    l1, l2 = half + disc, max(half - disc, 0.0)
+    if abs(b) > 1e-30:
+        v0, v1 = l1 - d, b
+    elif a >= d:
+        v0, v1 = 1.0, 0.0
+    else:
+        v0, v1 = 0.0, 1.0
+    nv = np.sqrt(v0 * v0 + v1 * v1)
+    v0, v1 = v0 / nv, v1 / nv
+    out_v[0, 0], out_v[1, 0], out_v[0, 1], out_v[1, 1] = v0, v1, -v1, v0
+    s1, s2 = np.sqrt(l1), np.sqrt(l2)
+    out_s[0], out_s[1] = s1, s2
+    for c in range(3):
+        out_u[c, 0] = (F[c, 0] * v0 + F[c, 1] * v1) / max(s1, 1e-30)
+    if s2 > 1e-9 * max(s1, 1e-30):
+        for c in range(3):
+            out_u[c, 1] = (F[c, 0] * -v1 + F[c, 1] * v0) / s2
+    else:  # a collapsed triangle: any direction orthogonal to the first one
+        k = 0
+        for c in range(1, 3):
+            if abs(out_u[c, 0]) < abs(out_u[k, 0]):
+                k = c
+        e = np.zeros(3)
+        e[k] = 1.0
+        dot = e[0] * out_u[0, 0] + e[1] * out_u[1, 0] + e[2] * out_u[2, 0]
+        for c in range(3):
+            e[c] -= dot * out_u[c, 0]
+        ne = np.sqrt(e[0] * e[0] + e[1] * e[1] + e[2] * e[2])
+        for c in range(3):
+            out_u[c, 1] = e[c] / ne
+
+
+@njit(cache=True)
+def _deformation(x, f, G, t, F):
+    for c in range(3):
+        for m in range(2):
+            F[c, m] = (x[f[t, 0], c] * G[t, 0, m] + x[f[t, 1], c] * G[t, 1, m] + x[f[t, 2], c] * G[t, 2, m])
+
+
+@njit(cache=True)
+def stretch_rhs(x, faces, G, weight, base, out):
+    """out = base + sum_t w_t G_t P_t^T with P_t the triangle's deformation gradient projected to a rotation."""
     out[:] = base
-    for e in range(e0.shape[0]):
-        i, j = e0[e], e1[e]
-        dx = x[i, 0] - x[j, 0]
-        dy = x[i, 1] - x[j, 1]
-        dz = x[i, 2] - x[j, 2]
-        length = np.sqrt(dx * dx + dy * dy + dz * dz)
-        s = weight[e] * rest_length[e] / max(length, 1e-12)
-        out[i, 0] += s * dx
-        out[i, 1] += s * dy
-        out[i, 2] += s * dz
-        out[j, 0] -= s * dx
-        out[j, 1] -= s * dy
-        out[j, 2] -= s * dz
+    F = np.empty((3, 2))
+    U = np.empty((3, 2))
+    S = np.empty(2)
+    V = np.empty((2, 2))
+    for t in range(faces.shape[0]):
+        _deformation(x, faces, G, t, F)
+        _polar_2(F, U, S, V)
+        w = weight[t]
+        for c in range(3):
+            p0 = U[c, 0] * V[0, 0] + U[c, 1] * V[0, 1]
+            p1 = U[c, 0] * V[1, 0] + U[c, 1] * V[1, 1]
+            for k in range(3):
+                out[faces[t, k], c] += w * (p0 * G[t, k, 0] + p1 * G[t, k, 1])
 
 
 @njit(cache=True)
-def contact_update(x, x0, idx, normal, surface, slide, stiffness, friction, lam, tangential, force):
-    """Projected Jacobi update of normal (Signorini) and Coulomb friction forces; adds them to force."""
+def limit_strain(x, faces, G, Dm, inv_mass, max_stretch, sweeps):
+    """Gauss-Seidel strain limiting: no triangle's principal stretch above 1 + max_stretch (in place).
+
+    Each violating triangle is reshaped to its clamped deformation gradient, the correction
+    shared by inverse mass (a pinned vertex, inverse mass 0, does not move). Returns the
+    largest principal stretch found in the last sweep.
+    """
+    F = np.empty((3, 2))
+    U = np.empty((3, 2))
+    S = np.empty(2)
+    V = np.empty((2, 2))
+    q = np.empty((3, 3))
+    smax = 1.0 + max_stretch
+    worst = 0.0
+    for _ in range(sweeps):
+        worst = 0.0
+        for t in range(faces.shape[0]):
+            _deformation(x, faces, G, t, F)
+            _polar_2(F, U, S, V)
+            worst = max(worst, S[0])
+            if S[0] <= smax:
+                continue
+            s0, s1 = min(S[0], smax), min(S[1], smax)
+            # Target edge vectors F' Dm, F' = U diag(s) V^T; vertex 0 at the origin.
+            for c in range(3):
+                a0 = U[c, 0] * s0 * V[0, 0] + U[c, 1] * s1 * V[0, 1]
+                a1 = U[c, 0] * s0 * V[1, 0] + U[c, 1] * s1 * V[1, 1]
+                q[0, c] = 0.0
+                q[1, c] = a0 * Dm[t, 0, 0] + a1 * Dm[t, 1, 0]
+                q[2, c] = a0 * Dm[t, 0, 1] + a1 * Dm[t, 1, 1]
+            wsum = 0.0
+            for k in range(3):
+                wsum += inv_mass[faces[t, k]]
+            if wsum <= 0.0:
+                continue
+            for c in range(3):
+                # Translation that keeps the mass-weighted centre (pinned vertices stay put).
+                num, den = 0.0, 0.0
+                for k in range(3):
+                    im = inv_mass[faces[t, k]]
+                    wk = 1.0 / im if im > 0.0 else 1e30
+                    num += wk * (x[faces[t, k], c] - q[k, c])
+                    den += wk
+                shift = num / den
+                for k in range(3):
+                    if inv_mass[faces[t, k]] > 0.0:
+                        x[faces[t, k], c] = q[k, c] + shift
+        if worst <= smax:
+            break
+    return worst
+
+
+@njit(cache=True)
+def contact_update(x, x0, idx, normal, surface, slide, compliance, friction, lam, tangential, force):
+    """Projected Jacobi update of normal (Signorini) and Coulomb friction forces; adds them to force.
+
+    compliance[i] is the displacement of node i per unit force on the active contacts (from the
+    prefactored system), so a single contact is resolved in one update. Returns the deepest
+    penetration at x (m, >= 0).
+    """
+    deepest = 0.0
     for k in range(idx.shape[0]):
         i = idx[k]
-        d = stiffness[i]
+        d = OVER_RELAX / compliance[i]
         nx, ny, nz = normal[k, 0], normal[k, 1], normal[k, 2]
         gap = (x[i, 0] - surface[k, 0]) * nx + (x[i, 1] - surface[k, 1]) * ny + (x[i, 2] - surface[k, 2]) * nz
+        deepest = max(deepest, -gap)
         lk = max(0.0, lam[k] - d * gap)
         lam[k] = lk
         # Slip: motion relative to the surface; only its tangential part meets friction.
@@ -57,150 +168,108 @@ def contact_update(x, x0, idx, normal, surface, slide, stiffness, friction, lam,
         force[i, 0] += lk * nx + tx * scale
         force[i, 1] += lk * ny + ty * scale
         force[i, 2] += lk * nz + tz * scale
+    return deepest
 
 
 @njit(cache=True)
-def pair_update(x, pi, pj, normal, relax, stiffness, radius, lam, force):
-    """Projected Jacobi update of self-collision pair forces; adds them to force."""
-    for k in range(pi.shape[0]):
-        i, j = pi[k], pj[k]
-        gap = -radius
-        for c in range(3):
-            gap += (x[i, c] - x[j, c]) * normal[k, c]
-        compliance = 1.0 / stiffness[i] + 1.0 / stiffness[j]
-        lk = max(0.0, lam[k] - relax[k] * gap / compliance)
+def stencil_update(x, x0, idx, w, normal, thickness, compliance, friction, lam, tangential, force):
+    """Projected Jacobi update of self-collision stencil forces (repulsion + Coulomb friction).
+
+    The stencil's relative vector r = sum_k w_k x_k must keep n . r >= thickness[k]; its
+    compliance is sum_k |w_k| compliance[idx_k], an upper bound of the true one. Returns the
+    deepest violation of the thickness at x (m, >= 0).
+    """
+    deepest = 0.0
+    for k in range(idx.shape[0]):
+        comp = 0.0
+        r0 = r1 = r2 = 0.0
+        s0 = s1 = s2 = 0.0
+        for j in range(4):
+            v = idx[k, j]
+            comp += abs(w[k, j]) * compliance[v]
+            r0 += w[k, j] * x[v, 0]
+            r1 += w[k, j] * x[v, 1]
+            r2 += w[k, j] * x[v, 2]
+            s0 += w[k, j] * (x[v, 0] - x0[v, 0])
+            s1 += w[k, j] * (x[v, 1] - x0[v, 1])
+            s2 += w[k, j] * (x[v, 2] - x0[v, 2])
+        nx, ny, nz = normal[k, 0], normal[k, 1], normal[k, 2]
+        gap = r0 * nx + r1 * ny + r2 * nz - thickness[k]
+        deepest = max(deepest, -gap)
+        d = OVER_RELAX / comp
+        lk = max(0.0, lam[k] - d * gap)
         lam[k] = lk
-        for c in range(3):
-            force[i, c] += lk * normal[k, c]
-            force[j, c] -= lk * normal[k, c]
+        sn = s0 * nx + s1 * ny + s2 * nz
+        tx = tangential[k, 0] - d * (s0 - sn * nx)
+        ty = tangential[k, 1] - d * (s1 - sn * ny)
+        tz = tangential[k, 2] - d * (s2 - sn * nz)
+        tn = np.sqrt(tx * tx + ty * ty + tz * tz)
+        limit = friction * lk
+        scale = 0.0 if lk <= 0.0 else (1.0 if tn <= limit else limit / max(tn, 1e-12))
+        tangential[k, 0] = tx * scale
+        tangential[k, 1] = ty * scale
+        tangential[k, 2] = tz * scale
+        fx, fy, fz = lk * nx + tx * scale, lk * ny + ty * scale, lk * nz + tz * scale
+        for j in range(4):
+            v = idx[k, j]
+            force[v, 0] += w[k, j] * fx
+            force[v, 1] += w[k, j] * fy
+            force[v, 2] += w[k, j] * fz
+    return deepest
 
 
 @njit(cache=True)
-def pair_project(x, pi, pj, normal, relax, inv_mass, radius, sweeps):
-    """Separate pairs still closer than the radius by moving positions; returns the worst gap left."""
-    n = x.shape[0]
-    delta = np.zeros((n, 3))
+def stencil_project(x, idx, w, normal, min_gap, inv_mass, sweeps, pushed):
+    """Gauss-Seidel separation of stencils closer than their min_gap (P,) along their normal (in place).
+
+    Adds each stencil's correction (m) to pushed; returns the worst gap left (m, <= 0 when
+    some stencil is still too close)."""
     worst = 0.0
     for _ in range(sweeps):
         worst = 0.0
-        delta[:] = 0.0
-        for k in range(pi.shape[0]):
-            i, j = pi[k], pj[k]
-            gap = -radius
-            for c in range(3):
-                gap += (x[i, c] - x[j, c]) * normal[k, c]
-            if gap < 0.0:
-                worst = min(worst, gap)
-                wi = inv_mass[i] / (inv_mass[i] + inv_mass[j])
+        for k in range(idx.shape[0]):
+            gap = -min_gap[k]
+            den = 0.0
+            for j in range(4):
+                v = idx[k, j]
+                den += w[k, j] * w[k, j] * inv_mass[v]
                 for c in range(3):
-                    delta[i, c] -= relax[k] * gap * wi * normal[k, c]
-                    delta[j, c] += relax[k] * gap * (1.0 - wi) * normal[k, c]
+                    gap += w[k, j] * x[v, c] * normal[k, c]
+            if gap >= 0.0 or den <= 0.0:
+                continue
+            worst = min(worst, gap)
+            pushed[k] -= gap
+            for j in range(4):
+                v = idx[k, j]
+                s = -gap * w[k, j] * inv_mass[v] / den
+                for c in range(3):
+                    x[v, c] += s * normal[k, c]
         if worst >= 0.0:
             break
-        for i in range(n):
-            for c in range(3):
-                x[i, c] += delta[i, c]
     return worst
 
 
 @njit(cache=True)
-def _is_excluded(excl_ptr, excl_idx, i, j):
-    lo, hi = excl_ptr[i], excl_ptr[i + 1]
-    while lo < hi:
-        mid = (lo + hi) // 2
-        v = excl_idx[mid]
-        if v == j:
-            return True
-        if v < j:
-            lo = mid + 1
-        else:
-            hi = mid
-    return False
-
-
-@njit(cache=True)
-def close_pairs(x, cutoff, excl_ptr, excl_idx):
-    """Pairs (i < j) closer than cutoff that are not in the sorted per-vertex exclusion lists.
-
-    Broad phase on a uniform grid of cell size = cutoff: cells get collision-free linear ids
-    over the bounding box and the vertices are reordered by cell, so each vertex scans the
-    three columns of cells around it in contiguous memory; a dense table gives where each
-    cell starts (a binary search replaces it when the box is mostly empty).
-    """
-    n = x.shape[0]
-    lo = np.empty(3)
-    for c in range(3):
-        lo[c] = x[:, c].min()
-    cell = np.empty((n, 3), dtype=np.int64)
-    dims = np.zeros(3, dtype=np.int64)
-    for i in range(n):
+def rotate_ring_vectors(x, rest, verts, ring_ptr, ring_idx, rest_vectors):
+    """Each rest vector of verts turned by the best-fit rotation (Kabsch) of the vertex's one-ring."""
+    out = np.empty((verts.shape[0], 3))
+    for k in range(verts.shape[0]):
+        i = verts[k]
+        h = np.zeros((3, 3))
+        for a in range(ring_ptr[k], ring_ptr[k + 1]):
+            j = ring_idx[a]
+            for r in range(3):
+                for c in range(3):
+                    h[r, c] += (rest[j, r] - rest[i, r]) * (x[j, c] - x[i, c])
+        u, _, vt = np.linalg.svd(h)
+        rot = vt.T @ u.T
+        if np.linalg.det(rot) < 0.0:
+            for r in range(3):
+                vt[2, r] = -vt[2, r]
+            rot = vt.T @ u.T
         for c in range(3):
-            cell[i, c] = np.int64((x[i, c] - lo[c]) / cutoff)
-            dims[c] = max(dims[c], cell[i, c] + 2)
-    keys = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
-    order = np.argsort(keys)
-    sorted_keys = keys[order]
-    xs = np.empty((n, 3))
-    for a in range(n):
-        for c in range(3):
-            xs[a, c] = x[order[a], c]
-    n_cells = dims[0] * dims[1] * dims[2]
-    dense = n_cells <= 16 * n + 4096
-    start = np.zeros(n_cells + 1 if dense else 1, dtype=np.int64)
-    if dense:
-        for k in range(n):
-            start[sorted_keys[k] + 1] += 1
-        for c in range(n_cells):
-            start[c + 1] += start[c]
-    cap = 4 * n + 16
-    out = np.empty((cap, 2), dtype=np.int64)
-    m = 0
-    c2 = cutoff * cutoff
-    for a in range(n):
-        i = order[a]
-        ci = cell[i]
-        for dx in range(-1, 2):
-            cx = ci[0] + dx
-            if cx < 0:
-                continue
-            for dy in range(-1, 2):
-                cy = ci[1] + dy
-                if cy < 0:
-                    continue
-                # The cells (cx, cy, cz-1..cz+1) have consecutive ids: one lookup, one scan.
-                first = (cx * dims[1] + cy) * dims[2] + max(ci[2] - 1, 0)
-                last = (cx * dims[1] + cy) * dims[2] + ci[2] + 1
-                if dense:
-                    b = start[first]
-                else:
-                    lo_, hi_ = 0, n
-                    while lo_ < hi_:
-                        mid = (lo_ + hi_) // 2
-                        if sorted_keys[mid] < first:
-                            lo_ = mid + 1
-                        else:
-                            hi_ = mid
-                    b = lo_
-                if b <= a:  # each pair once: only partners later in cell order
-                    b = a + 1
-                while b < n and sorted_keys[b] <= last:
-                    d0 = xs[a, 0] - xs[b, 0]
-                    d1 = xs[a, 1] - xs[b, 1]
-                    d2 = xs[a, 2] - xs[b, 2]
-                    if d0 * d0 + d1 * d1 + d2 * d2 < c2:
-                        j = order[b]
-                        lo_i, hi_j = min(i, j), max(i, j)
-                        if not _is_excluded(excl_ptr, excl_idx, lo_i, hi_j):
-                            if m == cap:
-                                grown = np.empty((2 * cap, 2), dtype=np.int64)
-                                grown[:cap] = out
-                                out = grown
-                                cap *= 2
-                            out[m, 0] = lo_i
-                            out[m, 1] = hi_j
-                            m += 1
-                    b += 1
-    return out[:m].copy()
+            out[k, c] = rot[c, 0] * rest_vectors[k, 0] + rot[c, 1] * rest_vectors[k, 1] + rot[c, 2] * rest_vectors[k, 2]
+    return out
 
 
 @njit(cache=True)

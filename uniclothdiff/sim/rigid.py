@@ -87,11 +87,12 @@ class RigidWorld:
                                 angular_velocity=np.asarray(body.get_angular_velocity())))
         return out
 
-    def apply_cloth_forces(self, forces_on_cloth) -> None:
-        """Apply the reaction of the cloth's contact forces (one per collider, table first) to the obstacles."""
-        for body, f in zip(self._bodies, list(forces_on_cloth)[1:]):
-            if np.any(f):
-                body.add_force_torque(-np.asarray(f, dtype=np.float64), np.zeros(3))
+    def apply_cloth_forces(self, wrenches_on_cloth) -> None:
+        """Apply the reaction of the cloth's contact wrenches (force, torque about the body's centre;
+        one per collider, table first) to the obstacles."""
+        for body, (f, tau) in zip(self._bodies, list(wrenches_on_cloth)[1:]):
+            if np.any(f) or np.any(tau):
+                body.add_force_torque(-np.asarray(f, dtype=np.float64), -np.asarray(tau, dtype=np.float64))
 
     def step(self) -> None:
         self.scene.step()

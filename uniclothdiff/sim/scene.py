@@ -16,7 +16,10 @@ def cloth_params(sim) -> ClothParams:
     return ClothParams(dt_s=sim.dt_s, pd_iterations=sim.pd_iterations, stretch_stiffness=sim.stretch_stiffness,
                        bend_stiffness=sim.bend_stiffness, damping=sim.damping, gravity_m_s2=sim.gravity_m_s2,
                        friction=sim.friction, collision_margin_m=sim.collision_margin_m,
-                       collision_radius_m=sim.collision_radius_m, self_collision=sim.self_collision)
+                       collision_thickness_m=sim.collision_thickness_m, max_stretch=sim.max_stretch,
+                       pd_max_iterations=sim.pd_max_iterations, pd_tolerance_m=sim.pd_tolerance_m,
+                       warm_start=sim.warm_start,
+                       self_collision=sim.self_collision)
 
 
 class ClothScene:
@@ -34,6 +37,7 @@ class ClothScene:
         self.grasp_vertex: int = -1  # the vertex the end effector closed on (-1: open)
         self._offsets = None
         self.time_s = 0.0
+        self.warm: dict = {}  # contact forces carried from one step to the next
 
     @property
     def ee_position(self) -> np.ndarray:
@@ -64,8 +68,9 @@ class ClothScene:
         self.world.move_end_effector(ee_target)
         targets = None if self.grasped is None else np.asarray(ee_target) + self._offsets
         colliders = self.world.colliders()
-        self.x, self.v, forces = self.solver.step(self.x, self.v, colliders, self.grasped, targets)
-        self.world.apply_cloth_forces(forces)
+        self.x, self.v, wrenches = self.solver.step(self.x, self.v, colliders, self.grasped, targets,
+                                                     self.warm if self.solver.params.warm_start else None)
+        self.world.apply_cloth_forces(wrenches)
         self.world.step()
         self.time_s += self.solver.params.dt_s
 

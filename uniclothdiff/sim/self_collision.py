@@ -1,74 +1,252 @@
-"""Vertex-vertex self-collision: spheres of the collision radius, found on a hash grid.
+"""Cloth self-collision: proximity forces with friction, then CCD with impact zones.
 
-Pairs closer than the collision radius are pushed apart along the direction they had
-at the start of the step, so two layers that were apart cannot cross in one step.
-Pairs that are near each other on the cloth itself (geodesic distance below the
-exclusion distance) are neighbours, not collisions, and are skipped.
+Two layers of protection, as in Bridson et al. 2002 and Harmon et al. 2008:
+1. **Proximity.** Vertex-triangle and edge-edge pairs (sharing no vertex) whose swept boxes
+   come within the collision thickness get a repulsion force and Coulomb friction inside the
+   projective-dynamics iterations, each on the stencil's closest points and the separating
+   direction of the start of the step. This does the physics: layers rest on each other at
+   the thickness and do not slide freely.
+2. **Guarantee.** After the step, continuous collision detection (`geometry.accd`) tests every
+   pair's straight-line motion from the start of the step to its end. Vertices of pairs that
+   would come too close are merged into impact zones that move rigidly (Provot 1997); zones
+   that still collide fall back to a common translation, and in the end to no motion. A
+   start state without crossings thus always gives an end state without crossings.
 """
 from __future__ import annotations
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.csgraph import dijkstra
 
-from . import kernels
+from . import geometry, kernels
+
+
+NEIGHBOUR_THICKNESS = 0.25  # share of the thickness kept by stencils of one-ring neighbours
 
 
 class SelfCollision:
-    """Broad phase and exclusion list for one mesh."""
+    """Broad and narrow phase of one mesh's self-collision."""
 
-    def __init__(self, rest_vertices, edges, radius_m: float, exclusion_m: float):
-        n = len(rest_vertices)
-        self.n_vertices = n
-        self.radius = radius_m
-        length = np.linalg.norm(rest_vertices[edges[:, 0]] - rest_vertices[edges[:, 1]], axis=1)
-        graph = sp.coo_matrix((length, (edges[:, 0], edges[:, 1])), shape=(n, n)).tocsr()
-        near = sp.csr_matrix(np.isfinite(dijkstra(graph, directed=False, limit=exclusion_m)))
-        near.sort_indices()
-        self.excl_ptr = near.indptr.astype(np.int64)
-        self.excl_idx = near.indices.astype(np.int64)
+    def __init__(self, rest_vertices, faces, edges, thickness_m: float):
+        self.rest = np.ascontiguousarray(rest_vertices, dtype=np.float64)
+        self.faces = np.ascontiguousarray(faces, dtype=np.int64)
+        self.edges = np.ascontiguousarray(edges, dtype=np.int64)
+        self.n_vertices = n = len(rest_vertices)
+        self.thickness = thickness_m
+        ring = sp.csr_matrix((np.ones(2 * len(self.edges)), (np.r_[self.edges[:, 0], self.edges[:, 1]],
+                                                           np.r_[self.edges[:, 1], self.edges[:, 0]])), shape=(n, n))
+        ring.sort_indices()
+        self.ring_ptr, self.ring_idx = ring.indptr.astype(np.int64), ring.indices.astype(np.int64)
+        # Canonical (lowest-index) triangle of every edge and vertex, for one contact per feature.
+        f = self.faces
+        pairs = np.sort(np.r_[f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1)
+        owner = np.tile(np.arange(len(f)), 3)
+        keys = pairs[:, 0] * n + pairs[:, 1]
+        order = np.lexsort((owner, keys))
+        keys, owner = keys[order], owner[order]
+        first = np.r_[True, keys[1:] != keys[:-1]]
+        self.edge_keys = np.r_[keys[first], n].astype(np.int64)  # V appended: the key base
+        self.edge_face = np.r_[owner[first], -1].astype(np.int64)
+        self.vertex_face = np.full(n, len(f), dtype=np.int64)
+        np.minimum.at(self.vertex_face, f.ravel(), np.repeat(np.arange(len(f)), 3))
 
-    def is_excluded(self, i: int, j: int) -> bool:
-        """Whether vertices i and j are cloth neighbours rather than collision candidates."""
-        return bool(kernels._is_excluded(self.excl_ptr, self.excl_idx, i, j))
+    def _candidates(self, xa: np.ndarray, xb: np.ndarray, pad: float):
+        """VT (vertex, face) and EE (edge, edge) pairs sharing no vertex whose boxes swept from
+        xa to xb (per-vertex bounds, elementwise), padded by pad, overlap."""
+        lo, hi = np.minimum(xa, xb) - pad, np.maximum(xa, xb) + pad
+        vmin, vmax = np.ascontiguousarray(lo), np.ascontiguousarray(hi)
+        fmin = np.ascontiguousarray(lo[self.faces].min(axis=1))
+        fmax = np.ascontiguousarray(hi[self.faces].max(axis=1))
+        emin = np.ascontiguousarray(lo[self.edges].min(axis=1))
+        emax = np.ascontiguousarray(hi[self.edges].max(axis=1))
+        vt = geometry.box_pairs(vmin, vmax, fmin, fmax, False)
+        vt = vt[(self.faces[vt[:, 1]] != vt[:, :1]).all(axis=1)]
+        ee = geometry.box_pairs(emin, emax, emin, emax, True)
+        e1, e2 = self.edges[ee[:, 0]], self.edges[ee[:, 1]]
+        ee = ee[(e1[:, :1] != e2).all(axis=1) & (e1[:, 1:] != e2).all(axis=1)]
+        return np.ascontiguousarray(vt), np.ascontiguousarray(ee)
 
-    def close_pairs(self, x: np.ndarray, distance_m: float) -> np.ndarray:
-        """Non-neighbour vertex pairs (i < j) closer than distance_m."""
-        return kernels.close_pairs(np.ascontiguousarray(x, dtype=np.float64), distance_m,
-                                   self.excl_ptr, self.excl_idx)
+    def _stencils(self, vt, ee) -> tuple[np.ndarray, np.ndarray]:
+        """(P,4) vertex ids and kinds of the VT and EE candidate pairs."""
+        idx = np.concatenate([np.column_stack([vt[:, 0], self.faces[vt[:, 1]]]),
+                              np.column_stack([self.edges[ee[:, 0]], self.edges[ee[:, 1]]])]).astype(np.int64)
+        return np.ascontiguousarray(idx), np.r_[np.ones(len(vt), bool), np.zeros(len(ee), bool)]
 
-    def detect(self, x0: np.ndarray, slack_m: float) -> "PairContacts | None":
-        """Pairs that may come closer than the radius during this step."""
-        pairs = self.close_pairs(x0, self.radius + slack_m)
-        if len(pairs) == 0:
-            return None
-        d = x0[pairs[:, 0]] - x0[pairs[:, 1]]
-        norm = np.linalg.norm(d, axis=1)
-        ok = norm > 1e-9
-        if not ok.all():
-            pairs, d, norm = pairs[ok], d[ok], norm[ok]
-        if len(pairs) == 0:
-            return None
-        return PairContacts(pairs, d / norm[:, None], self.radius, self.n_vertices)
+    def detect(self, x0: np.ndarray, predictions, margin_m: float):
+        """Pairs that may come within the thickness during a step predicted to go from x0 to any of
+        the predicted end positions (e.g. the inertial guess and a first solve that drags the cloth
+        after the gripper).
+
+        Returns (PairContacts or None, broad phase); hand the broad phase (its swept boxes and
+        pairs) to `resolve`, which reuses its pairs when the step ends inside those boxes."""
+        pad = 0.5 * (self.thickness + margin_m)
+        lo, hi, motion = x0 - pad, x0 + pad, np.zeros(len(x0))
+        for x_pred in predictions:
+            x_rel = _co_moving(x0, x_pred)
+            motion = np.maximum(motion, np.linalg.norm(x_rel - x0, axis=1))
+            lo, hi = np.minimum(lo, x_rel - pad), np.maximum(hi, x_rel + pad)
+        vt, ee = self._candidates(lo, hi, 0.0)
+        broad = (lo, hi, vt, ee)
+        if len(vt) + len(ee) == 0:
+            return None, broad
+        idx, is_vt, w, n, d, neighbour = geometry.proximity_stencils(x0, self.faces, self.edges, vt, ee, np.inf,
+                                                          self.rest, self.thickness, self.ring_ptr, self.ring_idx,
+                                                          self.edge_keys,
+                                                          self.edge_face, self.vertex_face)
+        # Neighbours on the cloth (across a seam or crease) keep a quarter of the thickness.
+        thick = np.where(neighbour, NEIGHBOUR_THICKNESS * self.thickness, self.thickness)
+        # Keep the stencils whose predicted motion can close their gap to the thickness.
+        near = d < thick + margin_m + 2.0 * motion[idx].max(axis=1) if len(idx) else d > 0
+        if not near.any():
+            return None, broad
+        return PairContacts(idx[near], is_vt[near], w[near], n[near], thick[near]), broad
+
+    def resolve(self, x0: np.ndarray, x1: np.ndarray, pinned=None, broad=None, floor_z: float | None = 0.0,
+                separation: float = 0.1, max_rounds: int = 64) -> tuple[np.ndarray, int]:
+        """End positions free of crossings given crossing-free x0: x1 with impact zones applied.
+
+        Returns (positions, number of vertices in impact zones). Zones containing a pinned
+        vertex translate with it; a zone's translation never takes it below floor_z.
+        """
+        x1 = x1.copy()
+        parent = np.arange(self.n_vertices)
+
+        def find(i):
+            root = i
+            while parent[root] != root:
+                root = parent[root]
+            while parent[i] != root:
+                parent[i], i = root, parent[i]
+            return root
+
+        pin_mask = np.zeros(self.n_vertices, dtype=bool)
+        if pinned is not None and len(pinned):
+            pin_mask[np.asarray(pinned)] = True
+        in_zone = np.zeros(self.n_vertices, dtype=bool)
+        for rnd in range(max_rounds):
+            x1_rel = _co_moving(x0, x1)
+            if (broad is not None and (np.minimum(x0, x1_rel) >= broad[0]).all()
+                    and (np.maximum(x0, x1_rel) <= broad[1]).all()):
+                vt, ee = broad[2], broad[3]  # the step stayed inside detect's swept boxes
+            else:
+                vt, ee = self._candidates(x0, x1_rel, 0.0)
+            if len(vt) + len(ee) == 0:
+                break
+            idx, is_vt = self._stencils(vt, ee)
+            toi = geometry.accd(x0, x1, idx, is_vt, separation, 2000)
+            hit = idx[toi < 1.0]
+            if len(hit) == 0:
+                break
+            for row in hit:
+                r0 = find(row[0])
+                for v in row[1:]:
+                    rv = find(v)
+                    if rv != r0:
+                        parent[rv] = r0
+            in_zone[hit.ravel()] = True
+            roots = np.array([find(i) for i in range(self.n_vertices)])
+            mode = "rigid" if rnd < 4 else ("translate" if rnd < max_rounds // 2 else "stop")
+            for root in np.unique(roots[in_zone]):
+                members = np.flatnonzero(roots == root)
+                x1[members] = _zone_motion(x0[members], x1[members], pin_mask[members], mode, floor_z)
+        return x1, int(in_zone.sum())
+
+
+def _co_moving(x0, x1):
+    """x1 less the cloth's mean displacement: a common translation changes no distance within the
+    cloth, so swept boxes in this frame are as tight as the relative motion allows."""
+    return x1 - (x1 - x0).mean(axis=0)
+
+
+def _zone_motion(x0, x1, pinned, mode, floor_z):
+    """End positions of one impact zone: its free members take a rigid fit of their motion (or
+    its translation), pinned members keep theirs; mode "stop" holds the whole zone, pins included."""
+    if mode == "stop":
+        return x0.copy()
+    out = x1.copy()
+    free = ~pinned
+    if free.sum() == 0:
+        return out
+    a, b = x0[free], x1[free]
+    c0, c1 = a.mean(axis=0), b.mean(axis=0)
+    if mode == "rigid" and len(a) >= 3:
+        h = (a - c0).T @ (b - c1)
+        u, _, vt = np.linalg.svd(h)
+        d = np.sign(np.linalg.det(vt.T @ u.T))
+        rot = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+        moved = (a - c0) @ rot.T + c1
+    else:
+        moved = a + (c1 - c0)
+    if floor_z is not None:  # never below the table (or below where the zone started)
+        floor_ok = min(floor_z, float(a[:, 2].min()))
+        moved[:, 2] += max(0.0, floor_ok - float(moved[:, 2].min()))
+    out[free] = moved
+    return out
 
 
 class PairContacts:
-    """Separation forces for the pairs found at the start of one step."""
+    """Repulsion and friction forces of the proximity pairs of one step (4-vertex stencils)."""
 
-    def __init__(self, pairs, normals, radius_m, n_vertices):
-        self.i = np.ascontiguousarray(pairs[:, 0])
-        self.j = np.ascontiguousarray(pairs[:, 1])
+    def __init__(self, idx, is_vt, weights, normals, thickness_m):
+        """thickness_m: the distance each stencil keeps (P,)."""
+        self.idx = np.ascontiguousarray(idx)
+        self.is_vt = is_vt
+        self.w = np.ascontiguousarray(weights)
         self.n = np.ascontiguousarray(normals)
-        self.radius = radius_m
-        count = np.bincount(np.r_[self.i, self.j], minlength=n_vertices)
-        # Constraint averaging: a vertex in many pairs shares its correction among them.
-        self.relax = 1.0 / np.maximum(count[self.i], count[self.j])
-        self.lam = np.zeros(len(self.i))
+        self.thickness = thickness_m
+        self.lam = np.zeros(len(idx))
+        self.tangential = np.zeros((len(idx), 3))
+        self.pushed = np.zeros(len(idx))  # normal correction of the final projection (m)
+        self.mass_h2 = None
 
-    def update(self, x, stiffness, force):
-        """One projected Jacobi update of the pair forces, added to force (V,3)."""
-        kernels.pair_update(x, self.i, self.j, self.n, self.relax, stiffness, self.radius, self.lam, force)
+    def keys(self) -> np.ndarray:
+        """One integer per stencil (its four vertex ids and kind), for matching across steps."""
+        k = np.zeros(len(self.idx), dtype=np.int64)
+        for j in range(4):
+            k = k * 65521 + self.idx[:, j]
+        return k * 2 + self.is_vt
 
-    def project(self, x, inv_mass, sweeps: int = 4) -> float:
-        """Separate pairs still closer than the radius by moving positions (in place)."""
-        return kernels.pair_project(x, self.i, self.j, self.n, self.relax, inv_mass, self.radius, sweeps)
+    def warm_start(self, state) -> None:
+        """Start from the forces the same stencils carried at the end of the previous step."""
+        if state is None or len(state[0]) == 0 or len(self.idx) == 0:
+            return
+        keys, lam, tangential = state
+        mine = self.keys()
+        pos = np.minimum(np.searchsorted(keys, mine), len(keys) - 1)
+        same = keys[pos] == mine
+        self.lam[same] = lam[pos[same]]
+        self.tangential[same] = tangential[pos[same]]
+
+    def state(self):
+        """(sorted keys, normal forces, friction forces) for the next step's warm start; the normal
+        force includes the momentum change of the final projection."""
+        keys = self.keys()
+        order = np.argsort(keys)
+        lam = self.lam
+        if self.mass_h2 is not None:
+            lam = lam + self.pushed / np.einsum("pk,pk->p", self.w ** 2, 1.0 / self.mass_h2[self.idx])
+        return keys[order], lam[order], self.tangential[order]
+
+    def apply(self, force) -> None:
+        """Add the current stencil forces to force (V,3)."""
+        f = self.lam[:, None] * self.n + self.tangential
+        np.add.at(force, self.idx.ravel(), (self.w[:, :, None] * f[:, None, :]).reshape(-1, 3))
+
+    def load(self, x, out) -> None:
+        """Add the |weights| of active or violating stencils to out (V,), the compliance load."""
+        r = np.einsum("pk,pkc->pc", self.w, x[self.idx])
+        gap = np.einsum("pc,pc->p", r, self.n) - self.thickness
+        on = (self.lam > 0) | (gap < 0)
+        np.add.at(out, self.idx[on].ravel(), np.abs(self.w[on]).ravel())
+
+    def update(self, x, x0, compliance, friction, force) -> float:
+        """One projected Jacobi update of pair forces and friction; adds them to force.
+
+        Returns the deepest violation of the thickness at x (m, >= 0)."""
+        return kernels.stencil_update(x, x0, self.idx, self.w, self.n, self.thickness, compliance, friction,
+                                      self.lam, self.tangential, force)
+
+    def project(self, x, inv_mass, mass_h2, sweeps: int = 2) -> float:
+        """Push pairs still closer than the thickness apart (in place); the worst gap left."""
+        self.mass_h2 = mass_h2
+        return kernels.stencil_project(x, self.idx, self.w, self.n, self.thickness, inv_mass, sweeps,
+                                       self.pushed)

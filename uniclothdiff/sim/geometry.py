@@ -1,0 +1,438 @@
+"""Mesh-mesh geometry kernels (numba): broad phase, closest points, CCD and crossing tests.
+
+Every query works on the cloth's own primitives: vertices, edges and triangles. A
+vertex-triangle (VT) or edge-edge (EE) pair is written as a 4-vertex stencil with
+weights w (summing to zero), so that r = sum_k w_k x_k is the vector from the closest
+point of one primitive to that of the other; forces, friction and CCD then use one code
+path for both kinds.
+
+- `box_pairs`: boxes of set A against boxes of set B on a uniform grid (sorted cell keys).
+- `vt_stencil` / `ee_stencil`: closest points (Ericson, Real-Time Collision Detection 5.1).
+- `accd`: additive continuous collision detection (Li, Kaufman, Jiang 2021, "Codimensional
+  IPC", section 5): a conservative time of impact under linear motion, with no root solve.
+- `segment_crosses_triangle`: exact-sign test of an edge passing through a triangle.
+"""
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def box_pairs(amin, amax, bmin, bmax, same):
+    """Index pairs (a, b) whose axis-aligned boxes overlap; with same=True A is B and only a < b.
+
+    B's boxes are binned by their lower corner on a grid whose cell is the 99th percentile of
+    their extents, so a query box scans the cells from its lower corner minus one cell to its
+    upper corner; the few B boxes larger than a cell (fast-moving parts) are tested against
+    every A box instead.
+    """
+    nb = bmin.shape[0]
+    na = amin.shape[0]
+    out = np.empty((max(16, 8 * (na + nb)), 2), dtype=np.int64)
+    if nb == 0 or na == 0:
+        return out[:0]
+    ext = np.empty(nb)
+    for b in range(nb):
+        e = 0.0
+        for c in range(3):
+            e = max(e, bmax[b, c] - bmin[b, c])
+        ext[b] = e
+    size = max(np.sort(ext)[int(0.99 * (nb - 1))], 1e-9)
+    big = ext > size
+    lo = np.empty(3)
+    for c in range(3):
+        lo[c] = min(bmin[:, c].min(), amin[:, c].min()) - size
+    dims = np.zeros(3, dtype=np.int64)
+    cell = np.empty((nb, 3), dtype=np.int64)
+    for b in range(nb):
+        for c in range(3):
+            cell[b, c] = np.int64((bmin[b, c] - lo[c]) / size)
+            dims[c] = max(dims[c], cell[b, c] + 2)
+    for a in range(na):
+        for c in range(3):
+            dims[c] = max(dims[c], np.int64((amax[a, c] - lo[c]) / size) + 2)
+    keys = (cell[:, 0] * dims[1] + cell[:, 1]) * dims[2] + cell[:, 2]
+    for b in range(nb):
+        if big[b]:
+            keys[b] = -1  # kept out of the grid: sorted first, never in a scanned range
+    order = np.argsort(keys)
+    skeys = keys[order]
+    n_big = 0
+    while n_big < nb and skeys[n_big] < 0:
+        n_big += 1
+    n_cells = dims[0] * dims[1] * dims[2]
+    dense = n_cells <= 16 * nb + 4096  # a table of where each cell starts, else binary search
+    start = np.zeros(n_cells + 1 if dense else 1, dtype=np.int64)
+    if dense:
+        for k in range(n_big, nb):
+            start[skeys[k] + 1] += 1
+        start[0] = n_big
+        for c in range(n_cells):
+            start[c + 1] += start[c]
+    m = 0
+    c0 = np.empty(3, dtype=np.int64)
+    c1 = np.empty(3, dtype=np.int64)
+    for a in range(na):
+        for c in range(3):
+            c0[c] = max(np.int64((amin[a, c] - lo[c]) / size) - 1, 0)
+            c1[c] = np.int64((amax[a, c] - lo[c]) / size)
+        for cx in range(c0[0], c1[0] + 1):
+            for cy in range(c0[1], c1[1] + 1):
+                first = (cx * dims[1] + cy) * dims[2] + c0[2]
+                last = (cx * dims[1] + cy) * dims[2] + c1[2]
+                if dense:
+                    k = start[first]
+                else:
+                    lo_, hi_ = n_big, nb
+                    while lo_ < hi_:
+                        mid = (lo_ + hi_) // 2
+                        if skeys[mid] < first:
+                            lo_ = mid + 1
+                        else:
+                            hi_ = mid
+                    k = lo_
+                while k < nb and skeys[k] <= last:
+                    b = order[k]
+                    k += 1
+                    if (same and b <= a) or amin[a, 0] > bmax[b, 0] or amax[a, 0] < bmin[b, 0] \
+                            or amin[a, 1] > bmax[b, 1] or amax[a, 1] < bmin[b, 1] \
+                            or amin[a, 2] > bmax[b, 2] or amax[a, 2] < bmin[b, 2]:
+                        continue
+                    if m == out.shape[0]:
+                        out = _grown(out)
+                    out[m, 0] = a
+                    out[m, 1] = b
+                    m += 1
+        for k in range(n_big):
+            b = order[k]
+            if (same and b <= a) or amin[a, 0] > bmax[b, 0] or amax[a, 0] < bmin[b, 0] \
+                    or amin[a, 1] > bmax[b, 1] or amax[a, 1] < bmin[b, 1] \
+                    or amin[a, 2] > bmax[b, 2] or amax[a, 2] < bmin[b, 2]:
+                continue
+            if m == out.shape[0]:
+                out = _grown(out)
+            out[m, 0] = a
+            out[m, 1] = b
+            m += 1
+    return out[:m].copy()
+
+
+@njit(cache=True)
+def _grown(out):
+    grown = np.empty((2 * out.shape[0], 2), dtype=np.int64)
+    grown[:out.shape[0]] = out
+    return grown
+
+
+@njit(cache=True)
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True)
+def point_triangle_weights(p, a, b, c):
+    """Barycentric weights (u, v, w) of the point of triangle abc closest to p."""
+    ab = b - a
+    ac = c - a
+    ap = p - a
+    d1 = _dot(ab, ap)
+    d2 = _dot(ac, ap)
+    if d1 <= 0.0 and d2 <= 0.0:
+        return 1.0, 0.0, 0.0
+    bp = p - b
+    d3 = _dot(ab, bp)
+    d4 = _dot(ac, bp)
+    if d3 >= 0.0 and d4 <= d3:
+        return 0.0, 1.0, 0.0
+    vc = d1 * d4 - d3 * d2
+    if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
+        v = d1 / (d1 - d3)
+        return 1.0 - v, v, 0.0
+    cp = p - c
+    d5 = _dot(ab, cp)
+    d6 = _dot(ac, cp)
+    if d6 >= 0.0 and d5 <= d6:
+        return 0.0, 0.0, 1.0
+    vb = d5 * d2 - d1 * d6
+    if vb <= 0.0 and d2 >= 0.0 and d6 <= 0.0:
+        w = d2 / (d2 - d6)
+        return 1.0 - w, 0.0, w
+    va = d3 * d6 - d5 * d4
+    if va <= 0.0 and (d4 - d3) >= 0.0 and (d5 - d6) >= 0.0:
+        w = (d4 - d3) / ((d4 - d3) + (d5 - d6))
+        return 0.0, 1.0 - w, w
+    denom = 1.0 / (va + vb + vc)
+    v = vb * denom
+    w = vc * denom
+    return 1.0 - v - w, v, w
+
+
+@njit(cache=True)
+def segment_segment_params(p1, q1, p2, q2):
+    """Parameters (s, t) of the closest points p1 + s (q1 - p1) and p2 + t (q2 - p2)."""
+    d1 = q1 - p1
+    d2 = q2 - p2
+    r = p1 - p2
+    a = _dot(d1, d1)
+    e = _dot(d2, d2)
+    f = _dot(d2, r)
+    eps = 1e-20
+    if a <= eps and e <= eps:
+        return 0.0, 0.0
+    if a <= eps:
+        return 0.0, min(max(f / e, 0.0), 1.0)
+    c = _dot(d1, r)
+    if e <= eps:
+        return min(max(-c / a, 0.0), 1.0), 0.0
+    b = _dot(d1, d2)
+    denom = a * e - b * b
+    s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > 1e-14 * a * e else 0.0
+    t = (b * s + f) / e
+    if t < 0.0:
+        t = 0.0
+        s = min(max(-c / a, 0.0), 1.0)
+    elif t > 1.0:
+        t = 1.0
+        s = min(max((b - c) / a, 0.0), 1.0)
+    return s, t
+
+
+@njit(cache=True)
+def stencil_weights(x, idx, is_vt, w):
+    """Fill w (4,) with the closest-point weights of the stencil idx (4,) at positions x."""
+    if is_vt:
+        u, v, t = point_triangle_weights(x[idx[0]], x[idx[1]], x[idx[2]], x[idx[3]])
+        w[0], w[1], w[2], w[3] = 1.0, -u, -v, -t
+    else:
+        s, t = segment_segment_params(x[idx[0]], x[idx[1]], x[idx[2]], x[idx[3]])
+        w[0], w[1], w[2], w[3] = 1.0 - s, s, t - 1.0, -t
+
+
+@njit(cache=True)
+def _stencil_distance(x, idx, is_vt, w):
+    stencil_weights(x, idx, is_vt, w)
+    r0 = r1 = r2 = 0.0
+    for k in range(4):
+        r0 += w[k] * x[idx[k], 0]
+        r1 += w[k] * x[idx[k], 1]
+        r2 += w[k] * x[idx[k], 2]
+    return np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
+
+
+@njit(cache=True)
+def _adjacent(ring_ptr, ring_idx, i, j):
+    """Whether j is in i's sorted one-ring (CSR rows)."""
+    lo, hi = ring_ptr[i], ring_ptr[i + 1]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        v = ring_idx[mid]
+        if v == j:
+            return True
+        if v < j:
+            lo = mid + 1
+        else:
+            hi = mid
+    return False
+
+
+@njit(cache=True)
+def _edge_slot(edge_keys, a, b):
+    """Position of the edge (a < b) in the sorted keys a * V + b (V = len(vertex ids) bound)."""
+    key = a * edge_keys[-1] + b
+    lo, hi = 0, edge_keys.shape[0] - 1
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if edge_keys[mid] < key:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo
+
+
+@njit(cache=True)
+def proximity_stencils(x, faces, edges, vt, ee, distance, rest, min_rest, ring_ptr, ring_idx, edge_keys, edge_face,
+                       vertex_face):
+    """Distances and stencils of candidate VT pairs (vertex, face) and EE pairs (edge, edge).
+
+    Returns (idx (P,4), is_vt (P,), weights (P,4), normal (P,3), distance (P,)) of the
+    candidates closer than `distance`, one per contact feature; normal points from the second
+    primitive to the first. A vertex whose closest point lies on a side or corner of a triangle
+    touches every triangle around that feature: only the canonical one (edge_face, vertex_face:
+    lowest face index of each edge and vertex; edge_keys sorted a * V + b with V appended) keeps
+    it, so a vertex over a sheet gets one pair, not one per triangle of the one-ring below it.
+    Pairs with a vertex in the one-ring (ring_ptr, ring_idx) of a vertex of the other primitive,
+    or closer than min_rest in the rest shape, are neighbours on the cloth (the two sides of a
+    seam or a crease, which cannot keep the whole thickness apart there): they are flagged.
+    Returns (idx, is_vt, weights, normal, distance, neighbour).
+    """
+    n = vt.shape[0] + ee.shape[0]
+    idx = np.empty((n, 4), dtype=np.int64)
+    kind = np.empty(n, dtype=np.bool_)
+    wts = np.empty((n, 4))
+    nrm = np.empty((n, 3))
+    dist = np.empty(n)
+    near = np.empty(n, dtype=np.bool_)
+    w = np.empty(4)
+    w2 = np.empty(4)
+    st = np.empty(4, dtype=np.int64)
+    m = 0
+    for k in range(n):
+        if k < vt.shape[0]:
+            v, f = vt[k, 0], vt[k, 1]
+            st[0], st[1], st[2], st[3] = v, faces[f, 0], faces[f, 1], faces[f, 2]
+            is_vt = True
+        else:
+            e1, e2 = ee[k - vt.shape[0], 0], ee[k - vt.shape[0], 1]
+            st[0], st[1], st[2], st[3] = edges[e1, 0], edges[e1, 1], edges[e2, 0], edges[e2, 1]
+            is_vt = False
+        d = _stencil_distance(x, st, is_vt, w)
+        if d >= distance or d <= 1e-12:
+            continue
+        if is_vt:
+            # A closest point on a side or corner is shared by the triangles around it: only the
+            # feature's canonical triangle (lowest index) keeps the contact.
+            nz = 0
+            for j in range(1, 4):
+                if abs(w[j]) > 1e-6:
+                    nz += 1
+            if nz == 2:
+                a0, a1 = -1, -1
+                for j in range(1, 4):
+                    if abs(w[j]) > 1e-6:
+                        if a0 < 0:
+                            a0 = st[j]
+                        else:
+                            a1 = st[j]
+                if edge_face[_edge_slot(edge_keys, min(a0, a1), max(a0, a1))] != f:
+                    continue
+            elif nz == 1:
+                for j in range(1, 4):
+                    if abs(w[j]) > 1e-6 and vertex_face[st[j]] != f:
+                        nz = -1
+                if nz < 0:
+                    continue
+        else:
+            # Edge pairs whose closest point is an end are vertex-triangle contacts, kept there.
+            inside = True
+            for j in range(4):
+                if abs(w[j]) < 1e-6 or abs(w[j]) > 1.0 - 1e-6:
+                    inside = False
+            if not inside:
+                continue
+        neighbours = False
+        for a in range(1 if is_vt else 2):
+            for b in range(1 if is_vt else 2, 4):
+                if _adjacent(ring_ptr, ring_idx, st[a], st[b]):
+                    neighbours = True
+        if min_rest > 0.0 and _stencil_distance(rest, st, is_vt, w2) < min_rest:
+            neighbours = True
+        for c in range(3):
+            s = 0.0
+            for j in range(4):
+                s += w[j] * x[st[j], c]
+            nrm[m, c] = s / d
+        for j in range(4):
+            idx[m, j] = st[j]
+            wts[m, j] = w[j]
+        kind[m] = is_vt
+        dist[m] = d
+        near[m] = neighbours
+        m += 1
+    return idx[:m].copy(), kind[:m].copy(), wts[:m].copy(), nrm[:m].copy(), dist[:m].copy(), near[:m].copy()
+
+
+@njit(cache=True)
+def accd(x0, x1, idx, is_vt, separation, max_iterations):
+    """Conservative time of impact in [0, 1] of each stencil moving linearly from x0 to x1.
+
+    A stencil whose distance could fall below `separation` times its starting distance
+    before t = 1 gets the time at which that may first happen (a lower bound); the others
+    get 1.0. Returns the times (P,).
+    """
+    n = idx.shape[0]
+    toi = np.ones(n)
+    w = np.empty(4)
+    xs = np.empty((4, 3))
+    dx = np.empty((4, 3))
+    st = np.arange(4)
+    for k in range(n):
+        mean = np.zeros(3)
+        for j in range(4):
+            for c in range(3):
+                xs[j, c] = x0[idx[k, j], c]
+                dx[j, c] = x1[idx[k, j], c] - x0[idx[k, j], c]
+                mean[c] += 0.25 * dx[j, c]
+        nrm = np.empty(4)
+        for j in range(4):
+            s = 0.0
+            for c in range(3):
+                dx[j, c] -= mean[c]
+                s += dx[j, c] * dx[j, c]
+            nrm[j] = np.sqrt(s)
+        if is_vt[k]:
+            lp = nrm[0] + max(nrm[1], max(nrm[2], nrm[3]))
+        else:
+            lp = max(nrm[0], nrm[1]) + max(nrm[2], nrm[3])
+        if lp <= 0.0:
+            continue
+        d = _stencil_distance(xs, st, is_vt[k], w)
+        if d <= 0.0:
+            toi[k] = 0.0
+            continue
+        g = separation * d
+        t = 0.0
+        tl = (1.0 - separation) * d / lp
+        it = 0
+        while True:
+            for j in range(4):
+                for c in range(3):
+                    xs[j, c] += tl * dx[j, c]
+            d = _stencil_distance(xs, st, is_vt[k], w)
+            it += 1
+            if (t > 0.0 and d < g) or it >= max_iterations:
+                toi[k] = t
+                break
+            t += tl
+            if t >= 1.0:
+                break
+            tl = 0.9 * d / lp
+    return toi
+
+
+@njit(cache=True)
+def _orient(a, b, c, d):
+    """Sign of the volume of tetrahedron abcd (positive, negative or zero)."""
+    ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    vx, vy, vz = c[0] - a[0], c[1] - a[1], c[2] - a[2]
+    wx, wy, wz = d[0] - a[0], d[1] - a[1], d[2] - a[2]
+    det = ux * (vy * wz - vz * wy) - uy * (vx * wz - vz * wx) + uz * (vx * wy - vy * wx)
+    return det
+
+
+@njit(cache=True)
+def segment_crosses_triangle(p, q, a, b, c):
+    """Whether segment pq passes through the interior of triangle abc (touching does not count)."""
+    s1 = _orient(a, b, c, p)
+    s2 = _orient(a, b, c, q)
+    if s1 * s2 >= 0.0:
+        return False
+    o1 = _orient(p, q, a, b)
+    o2 = _orient(p, q, b, c)
+    o3 = _orient(p, q, c, a)
+    return (o1 > 0.0 and o2 > 0.0 and o3 > 0.0) or (o1 < 0.0 and o2 < 0.0 and o3 < 0.0)
+
+
+@njit(cache=True)
+def crossing_count(x, faces, edges, pairs):
+    """How many candidate (edge, face) pairs sharing no vertex cross each other."""
+    count = 0
+    for k in range(pairs.shape[0]):
+        e, f = pairs[k, 0], pairs[k, 1]
+        i, j = edges[e, 0], edges[e, 1]
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        if i == a or i == b or i == c or j == a or j == b or j == c:
+            continue
+        if segment_crosses_triangle(x[i], x[j], x[a], x[b], x[c]):
+            count += 1
+    return count
