@@ -27,7 +27,8 @@ simulate:
   bend_stiffness: 0.001
   damping: 0.01
   gravity_m_s2: -9.81
-  friction: 0.5
+  friction: 0.5            # cloth on rigid bodies (table, obstacles)
+  self_friction: 0.5       # cloth on cloth (layers, folds)
   collision_margin_m: 0.001
   collision_thickness_m: 0.004   # distance layers keep (vertex-triangle, edge-edge); see docs/architecture.md
   max_stretch: 0.08        # strain limit on every triangle

@@ -94,7 +94,8 @@ class SimulateParams(_Section):
     bend_stiffness: float = Field(1e-3, ge=0.0, le=10.0)
     damping: float = Field(1e-2, ge=0.0, lt=1.0)
     gravity_m_s2: float = Field(-9.81, ge=-50.0, le=0.0)
-    friction: float = Field(0.5, ge=0.0, le=5.0)
+    friction: float = Field(0.5, ge=0.0, le=5.0, description="Coulomb coefficient, cloth on rigid bodies")
+    self_friction: float = Field(0.5, ge=0.0, le=5.0, description="Coulomb coefficient, cloth on cloth")
     collision_margin_m: float = Field(1e-3, ge=0.0, le=0.05)
     collision_thickness_m: float = Field(4e-3, gt=0.0, le=0.05,
                                          description="distance cloth layers keep (vertex-triangle and edge-edge)")

@@ -44,7 +44,8 @@ class ClothParams:
     bend_stiffness: float = 1e-3
     damping: float = 1e-2
     gravity_m_s2: float = -9.81
-    friction: float = 0.5
+    friction: float = 0.5           # cloth on rigid bodies
+    self_friction: float = 0.5      # cloth on cloth
     collision_margin_m: float = 1e-3
     collision_thickness_m: float = 4e-3
     max_stretch: float = 0.08       # strain limit: no triangle stretched more than this
@@ -164,6 +165,7 @@ class ClothSolver:
             if params.self_collision else None
         self.last_zone_vertices = 0
         self.last_iterations = 0
+        self.last_contacts: list = []
 
     # -- pins -------------------------------------------------------------------------------
     def _pin_operator(self, pinned: np.ndarray):
@@ -243,10 +245,11 @@ class ClothSolver:
             for c in contacts:
                 deepest = max(deepest, c.update(xk, x0, compliance, p.friction, force))
             if pairs is not None:
-                deepest = max(deepest, pairs.update(xk, x0, compliance, p.friction, force))
+                deepest = max(deepest, pairs.update(xk, x0, compliance, p.self_friction, force))
             if it >= p.pd_iterations and deepest < p.pd_tolerance_m:
                 break
         self.last_iterations = it
+        self.last_contacts = contacts  # for diagnostics: per-node forces of each collider this step
 
         # A Gauss-Seidel position projection of what the forces left (strain limit, self pairs and rigid
         # contact in turn, rigid contact last), then the no-crossing guarantee; pins stay exact.
