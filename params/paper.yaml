@@ -48,6 +48,7 @@ simulate:
   perception_states: 20000
   drop_height_m: [0.1, 0.3]
   settle_s: 1.0
+  rest_speed_m_s: 0.02     # settling ends once every vertex is slower than this for 0.1 s
   episodes_per_shard: 256
   max_strain: 0.10         # reject a state with an edge stretched beyond this
   max_attempts: 8

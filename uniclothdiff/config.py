@@ -121,7 +121,9 @@ class SimulateParams(_Section):
     # Perception states.
     perception_states: int = Field(48, ge=0, le=10_000_000)
     drop_height_m: tuple[float, float] = (0.1, 0.3)
-    settle_s: float = Field(1.0, ge=0.0, le=30.0)
+    settle_s: float = Field(1.0, ge=0.0, le=30.0, description="longest settling of a perception state")
+    rest_speed_m_s: float = Field(0.02, gt=0.0, le=1.0,
+                                  description="settling ends once no vertex moves faster than this for 0.1 s")
     # Output and rejection.
     episodes_per_shard: int = Field(16, ge=1, le=100_000)
     max_strain: float = Field(0.10, gt=0.0, le=10.0, description="reject an episode above this edge strain")

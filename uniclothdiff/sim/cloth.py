@@ -106,6 +106,18 @@ def triangle_frames(vertices: np.ndarray, faces: np.ndarray):
     return np.ascontiguousarray(dm), np.ascontiguousarray(g)
 
 
+def _inelastic_velocity(x0, x_solved, x_end, h):
+    """End-of-step velocities when a position projection moved x_solved to x_end: the solve's velocity
+    less its part against the correction (a projected contact neither bounces nor keeps sinking)."""
+    v = (x_solved - x0) / h
+    d = x_end - x_solved
+    dd = np.einsum("ij,ij->i", d, d)
+    vd = np.einsum("ij,ij->i", v, d)
+    hit = (dd > 0) & (vd < 0)
+    v[hit] -= (vd[hit] / dd[hit])[:, None] * d[hit]
+    return v
+
+
 class ClothSolver:
     """One cloth mesh: factorised PD system plus per-step contact handling."""
 
@@ -206,8 +218,10 @@ class ClothSolver:
         # targets) can reach, plus a margin.
         slack = float(np.max(np.linalg.norm(y - x0, axis=1))) + p.collision_margin_m
         contacts = [c.detect(x0, slack, h) for c in colliders]
+        # Self-collision pairs are found after the first solve, which shows where the gripper drags the
+        # cloth (with a warm start, also before it, so that the carried forces act from the start).
         pairs = broad = None
-        if self.self_collision is not None:
+        if self.self_collision is not None and warm:
             pairs, broad = self.self_collision.detect(x0, [y], p.collision_margin_m)
         if warm:
             self._warm_start(warm, contacts, pairs)
@@ -230,7 +244,6 @@ class ClothSolver:
             if pin_cols is not None:
                 xk += pin_cols @ (pin_inv @ (pin_targets - xk[pinned]))
             if it == 1 and self.self_collision is not None:
-                # The first solve shows where the gripper drags the cloth: pairs along that motion too.
                 carried = pairs.state() if pairs is not None else None
                 pairs, broad = self.self_collision.detect(x0, [y, xk], p.collision_margin_m)
                 if pairs is not None:
@@ -257,6 +270,7 @@ class ClothSolver:
         if pin_cols is not None:
             xk[pinned] = pin_targets
             inv_mass[pinned] = 0.0
+        x_solved = xk.copy()
         for _ in range(PROJECTION_ROUNDS if pairs is not None else 0):
             kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, 2)
             pairs.project(xk, inv_mass, self.M_h2, sweeps=2)
@@ -267,8 +281,10 @@ class ClothSolver:
             c.project(xk, self.M_h2)
         if pin_cols is not None:
             xk[pinned] = pin_targets
+        v_new = _inelastic_velocity(x0, x_solved, xk, h)
         self.last_zone_vertices = 0
         if self.self_collision is not None:
+            x_projected = xk
             xk, self.last_zone_vertices = self.self_collision.resolve(x0, xk, pinned, broad)
             if self.last_zone_vertices:  # zones moved rigidly against their neighbours: limit strain again
                 kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, 4)
@@ -276,9 +292,10 @@ class ClothSolver:
                     c.project(xk, self.M_h2)
                 xk, again = self.self_collision.resolve(x0, xk, pinned, broad)
                 self.last_zone_vertices = max(self.last_zone_vertices, again)
+            zone = np.any(xk != x_projected, axis=1)
+            v_new[zone] = (xk[zone] - x0[zone]) / h  # impact zones move as one: their velocity is the zone's
         if warm is not None:
             self._keep_warm(warm, contacts, pairs)
-        v_new = (xk - x0) / h
         return xk, v_new, [c.wrench(np.asarray(col.position, dtype=np.float64)) for c, col in zip(contacts, colliders)]
 
     @staticmethod

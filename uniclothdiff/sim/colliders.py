@@ -109,13 +109,13 @@ class Contacts:
     def apply(self, force) -> None:
         """Add the current forces to force (V,3)."""
         if len(self.idx):
-            np.add.at(force, self.idx, self.lam[:, None] * self.n + self.tangential)
+            force[self.idx] += self.lam[:, None] * self.n + self.tangential  # node ids are unique
 
     def load(self, x, out) -> None:
         """Count the active or penetrating contacts of each node into out (V,)."""
         if len(self.idx):
             gap = np.einsum("ij,ij->i", x[self.idx] - self.surface, self.n)
-            np.add.at(out, self.idx[(self.lam > 0) | (gap < 0)], 1.0)
+            out[self.idx[(self.lam > 0) | (gap < 0)]] += 1.0  # node ids are unique
 
     def update(self, x, x0, compliance, friction, force) -> float:
         """One projected Jacobi update of normal and friction forces, added to force (V,3).

@@ -139,7 +139,7 @@ def _perception_once(template, sim, rng):
         scene.move([np.cos(heading) * dist / n_side, np.sin(heading) * dist / n_side, 0.0], sim.substeps)
     scene.release()
     scene.world.move_end_effector(scene.ee_position + [0.0, 0.0, 0.3])
-    scene.settle(sim.settle_s)
+    scene.settle(sim.settle_s, sim.rest_speed_m_s)
     reason = rejection_reason(scene, sim.max_strain)
     if reason:
         return None, reason

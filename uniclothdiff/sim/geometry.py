@@ -251,7 +251,13 @@ def _edge_slot(edge_keys, a, b):
 
 
 @njit(cache=True)
-def proximity_stencils(x, faces, edges, vt, ee, distance, rest, min_rest, ring_ptr, ring_idx, edge_keys, edge_face,
+def pair_key(a, b, n_b, is_vt):
+    """One integer per VT (vertex a, face b of n_b) or EE (edge a, edge b of n_b) pair; VT keys are even."""
+    return 2 * (a * n_b + b) + (0 if is_vt else 1)
+
+
+@njit(cache=True)
+def proximity_stencils(x, faces, edges, vt, ee, distance, rest_near, ring_ptr, ring_idx, edge_keys, edge_face,
                        vertex_face):
     """Distances and stencils of candidate VT pairs (vertex, face) and EE pairs (edge, edge).
 
@@ -262,7 +268,7 @@ def proximity_stencils(x, faces, edges, vt, ee, distance, rest, min_rest, ring_p
     lowest face index of each edge and vertex; edge_keys sorted a * V + b with V appended) keeps
     it, so a vertex over a sheet gets one pair, not one per triangle of the one-ring below it.
     Pairs with a vertex in the one-ring (ring_ptr, ring_idx) of a vertex of the other primitive,
-    or closer than min_rest in the rest shape, are neighbours on the cloth (the two sides of a
+    or in rest_near (sorted `pair_key`s of the pairs closer than the thickness at rest), are neighbours on the cloth (the two sides of a
     seam or a crease, which cannot keep the whole thickness apart there): they are flagged.
     Returns (idx, is_vt, weights, normal, distance, neighbour).
     """
@@ -274,7 +280,6 @@ def proximity_stencils(x, faces, edges, vt, ee, distance, rest, min_rest, ring_p
     dist = np.empty(n)
     near = np.empty(n, dtype=np.bool_)
     w = np.empty(4)
-    w2 = np.empty(4)
     st = np.empty(4, dtype=np.int64)
     m = 0
     for k in range(n):
@@ -325,8 +330,11 @@ def proximity_stencils(x, faces, edges, vt, ee, distance, rest, min_rest, ring_p
             for b in range(1 if is_vt else 2, 4):
                 if _adjacent(ring_ptr, ring_idx, st[a], st[b]):
                     neighbours = True
-        if min_rest > 0.0 and _stencil_distance(rest, st, is_vt, w2) < min_rest:
-            neighbours = True
+        if not neighbours and rest_near.shape[0]:
+            key = pair_key(vt[k, 0], vt[k, 1], faces.shape[0], True) if is_vt else \
+                pair_key(ee[k - vt.shape[0], 0], ee[k - vt.shape[0], 1], edges.shape[0], False)
+            pos = np.searchsorted(rest_near, key)
+            neighbours = pos < rest_near.shape[0] and rest_near[pos] == key
         for c in range(3):
             s = 0.0
             for j in range(4):
@@ -375,6 +383,21 @@ def accd(x0, x1, idx, is_vt, separation, max_iterations):
         else:
             lp = max(nrm[0], nrm[1]) + max(nrm[2], nrm[3])
         if lp <= 0.0:
+            continue
+        # The gap between the two primitives' boxes bounds their distance from below: when the
+        # relative motion cannot close (1 - separation) of it, there is nothing to resolve.
+        first = 1 if is_vt[k] else 2
+        gap2 = 0.0
+        for c in range(3):
+            alo, ahi = xs[0, c], xs[0, c]
+            for j in range(1, first):
+                alo, ahi = min(alo, xs[j, c]), max(ahi, xs[j, c])
+            blo, bhi = xs[first, c], xs[first, c]
+            for j in range(first + 1, 4):
+                blo, bhi = min(blo, xs[j, c]), max(bhi, xs[j, c])
+            g = max(blo - ahi, alo - bhi, 0.0)
+            gap2 += g * g
+        if lp <= (1.0 - separation) * np.sqrt(gap2):
             continue
         d = _stencil_distance(xs, st, is_vt[k], w)
         if d <= 0.0:

@@ -219,6 +219,22 @@ def stencil_update(x, x0, idx, w, normal, thickness, compliance, friction, lam, 
 
 
 @njit(cache=True)
+def stencil_load(x, idx, w, normal, thickness, lam, out):
+    """Add the |weights| of the stencils that act (force on, or closer than their thickness) to out (V,)."""
+    for k in range(idx.shape[0]):
+        on = lam[k] > 0.0
+        if not on:
+            gap = -thickness[k]
+            for j in range(4):
+                v = idx[k, j]
+                gap += w[k, j] * (x[v, 0] * normal[k, 0] + x[v, 1] * normal[k, 1] + x[v, 2] * normal[k, 2])
+            on = gap < 0.0
+        if on:
+            for j in range(4):
+                out[idx[k, j]] += abs(w[k, j])
+
+
+@njit(cache=True)
 def stencil_project(x, idx, w, normal, min_gap, inv_mass, sweeps, pushed):
     """Gauss-Seidel separation of stencils closer than their min_gap (P,) along their normal (in place).
 

@@ -107,7 +107,13 @@ class ClothScene:
             self.release()
         self.move(displacement_m, substeps)
 
-    def settle(self, seconds: float) -> None:
-        """Let the cloth come to rest with the end effector where it is."""
+    def settle(self, seconds: float, rest_speed_m_s: float | None = None) -> None:
+        """Let the cloth come to rest with the end effector where it is, for at most `seconds`; with
+        rest_speed_m_s, stop as soon as no vertex moves faster than that for 0.1 s."""
+        still = 0
         for _ in range(int(round(seconds / self.solver.params.dt_s))):
             self.step()
+            if rest_speed_m_s is not None:
+                still = still + 1 if float(np.abs(self.v).max()) < rest_speed_m_s else 0
+                if still * self.solver.params.dt_s >= 0.1 - 1e-9:
+                    break

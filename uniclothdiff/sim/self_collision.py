@@ -48,6 +48,18 @@ class SelfCollision:
         self.edge_face = np.r_[owner[first], -1].astype(np.int64)
         self.vertex_face = np.full(n, len(f), dtype=np.int64)
         np.minimum.at(self.vertex_face, f.ravel(), np.repeat(np.arange(len(f)), 3))
+        self.rest_near = self._rest_near_keys()
+
+    def _rest_near_keys(self) -> np.ndarray:
+        """Sorted pair keys of the VT and EE pairs closer than the thickness in the rest shape (the
+        layers beside a seam): neighbours on the cloth, not contacts."""
+        vt, ee = self._candidates(self.rest, self.rest, 0.5 * self.thickness)
+        idx, is_vt = self._stencils(vt, ee)
+        w = np.empty(4)
+        near = np.array([geometry._stencil_distance(self.rest, idx[k], is_vt[k], w) < self.thickness
+                         for k in range(len(idx))], dtype=bool)
+        keys = np.r_[2 * (vt[:, 0] * len(self.faces) + vt[:, 1]), 2 * (ee[:, 0] * len(self.edges) + ee[:, 1]) + 1]
+        return np.sort(keys[near]).astype(np.int64) if len(keys) else np.zeros(0, dtype=np.int64)
 
     def _candidates(self, xa: np.ndarray, xb: np.ndarray, pad: float):
         """VT (vertex, face) and EE (edge, edge) pairs sharing no vertex whose boxes swept from
@@ -78,7 +90,7 @@ class SelfCollision:
 
         Returns (PairContacts or None, broad phase); hand the broad phase (its swept boxes and
         pairs) to `resolve`, which reuses its pairs when the step ends inside those boxes."""
-        pad = 0.5 * (self.thickness + margin_m)
+        pad = 0.5 * (self.thickness + margin_m) + margin_m  # an extra margin: resolve can reuse the pairs
         lo, hi, motion = x0 - pad, x0 + pad, np.zeros(len(x0))
         for x_pred in predictions:
             x_rel = _co_moving(x0, x_pred)
@@ -88,8 +100,9 @@ class SelfCollision:
         broad = (lo, hi, vt, ee)
         if len(vt) + len(ee) == 0:
             return None, broad
-        idx, is_vt, w, n, d, neighbour = geometry.proximity_stencils(x0, self.faces, self.edges, vt, ee, np.inf,
-                                                          self.rest, self.thickness, self.ring_ptr, self.ring_idx,
+        reach = self.thickness + margin_m + 2.0 * float(motion.max())
+        idx, is_vt, w, n, d, neighbour = geometry.proximity_stencils(x0, self.faces, self.edges, vt, ee, reach,
+                                                          self.rest_near, self.ring_ptr, self.ring_idx,
                                                           self.edge_keys,
                                                           self.edge_face, self.vertex_face)
         # Neighbours on the cloth (across a seam or crease) keep a quarter of the thickness.
@@ -229,14 +242,14 @@ class PairContacts:
     def apply(self, force) -> None:
         """Add the current stencil forces to force (V,3)."""
         f = self.lam[:, None] * self.n + self.tangential
-        np.add.at(force, self.idx.ravel(), (self.w[:, :, None] * f[:, None, :]).reshape(-1, 3))
+        flat, n = self.idx.ravel(), len(force)
+        contrib = (self.w[:, :, None] * f[:, None, :]).reshape(-1, 3)
+        for c in range(3):
+            force[:, c] += np.bincount(flat, contrib[:, c], minlength=n)
 
     def load(self, x, out) -> None:
         """Add the |weights| of active or violating stencils to out (V,), the compliance load."""
-        r = np.einsum("pk,pkc->pc", self.w, x[self.idx])
-        gap = np.einsum("pc,pc->p", r, self.n) - self.thickness
-        on = (self.lam > 0) | (gap < 0)
-        np.add.at(out, self.idx[on].ravel(), np.abs(self.w[on]).ravel())
+        kernels.stencil_load(x, self.idx, self.w, self.n, self.thickness, self.lam, out)
 
     def update(self, x, x0, compliance, friction, force) -> float:
         """One projected Jacobi update of pair forces and friction; adds them to force.
