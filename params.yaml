@@ -29,7 +29,7 @@ simulate:
   self_friction: 0.5       # cloth on cloth (layers, folds)
   collision_margin_m: 0.001
   collision_thickness_m: 0.004   # distance layers keep (vertex-triangle, edge-edge); see docs/architecture.md
-  max_stretch: 0.08        # strain limit on every triangle
+  max_stretch: 0.05        # strain limit on every triangle
   warm_start: false        # true: contact forces carried across steps (not Markov in positions)
   self_collision: true
   embodiment: gripper

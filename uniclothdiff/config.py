@@ -99,7 +99,7 @@ class SimulateParams(_Section):
     collision_margin_m: float = Field(1e-3, ge=0.0, le=0.05)
     collision_thickness_m: float = Field(4e-3, gt=0.0, le=0.05,
                                          description="distance cloth layers keep (vertex-triangle and edge-edge)")
-    max_stretch: float = Field(0.08, gt=0.0, le=1.0, description="strain limit: largest principal stretch - 1")
+    max_stretch: float = Field(0.05, gt=0.0, le=1.0, description="strain limit: largest principal stretch - 1")
     warm_start: bool = Field(False, description="carry contact forces across steps (state beyond positions "
                                                 "and velocities, which the models and the analytical "
                                                 "baseline cannot see)")

@@ -48,12 +48,13 @@ class ClothParams:
     self_friction: float = 0.5      # cloth on cloth
     collision_margin_m: float = 1e-3
     collision_thickness_m: float = 4e-3
-    max_stretch: float = 0.08       # strain limit: no triangle stretched more than this
+    max_stretch: float = 0.05       # strain limit: no triangle stretched more than this
     warm_start: bool = False        # carry contact forces from step to step (hidden state: see docs)
     self_collision: bool = True
 
 
 PROJECTION_ROUNDS = 3  # Gauss-Seidel rounds of strain limit, self-collision and rigid contact after the solve
+ZONE_ROUNDS = 3        # strain limiting and CCD again after impact zones, at most this often
 
 
 def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -285,13 +286,16 @@ class ClothSolver:
         self.last_zone_vertices = 0
         if self.self_collision is not None:
             x_projected = xk
-            xk, self.last_zone_vertices = self.self_collision.resolve(x0, xk, pinned, broad)
-            if self.last_zone_vertices:  # zones moved rigidly against their neighbours: limit strain again
+            xk, zone_vertices = self.self_collision.resolve(x0, xk, pinned, broad)
+            self.last_zone_vertices = zone_vertices
+            for _ in range(ZONE_ROUNDS):  # zones moved rigidly against their neighbours: limit strain again
+                if not zone_vertices:
+                    break
                 kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, 4)
                 for c in contacts:
                     c.project(xk, self.M_h2)
-                xk, again = self.self_collision.resolve(x0, xk, pinned, broad)
-                self.last_zone_vertices = max(self.last_zone_vertices, again)
+                xk, zone_vertices = self.self_collision.resolve(x0, xk, pinned, broad)
+                self.last_zone_vertices = max(self.last_zone_vertices, zone_vertices)
             zone = np.any(xk != x_projected, axis=1)
             v_new[zone] = (xk[zone] - x0[zone]) / h  # impact zones move as one: their velocity is the zone's
         if warm is not None:

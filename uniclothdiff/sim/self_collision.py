@@ -189,9 +189,10 @@ def _zone_motion(x0, x1, pinned, mode, floor_z):
         moved = (a - c0) @ rot.T + c1
     else:
         moved = a + (c1 - c0)
-    if floor_z is not None:  # never below the table (or below where the zone started)
-        floor_ok = min(floor_z, float(a[:, 2].min()))
-        moved[:, 2] += max(0.0, floor_ok - float(moved[:, 2].min()))
+    if floor_z is not None:  # members that started above the table top stay above it
+        above = a[:, 2] >= floor_z - 1e-4
+        if above.any():
+            moved[:, 2] += max(0.0, float((floor_z - moved[above, 2]).max()))
     out[free] = moved
     return out
 
