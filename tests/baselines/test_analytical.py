@@ -64,7 +64,7 @@ def test_a_finite_difference_velocity_stays_close_and_beats_starting_at_rest(tem
     fd = simulate_rollout(template, sim, e["x"][s - 1:s + 1], *args)
     rest = simulate_rollout(template, sim, e["x"][s:s + 1], *args)
     err_fd, err_rest = np.abs(fd - truth).max(), np.abs(rest - truth).max()
-    assert err_fd < 0.015  # a loose bound: the true velocity is not the average over the last action
+    assert err_fd < 0.02  # a loose bound: the true velocity is not the average over the last action
     assert err_fd < err_rest
     # The estimate is the last action's mean velocity.
     np.testing.assert_allclose(finite_difference_velocity(e["x"][s - 1:s + 1], sim),

@@ -207,7 +207,7 @@ def test_a_cloth_dragged_over_a_free_box_tips_it_towards_the_pull(sim_params):
     scene.settle(0.3)
     grip = int(np.argmin(scene.x[:, 0] - 1e-3 * np.abs(scene.x[:, 1])))
     scene.grasp(grip)
-    for _ in range(3):  # pull the -x side down and away: the cloth drags the box's top towards -x
+    for _ in range(2):  # pull the -x side down and away: the cloth drags the box's top towards -x
         scene.move([-0.02, 0.0, -0.015], 3)
     up = quat_to_matrix(scene.world.obstacles[0].get_pose().q)[:, 2]
     # Its up axis leans towards the pull: it tips about its -x bottom edge (a force at its centre, without

@@ -55,6 +55,7 @@ class ClothParams:
 
 PROJECTION_ROUNDS = 3  # Gauss-Seidel rounds of strain limit, self-collision and rigid contact after the solve
 ZONE_ROUNDS = 3        # strain limiting and CCD again after impact zones, at most this often
+STRAIN_SWEEPS = 16     # most Gauss-Seidel sweeps of the final strain limiting (it stops once within the limit)
 
 
 def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -108,8 +109,8 @@ def triangle_frames(vertices: np.ndarray, faces: np.ndarray):
 
 
 def _inelastic_velocity(x0, x_solved, x_end, h):
-    """End-of-step velocities when a position projection moved x_solved to x_end: the solve's velocity
-    less its part against the correction (a projected contact neither bounces nor keeps sinking)."""
+    """End-of-step velocities when contact projections moved x_solved to x_end: the velocity without
+    them, less its part against their correction (a projected contact neither bounces nor keeps sinking)."""
     v = (x_solved - x0) / h
     d = x_end - x_solved
     dd = np.einsum("ij,ij->i", d, d)
@@ -218,7 +219,7 @@ class ClothSolver:
         # Contacts that may act this step: everything the predicted motion (inertia and pin
         # targets) can reach, plus a margin.
         slack = float(np.max(np.linalg.norm(y - x0, axis=1))) + p.collision_margin_m
-        contacts = [c.detect(x0, slack, h) for c in colliders]
+        contacts = [c.detect(x0, slack, h, pinned) for c in colliders]
         # Self-collision pairs are found after the first solve, which shows where the gripper drags the
         # cloth (with a warm start, also before it, so that the carried forces act from the start).
         pairs = broad = None
@@ -271,18 +272,27 @@ class ClothSolver:
         if pin_cols is not None:
             xk[pinned] = pin_targets
             inv_mass[pinned] = 0.0
-        x_solved = xk.copy()
-        for _ in range(PROJECTION_ROUNDS if pairs is not None else 0):
-            kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, 2)
-            pairs.project(xk, inv_mass, self.M_h2, sweeps=2)
+        pushed = np.zeros_like(xk)  # what contact projections moved (strain limiting is not contact)
+
+        def project_contacts():
+            before = xk.copy()
+            if pairs is not None:
+                pairs.project(xk, inv_mass, self.M_h2, sweeps=2)
             for c in contacts:
                 c.project(xk, self.M_h2)
-        kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, 4)
-        for c in contacts:
-            c.project(xk, self.M_h2)
+            pushed[:] += xk - before
+
+        for _ in range(PROJECTION_ROUNDS if pairs is not None else 0):
+            kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, 2)
+            project_contacts()
+        kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, STRAIN_SWEEPS)
+        pairs_kept, pairs = pairs, None  # the last round: rigid contact only
+        project_contacts()
+        pairs = pairs_kept
         if pin_cols is not None:
             xk[pinned] = pin_targets
-        v_new = _inelastic_velocity(x0, x_solved, xk, h)
+            pushed[pinned] = 0.0
+        v_new = _inelastic_velocity(x0, xk - pushed, xk, h)
         self.last_zone_vertices = 0
         if self.self_collision is not None:
             x_projected = xk
@@ -291,7 +301,7 @@ class ClothSolver:
             for _ in range(ZONE_ROUNDS):  # zones moved rigidly against their neighbours: limit strain again
                 if not zone_vertices:
                     break
-                kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, 4)
+                kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, STRAIN_SWEEPS)
                 for c in contacts:
                     c.project(xk, self.M_h2)
                 xk, zone_vertices = self.self_collision.resolve(x0, xk, pinned, broad)

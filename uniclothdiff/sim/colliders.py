@@ -52,10 +52,16 @@ class Collider:
         r = points - np.asarray(self.position, dtype=np.float64)
         return np.asarray(self.linear_velocity) + np.cross(np.asarray(self.angular_velocity), r)
 
-    def detect(self, x0: np.ndarray, slack_m: float, dt_s: float) -> "Contacts":
-        """Nodes that may touch this collider during the step, with their linearised surface."""
+    def detect(self, x0: np.ndarray, slack_m: float, dt_s: float, held=None) -> "Contacts":
+        """Nodes that may touch this collider during the step, with their linearised surface.
+
+        Nodes the end effector holds (held) are left out: their position is prescribed, so a
+        contact on them could only build up force without moving them."""
         phi, n, c = self.signed_distance(x0)
-        idx = np.flatnonzero(phi < slack_m)
+        near = phi < slack_m
+        if held is not None and len(held):
+            near[np.asarray(held)] = False
+        idx = np.flatnonzero(near)
         return Contacts(idx, n[idx], c[idx], self.point_velocity(c[idx]), dt_s, len(x0))
 
     def as_array(self) -> np.ndarray:

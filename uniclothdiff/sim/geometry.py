@@ -351,10 +351,10 @@ def proximity_stencils(x, faces, edges, vt, ee, distance, rest_near, ring_ptr, r
 
 
 @njit(cache=True)
-def accd(x0, x1, idx, is_vt, separation, max_iterations):
+def accd(x0, x1, idx, is_vt, separations, max_iterations):
     """Conservative time of impact in [0, 1] of each stencil moving linearly from x0 to x1.
 
-    A stencil whose distance could fall below `separation` times its starting distance
+    A stencil whose distance could fall below its `separations[k]` times its starting distance
     before t = 1 gets the time at which that may first happen (a lower bound); the others
     get 1.0. Returns the times (P,).
     """
@@ -397,6 +397,7 @@ def accd(x0, x1, idx, is_vt, separation, max_iterations):
                 blo, bhi = min(blo, xs[j, c]), max(bhi, xs[j, c])
             g = max(blo - ahi, alo - bhi, 0.0)
             gap2 += g * g
+        separation = separations[k]
         if lp <= (1.0 - separation) * np.sqrt(gap2):
             continue
         d = _stencil_distance(xs, st, is_vt[k], w)

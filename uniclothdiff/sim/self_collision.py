@@ -21,6 +21,7 @@ from . import geometry, kernels
 
 
 NEIGHBOUR_THICKNESS = 0.25  # share of the thickness kept by stencils of one-ring neighbours
+NEIGHBOUR_SEPARATION = 0.1  # share of the CCD separation they must keep
 
 
 class SelfCollision:
@@ -36,6 +37,7 @@ class SelfCollision:
                                                            np.r_[self.edges[:, 1], self.edges[:, 0]])), shape=(n, n))
         ring.sort_indices()
         self.ring_ptr, self.ring_idx = ring.indptr.astype(np.int64), ring.indices.astype(np.int64)
+        self.ring = ring.tocsr()
         # Canonical (lowest-index) triangle of every edge and vertex, for one contact per feature.
         f = self.faces
         pairs = np.sort(np.r_[f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1)
@@ -82,6 +84,18 @@ class SelfCollision:
         idx = np.concatenate([np.column_stack([vt[:, 0], self.faces[vt[:, 1]]]),
                               np.column_stack([self.edges[ee[:, 0]], self.edges[ee[:, 1]]])]).astype(np.int64)
         return np.ascontiguousarray(idx), np.r_[np.ones(len(vt), bool), np.zeros(len(ee), bool)]
+
+    def _separations(self, idx, is_vt, separation: float) -> np.ndarray:
+        """CCD separation of each stencil: one-ring neighbours (a seam or crease folded flat, which
+        only come close, not through) may come ten times closer before they count as a hit."""
+        firsts = [(0, j) for j in (1, 2, 3)]
+        seconds = [(0, 2), (0, 3), (1, 2), (1, 3)]
+        near = np.zeros(len(idx), dtype=bool)
+        for a, b in firsts:
+            near |= is_vt & (np.asarray(self.ring[idx[:, a], idx[:, b]]).ravel() > 0)
+        for a, b in seconds:
+            near |= ~is_vt & (np.asarray(self.ring[idx[:, a], idx[:, b]]).ravel() > 0)
+        return np.where(near, NEIGHBOUR_SEPARATION * separation, separation)
 
     def detect(self, x0: np.ndarray, predictions, margin_m: float):
         """Pairs that may come within the thickness during a step predicted to go from x0 to any of
@@ -145,7 +159,7 @@ class SelfCollision:
             if len(vt) + len(ee) == 0:
                 break
             idx, is_vt = self._stencils(vt, ee)
-            toi = geometry.accd(x0, x1, idx, is_vt, separation, 2000)
+            toi = geometry.accd(x0, x1, idx, is_vt, self._separations(idx, is_vt, separation), 2000)
             hit = idx[toi < 1.0]
             if len(hit) == 0:
                 break
