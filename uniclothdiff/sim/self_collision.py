@@ -128,11 +128,13 @@ class SelfCollision:
         return PairContacts(idx[near], is_vt[near], w[near], n[near], thick[near]), broad
 
     def resolve(self, x0: np.ndarray, x1: np.ndarray, pinned=None, broad=None, floor_z: float | None = 0.0,
-                separation: float = 0.1, max_rounds: int = 64) -> tuple[np.ndarray, int]:
+                separation: float = 0.1, zone_rounds: int = 5) -> tuple[np.ndarray, int]:
         """End positions free of crossings given crossing-free x0: x1 with impact zones applied.
 
-        Returns (positions, number of vertices in impact zones). Zones containing a pinned
-        vertex translate with it; a zone's translation never takes it below floor_z.
+        The first zone_rounds rounds move impact zones rigidly (then by a translation); after that,
+        the vertices of every pair still colliding keep their start positions, which ends since the
+        held set only grows. Returns (positions, number of vertices in impact zones). Pinned
+        vertices keep their motion in zones; a zone never takes its members below floor_z.
         """
         x1 = x1.copy()
         parent = np.arange(self.n_vertices)
@@ -149,7 +151,8 @@ class SelfCollision:
         if pinned is not None and len(pinned):
             pin_mask[np.asarray(pinned)] = True
         in_zone = np.zeros(self.n_vertices, dtype=bool)
-        for rnd in range(max_rounds):
+        rnd = 0
+        while True:
             x1_rel = _co_moving(x0, x1)
             if (broad is not None and (np.minimum(x0, x1_rel) >= broad[0]).all()
                     and (np.maximum(x0, x1_rel) <= broad[1]).all()):
@@ -163,18 +166,24 @@ class SelfCollision:
             hit = idx[toi < 1.0]
             if len(hit) == 0:
                 break
+            in_zone[hit.ravel()] = True
+            if rnd >= zone_rounds:  # the last resort: the colliding vertices stay where they were
+                held = np.unique(hit.ravel())
+                x1[held] = x0[held]
+                rnd += 1
+                continue
             for row in hit:
                 r0 = find(row[0])
                 for v in row[1:]:
                     rv = find(v)
                     if rv != r0:
                         parent[rv] = r0
-            in_zone[hit.ravel()] = True
             roots = np.array([find(i) for i in range(self.n_vertices)])
-            mode = "rigid" if rnd < 4 else ("translate" if rnd < max_rounds // 2 else "stop")
+            mode = "rigid" if rnd < zone_rounds - 2 else "translate"
             for root in np.unique(roots[in_zone]):
                 members = np.flatnonzero(roots == root)
                 x1[members] = _zone_motion(x0[members], x1[members], pin_mask[members], mode, floor_z)
+            rnd += 1
         return x1, int(in_zone.sum())
 
 
@@ -185,10 +194,8 @@ def _co_moving(x0, x1):
 
 
 def _zone_motion(x0, x1, pinned, mode, floor_z):
-    """End positions of one impact zone: its free members take a rigid fit of their motion (or
-    its translation), pinned members keep theirs; mode "stop" holds the whole zone, pins included."""
-    if mode == "stop":
-        return x0.copy()
+    """End positions of one impact zone: its free members take a rigid fit of their motion (mode
+    "rigid") or its translation; pinned members keep theirs."""
     out = x1.copy()
     free = ~pinned
     if free.sum() == 0:
