@@ -56,8 +56,13 @@ def main() -> None:
     jobs = [(args.params, g, kind, i) for g in params.garments for kind in ("episode", "perception")
             for i in range(args.items)]
     t0 = time.perf_counter()
+    results = []
     with ProcessPoolExecutor(args.workers) as pool:
-        results = list(pool.map(run_item, jobs))
+        for r in pool.map(run_item, jobs):  # one line per item as it comes, so a partial run still tells
+            results.append(r)
+            print(f"  {r['garment']} {r['kind']} {r['index']}: attempt {r['attempt']}, given up {r['given_up']}, "
+                  f"crossing frames {r.get('crossing_frames')}, strain {r.get('max_strain', float('nan')):.3f}, "
+                  f"{r['wall_s']:.1f} s", flush=True)
     print(f"{len(jobs)} items in {time.perf_counter() - t0:.0f} s on {args.workers} worker(s)")
     for g in params.garments:
         for kind in ("episode", "perception"):

@@ -71,11 +71,9 @@ def test_a_stage_killed_mid_training_resumes_to_the_same_outputs(study):
     # Forced: else DVC would check out the uninterrupted run's outputs from its cache, as dvc.lock names them.
     out = run(["dvc", "repro", "-f", "-s", stage], study)
     assert f"Running stage '{stage}'" in out
-    # Weights and curves (DVC's hashes) as uninterrupted; the metrics but for the measured throughput.
+    # Weights, curves and metrics (DVC's hashes) as uninterrupted: the same dvc.lock entry. The measured
+    # throughput lives in the stage's timing file, which is not compared.
     after = _outs(study, stage)
-    for outs in (before, after):
-        del outs[str(metrics_path.relative_to(study))]
     assert after == before
-    resumed = json.loads(metrics_path.read_text())
-    assert resumed.pop("train_samples_per_s") > 0
-    assert resumed == {k: v for k, v in metrics.items() if k != "train_samples_per_s"}
+    assert json.loads(metrics_path.read_text()) == metrics
+    assert "train_samples_per_s" not in metrics

@@ -134,9 +134,10 @@ def _train(args, kind: str) -> int:
     m = fit(params, kind, args.garment, variant, template, data,
             Path(args.out) / name, Path(args.metrics), Path(args.live), Path(".checkpoints") / f"{kind}-{name}")
     if m:
+        args.stage_timings = {"train_samples_per_s": m["train_samples_per_s"]}
         val = "n/a" if m["val_mse_m2"] is None else f"{m['val_mse_m2'] * 1e6:.1f} mm^2"
         print(f"train_{kind} {name}: {m['steps']} steps on {m['train_items']} items, "
-              f"{m['parameters'] / 1e6:.2f}M parameters, {m['train_samples_per_s']:.1f} samples/s, "
+              f"{m['parameters'] / 1e6:.2f}M parameters, {m['train_samples_per_s'] or 0:.1f} samples/s, "
               f"validation vertex MSE {val}")
     return 0
 

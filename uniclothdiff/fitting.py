@@ -193,12 +193,13 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     metrics = {"val_mse_m2": val.get("mse_m2"), "final_train_loss": result.final_loss, "steps": result.steps_done,
                "train_items": len(train_ds), "val_items": len(val_ds) if val_ds else 0,
                "test_items": len(test_ds) if test_ds else 0,
-               "parameters": sum(p.numel() for p in net.parameters()),
-               # The checkpoint's training time: a rerun from a finished checkpoint writes the same file.
-               "train_samples_per_s": result.steps_done * mp.batch_size / result.train_s if result.train_s else None}
+               "parameters": sum(p.numel() for p in net.parameters())}
     metrics_path.parent.mkdir(parents=True, exist_ok=True)
     write_json(metrics_path, metrics)
-    return metrics
+    # Throughput is a measured time, not a result: it goes to the stage's timing file (a resumed run's
+    # training time is the sum of its pieces), so that the metrics are a function of the inputs.
+    return {**metrics, "train_samples_per_s": result.steps_done * mp.batch_size / result.train_s
+            if result.train_s else None}
 
 
 def save_model(model_dir: Path, net, kind: str, garment: str, variant: str, cfg: dict, stats, template,
