@@ -4,15 +4,19 @@ stages:
     cmd: python stages/assets.py --params params.yaml --out data/assets --timing reports/timings/assets.json
     deps:
       - stages/assets.py
+      - stages/_run.py
+      - uniclothdiff/__init__.py
+      - uniclothdiff/cli.py
+      - uniclothdiff/config.py
       - uniclothdiff/assets
-      - uniclothdiff/data/npz.py
+      - uniclothdiff/data
+      - uniclothdiff/flows.py
     params:
       - seed
       - garments
       - assets
     outs:
       - data/assets
-    metrics:
       - reports/timings/assets.json:
           cache: false
 
@@ -24,18 +28,20 @@ stages:
         --timing reports/timings/simulate-${item}.json
       deps:
         - stages/simulate.py
-        - uniclothdiff/sim
-        - uniclothdiff/data/npz.py
-        - uniclothdiff/data/episodes.py
+        - stages/_run.py
+        - uniclothdiff/__init__.py
+        - uniclothdiff/cli.py
+        - uniclothdiff/config.py
+        - uniclothdiff/assets
+        - uniclothdiff/data
         - uniclothdiff/flows.py
-        - uniclothdiff/assets/template.py
+        - uniclothdiff/sim
         - data/assets/${item}.npz
       params:
         - seed
         - simulate
       outs:
         - data/simulate/${item}
-      metrics:
         - reports/timings/simulate-${item}.json:
             cache: false
 
@@ -47,11 +53,17 @@ stages:
         --out data/fuse --figure reports/figures/fuse_${item}.png --timing reports/timings/fuse-${item}.json
       deps:
         - stages/fuse.py
-        - uniclothdiff/perception
-        - uniclothdiff/data/npz.py
-        - uniclothdiff/data/episodes.py
-        - uniclothdiff/data/observations.py
+        - stages/_run.py
+        - uniclothdiff/__init__.py
+        - uniclothdiff/cli.py
+        - uniclothdiff/config.py
+        - uniclothdiff/assets
+        - uniclothdiff/data
         - uniclothdiff/flows.py
+        - uniclothdiff/perception
+        - uniclothdiff/sim/__init__.py
+        - uniclothdiff/sim/colliders.py
+        - uniclothdiff/sim/kernels.py
         - data/assets/${item}.npz
         - data/simulate/${item}
       params:
@@ -61,7 +73,6 @@ stages:
         - data/fuse/${item}
         - reports/figures/fuse_${item}.png:
             cache: false
-      metrics:
         - reports/timings/fuse-${item}.json:
             cache: false
 
@@ -77,27 +88,49 @@ stages:
       --timing reports/timings/train_dpm-${item.garment}-${item.variant}.json
     deps:
       - stages/train_dpm.py
+      - stages/_run.py
+      - uniclothdiff/__init__.py
+      - uniclothdiff/cli.py
+      - uniclothdiff/config.py
+      - uniclothdiff/assets
+      - uniclothdiff/baselines/__init__.py
+      - uniclothdiff/baselines/gnn.py
+      - uniclothdiff/baselines/template_fit.py
+      - uniclothdiff/checkpoint.py
+      - uniclothdiff/data
+      - uniclothdiff/fitting.py
+      - uniclothdiff/flows.py
       - uniclothdiff/models
       - uniclothdiff/training.py
-      - uniclothdiff/checkpoint.py
-      - uniclothdiff/fitting.py
-      - uniclothdiff/data
       - data/assets/${item.garment}.npz
       - data/fuse/${item.garment}
     params:
       - seed
-      - dpm
+      - dpm.net
+      - dpm.steps
+      - dpm.batch_size
+      - dpm.grad_accum
+      - dpm.lr
+      - dpm.weight_decay
+      - dpm.warmup_steps
+      - dpm.min_lr_ratio
+      - dpm.clip_norm
+      - dpm.ema_decay
+      - dpm.precision
+      - dpm.checkpoint_every
+      - dpm.log_every
+      - dpm.val_fraction
+      - dpm.${item.variant}
     outs:
       - models/dpm/${item.garment}-${item.variant}
-    metrics:
-      - reports/metrics/train_dpm-${item.garment}-${item.variant}.json:
-          cache: false
       - reports/timings/train_dpm-${item.garment}-${item.variant}.json:
           cache: false
-    plots:
       - reports/live/train_dpm-${item.garment}-${item.variant}/plots:
           cache: false
 
+    metrics:
+      - reports/metrics/train_dpm-${item.garment}-${item.variant}.json:
+          cache: false
   train_ddm:
     matrix:
       garment: ${garments}
@@ -110,29 +143,53 @@ stages:
       --timing reports/timings/train_ddm-${item.garment}-${item.variant}.json
     deps:
       - stages/train_ddm.py
+      - stages/_run.py
+      - uniclothdiff/__init__.py
+      - uniclothdiff/cli.py
+      - uniclothdiff/config.py
+      - uniclothdiff/assets
+      - uniclothdiff/baselines/__init__.py
+      - uniclothdiff/baselines/gnn.py
+      - uniclothdiff/baselines/template_fit.py
+      - uniclothdiff/checkpoint.py
+      - uniclothdiff/data
+      - uniclothdiff/fitting.py
+      - uniclothdiff/flows.py
       - uniclothdiff/models
       - uniclothdiff/training.py
-      - uniclothdiff/checkpoint.py
-      - uniclothdiff/fitting.py
-      - uniclothdiff/data
       - data/assets/${item.garment}.npz
       - data/simulate/${item.garment}
     params:
       - seed
-      - ddm
+      - ddm.net
+      - ddm.history
+      - ddm.future
+      - ddm.steps
+      - ddm.batch_size
+      - ddm.grad_accum
+      - ddm.lr
+      - ddm.weight_decay
+      - ddm.warmup_steps
+      - ddm.min_lr_ratio
+      - ddm.clip_norm
+      - ddm.ema_decay
+      - ddm.precision
+      - ddm.checkpoint_every
+      - ddm.log_every
+      - ddm.val_fraction
+      - ddm.${item.variant}
       - simulate.embodiment
       - simulate.hand_radius_m
     outs:
       - models/ddm/${item.garment}-${item.variant}
-    metrics:
-      - reports/metrics/train_ddm-${item.garment}-${item.variant}.json:
-          cache: false
       - reports/timings/train_ddm-${item.garment}-${item.variant}.json:
           cache: false
-    plots:
       - reports/live/train_ddm-${item.garment}-${item.variant}/plots:
           cache: false
 
+    metrics:
+      - reports/metrics/train_ddm-${item.garment}-${item.variant}.json:
+          cache: false
   train_gnn:
     foreach: ${garments}
     do:
@@ -142,12 +199,20 @@ stages:
         --timing reports/timings/train_gnn-${item}.json
       deps:
         - stages/train_gnn.py
+        - stages/_run.py
+        - uniclothdiff/__init__.py
+        - uniclothdiff/cli.py
+        - uniclothdiff/config.py
+        - uniclothdiff/assets
+        - uniclothdiff/baselines/__init__.py
         - uniclothdiff/baselines/gnn.py
+        - uniclothdiff/baselines/template_fit.py
+        - uniclothdiff/checkpoint.py
+        - uniclothdiff/data
+        - uniclothdiff/fitting.py
+        - uniclothdiff/flows.py
         - uniclothdiff/models
         - uniclothdiff/training.py
-        - uniclothdiff/checkpoint.py
-        - uniclothdiff/fitting.py
-        - uniclothdiff/data
         - data/assets/${item}.npz
         - data/simulate/${item}
       params:
@@ -157,15 +222,14 @@ stages:
         - simulate.hand_radius_m
       outs:
         - models/gnn/${item}
-      metrics:
-        - reports/metrics/train_gnn-${item}.json:
-            cache: false
         - reports/timings/train_gnn-${item}.json:
             cache: false
-      plots:
         - reports/live/train_gnn-${item}/plots:
             cache: false
 
+      metrics:
+        - reports/metrics/train_gnn-${item}.json:
+            cache: false
   train_template_fit:
     foreach: ${garments}
     do:
@@ -175,12 +239,20 @@ stages:
         --timing reports/timings/train_template_fit-${item}.json
       deps:
         - stages/train_template_fit.py
+        - stages/_run.py
+        - uniclothdiff/__init__.py
+        - uniclothdiff/cli.py
+        - uniclothdiff/config.py
+        - uniclothdiff/assets
+        - uniclothdiff/baselines/__init__.py
+        - uniclothdiff/baselines/gnn.py
         - uniclothdiff/baselines/template_fit.py
+        - uniclothdiff/checkpoint.py
+        - uniclothdiff/data
+        - uniclothdiff/fitting.py
+        - uniclothdiff/flows.py
         - uniclothdiff/models
         - uniclothdiff/training.py
-        - uniclothdiff/checkpoint.py
-        - uniclothdiff/fitting.py
-        - uniclothdiff/data
         - data/assets/${item}.npz
         - data/fuse/${item}
       params:
@@ -188,15 +260,14 @@ stages:
         - template_fit
       outs:
         - models/template_fit/${item}
-      metrics:
-        - reports/metrics/train_template_fit-${item}.json:
-            cache: false
         - reports/timings/train_template_fit-${item}.json:
             cache: false
-      plots:
         - reports/live/train_template_fit-${item}/plots:
             cache: false
 
+      metrics:
+        - reports/metrics/train_template_fit-${item}.json:
+            cache: false
   evaluate:
     foreach: ${garments}
     do:
@@ -205,16 +276,23 @@ stages:
         --timing reports/timings/evaluate-${item}.json
       deps:
         - stages/evaluate.py
-        - uniclothdiff/evaluation
-        - uniclothdiff/model_folders.py
-        - uniclothdiff/rollouts.py
+        - stages/_run.py
+        - uniclothdiff/__init__.py
+        - uniclothdiff/cli.py
+        - uniclothdiff/config.py
+        - uniclothdiff/assets
         - uniclothdiff/baselines
-        - uniclothdiff/metrics.py
-        - uniclothdiff/sim
-        - uniclothdiff/models
-        - uniclothdiff/fitting.py
         - uniclothdiff/checkpoint.py
         - uniclothdiff/data
+        - uniclothdiff/evaluation
+        - uniclothdiff/fitting.py
+        - uniclothdiff/flows.py
+        - uniclothdiff/metrics.py
+        - uniclothdiff/model_folders.py
+        - uniclothdiff/models
+        - uniclothdiff/rollouts.py
+        - uniclothdiff/sim
+        - uniclothdiff/training.py
         - data/assets/${item}.npz
         - data/simulate/${item}
         - data/fuse/${item}
@@ -228,8 +306,6 @@ stages:
         - seed
         - evaluate
         - simulate
-        - dpm.diffusion.samples
-        - ddm.diffusion.samples
         - ddm.commit
       metrics:
         - reports/metrics/${item}/perception.json:
@@ -237,8 +313,6 @@ stages:
         - reports/metrics/${item}/dynamics_gt.json:
             cache: false
         - reports/metrics/${item}/dynamics_perceived.json:
-            cache: false
-        - reports/timings/evaluate-${item}.json:
             cache: false
       outs:  # per-step curves; `dvc plots show` draws them through the top-level plots below
         - reports/plots/${item}/dynamics_gt.csv:
@@ -248,6 +322,8 @@ stages:
         - reports/plots/${item}/examples.npz:  # a few predictions for the report's figures
             cache: false
 
+        - reports/timings/evaluate-${item}.json:
+            cache: false
   plan:
     foreach: ${garments}
     do:
@@ -256,17 +332,24 @@ stages:
         --timing reports/timings/plan-${item}.json
       deps:
         - stages/plan.py
-        - uniclothdiff/planning
-        - uniclothdiff/model_folders.py
-        - uniclothdiff/rollouts.py
+        - stages/_run.py
+        - uniclothdiff/__init__.py
+        - uniclothdiff/cli.py
+        - uniclothdiff/config.py
+        - uniclothdiff/assets
         - uniclothdiff/baselines
-        - uniclothdiff/perception
-        - uniclothdiff/metrics.py
-        - uniclothdiff/sim
-        - uniclothdiff/models
-        - uniclothdiff/fitting.py
         - uniclothdiff/checkpoint.py
+        - uniclothdiff/data
+        - uniclothdiff/fitting.py
         - uniclothdiff/flows.py
+        - uniclothdiff/metrics.py
+        - uniclothdiff/model_folders.py
+        - uniclothdiff/models
+        - uniclothdiff/perception
+        - uniclothdiff/planning
+        - uniclothdiff/rollouts.py
+        - uniclothdiff/sim
+        - uniclothdiff/training.py
         - data/assets/${item}.npz
         - models/dpm/${item}-diffusion
         - models/dpm/${item}-regression
@@ -282,8 +365,6 @@ stages:
       metrics:
         - reports/metrics/${item}/plan.json:
             cache: false
-        - reports/timings/plan-${item}.json:
-            cache: false
       outs:
         - reports/plots/${item}/plan_emd.csv:
             cache: false
@@ -296,13 +377,16 @@ stages:
         - reports/plots/${item}/plan_example.npz:  # one trial's states, for the report's image strip
             cache: false
 
+        - reports/timings/plan-${item}.json:
+            cache: false
   deploy:  # the robot-host bundle (DPM, DDM, templates, planner params, manifest) checked in a fresh process
     cmd: >-
       python stages/deploy.py --params params.yaml --models models --assets data/assets --fuse data/fuse
       --out models/bundle --metrics reports/deploy.json --timing reports/timings/deploy.json
     deps:
       - stages/deploy.py
-      - uniclothdiff  # all of it: the manifest names the package source's hash (code_sha256)
+      - stages/_run.py
+      - uniclothdiff
       - data/assets
       - data/fuse
       - models/dpm
@@ -317,17 +401,18 @@ stages:
       - deploy
     outs:
       - models/bundle
-    metrics:
-      - reports/deploy.json:
-          cache: false
       - reports/timings/deploy.json:
           cache: false
 
+    metrics:
+      - reports/deploy.json:
+          cache: false
   report:  # the paper's tables and figures from the stages' outputs (no model runs); see reports/README.md
     cmd: python stages/report.py --params params.yaml --reports reports --data data
     deps:
       - stages/report.py
-      - uniclothdiff  # all of it: the header names the package source's hash
+      - stages/_run.py
+      - uniclothdiff
       - data/assets
       - data/simulate
       - data/fuse
@@ -355,7 +440,8 @@ plots:
       title: "cloth: vertex MSE (mm^2) per step, perceived input"
       x: step
       y:
-        reports/plots/cloth/dynamics_perceived.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, analytical_mse_mm2, no_motion_mse_mm2]
+        reports/plots/cloth/dynamics_perceived.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, analytical_mse_mm2, 
+              no_motion_mse_mm2]
   - dynamics_gt_tshirt:
       title: "tshirt: vertex MSE (mm^2) per step, ground-truth input"
       x: step
@@ -365,7 +451,8 @@ plots:
       title: "tshirt: vertex MSE (mm^2) per step, perceived input"
       x: step
       y:
-        reports/plots/tshirt/dynamics_perceived.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, analytical_mse_mm2, no_motion_mse_mm2]
+        reports/plots/tshirt/dynamics_perceived.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, analytical_mse_mm2, 
+              no_motion_mse_mm2]
   - plan_threshold_cloth:
       title: "cloth: DDM+DPM success rate against the EMD threshold (mm)"
       x: threshold_mm
@@ -386,3 +473,59 @@ plots:
       x: step
       y:
         reports/plots/tshirt/plan_emd_mean.csv: [ddm+dpm, transformer+dpm, gnn+dpm]
+  - train_dpm_train:
+      title: 'DPM: training loss per step, every garment and variant'
+      x: step
+      y:
+        reports/live/train_dpm-cloth-diffusion/plots/metrics/train/loss.tsv: loss
+        reports/live/train_dpm-cloth-regression/plots/metrics/train/loss.tsv: loss
+        reports/live/train_dpm-tshirt-diffusion/plots/metrics/train/loss.tsv: loss
+        reports/live/train_dpm-tshirt-regression/plots/metrics/train/loss.tsv: loss
+  - train_dpm_val:
+      title: 'DPM: validation MSE (m^2) per step, every garment and variant'
+      x: step
+      y:
+        reports/live/train_dpm-cloth-diffusion/plots/metrics/val/mse_m2.tsv: mse_m2
+        reports/live/train_dpm-cloth-regression/plots/metrics/val/mse_m2.tsv: mse_m2
+        reports/live/train_dpm-tshirt-diffusion/plots/metrics/val/mse_m2.tsv: mse_m2
+        reports/live/train_dpm-tshirt-regression/plots/metrics/val/mse_m2.tsv: mse_m2
+  - train_ddm_train:
+      title: 'DDM: training loss per step, every garment and variant'
+      x: step
+      y:
+        reports/live/train_ddm-cloth-diffusion/plots/metrics/train/loss.tsv: loss
+        reports/live/train_ddm-cloth-regression/plots/metrics/train/loss.tsv: loss
+        reports/live/train_ddm-tshirt-diffusion/plots/metrics/train/loss.tsv: loss
+        reports/live/train_ddm-tshirt-regression/plots/metrics/train/loss.tsv: loss
+  - train_ddm_val:
+      title: 'DDM: validation MSE (m^2) per step, every garment and variant'
+      x: step
+      y:
+        reports/live/train_ddm-cloth-diffusion/plots/metrics/val/mse_m2.tsv: mse_m2
+        reports/live/train_ddm-cloth-regression/plots/metrics/val/mse_m2.tsv: mse_m2
+        reports/live/train_ddm-tshirt-diffusion/plots/metrics/val/mse_m2.tsv: mse_m2
+        reports/live/train_ddm-tshirt-regression/plots/metrics/val/mse_m2.tsv: mse_m2
+  - train_gnn_train:
+      title: 'GNN: training loss per step, every garment'
+      x: step
+      y:
+        reports/live/train_gnn-cloth/plots/metrics/train/loss.tsv: loss
+        reports/live/train_gnn-tshirt/plots/metrics/train/loss.tsv: loss
+  - train_gnn_val:
+      title: 'GNN: validation MSE (m^2) per step, every garment'
+      x: step
+      y:
+        reports/live/train_gnn-cloth/plots/metrics/val/mse_m2.tsv: mse_m2
+        reports/live/train_gnn-tshirt/plots/metrics/val/mse_m2.tsv: mse_m2
+  - train_template_fit_train:
+      title: 'template fit: training loss per step, every garment'
+      x: step
+      y:
+        reports/live/train_template_fit-cloth/plots/metrics/train/loss.tsv: loss
+        reports/live/train_template_fit-tshirt/plots/metrics/train/loss.tsv: loss
+  - train_template_fit_val:
+      title: 'template fit: validation MSE (m^2) per step, every garment'
+      x: step
+      y:
+        reports/live/train_template_fit-cloth/plots/metrics/val/mse_m2.tsv: mse_m2
+        reports/live/train_template_fit-tshirt/plots/metrics/val/mse_m2.tsv: mse_m2

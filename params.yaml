@@ -77,7 +77,8 @@ fuse:
   workspace_max_m: [0.6, 0.4, 0.8]
 dpm:                      # Diffusion Perception Model (and its regression ablation)
   net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
-  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0, samples: 4}
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0}   # the diffusion variant's recipe
+  regression: {loss: mse}   # the regression variant's (mse or l1)
   steps: 600
   batch_size: 16
   grad_accum: 1
@@ -93,7 +94,8 @@ dpm:                      # Diffusion Perception Model (and its regression ablat
   val_fraction: 0.1
 ddm:                      # Diffusion Dynamics Model (and its regression ablation)
   net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
-  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0, samples: 4}
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0}   # the diffusion variant's recipe
+  regression: {loss: mse}   # the regression variant's (mse or l1)
   history: 3
   future: 5
   commit: 5
@@ -153,6 +155,7 @@ evaluate:
   horizon: {cloth: 15, tshirt: 35, longsleeve: 35}   # the paper's; capped by the shortest held-out episode
   emd_points: 512         # exact EMD on this many vertices (the same indices in both sets)
   max_items: 0            # 0: every held-out item
+  samples: 4              # samples per diffusion prediction: the first is scored, all give mean and spread
 plan:                     # closed-loop MPC trials in the simulator (sized for the default study's time budget;
                           # params/paper.yaml has the paper's planner: 5 iterations x 16 samples)
   tasks:

@@ -79,7 +79,8 @@ fuse:
   workspace_max_m: [0.6, 0.4, 0.8]
 dpm:                      # Diffusion Perception Model (and its regression ablation)
   net: {preset: paper, overrides: {}}
-  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0, samples: 4}
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0}   # the diffusion variant's recipe
+  regression: {loss: mse}   # the regression variant's (mse or l1)
   steps: 100000
   batch_size: 2048
   grad_accum: 8
@@ -95,7 +96,8 @@ dpm:                      # Diffusion Perception Model (and its regression ablat
   val_fraction: 0.1
 ddm:                      # Diffusion Dynamics Model (and its regression ablation)
   net: {preset: paper, overrides: {}}
-  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0, samples: 4}
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0}   # the diffusion variant's recipe
+  regression: {loss: mse}   # the regression variant's (mse or l1)
   history: 3
   future: 5
   commit: 5
@@ -155,6 +157,7 @@ evaluate:
   horizon: {cloth: 15, tshirt: 35, longsleeve: 35}
   emd_points: 1024
   max_items: 0
+  samples: 4              # samples per diffusion prediction: the first is scored, all give mean and spread
 plan:
   tasks:
     cloth: [lift, fold_corner, fold_half, rotate, pull]

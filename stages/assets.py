@@ -1,7 +1,5 @@
 """DVC stage `assets`: see `uniclothdiff assets --help` and docs/architecture.md."""
-import sys
-
-from uniclothdiff.cli import main
+from _run import run
 
 if __name__ == "__main__":
-    sys.exit(main(["assets", *sys.argv[1:]]))
+    run("assets")

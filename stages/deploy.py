@@ -1,7 +1,5 @@
 """DVC stage `deploy`: see `uniclothdiff deploy --help`, docs/deploy.md and docs/architecture.md."""
-import sys
-
-from uniclothdiff.cli import main
+from _run import run
 
 if __name__ == "__main__":
-    sys.exit(main(["deploy", *sys.argv[1:]]))
+    run("deploy")

@@ -1,7 +1,5 @@
 """DVC stage `fuse`: see `uniclothdiff fuse --help` and docs/architecture.md."""
-import sys
-
-from uniclothdiff.cli import main
+from _run import run
 
 if __name__ == "__main__":
-    sys.exit(main(["fuse", *sys.argv[1:]]))
+    run("fuse")

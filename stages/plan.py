@@ -1,7 +1,5 @@
 """DVC stage `plan`: see `uniclothdiff plan --help` and docs/architecture.md."""
-import sys
-
-from uniclothdiff.cli import main
+from _run import run
 
 if __name__ == "__main__":
-    sys.exit(main(["plan", *sys.argv[1:]]))
+    run("plan")

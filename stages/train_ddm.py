@@ -2,9 +2,7 @@
 
 Runs on one process, or on several with `torchrun --nproc_per_node N stages/train_ddm.py ...`.
 """
-import sys
-
-from uniclothdiff.cli import main
+from _run import run
 
 if __name__ == "__main__":
-    sys.exit(main(["train_ddm", *sys.argv[1:]]))
+    run("train_ddm")

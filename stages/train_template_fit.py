@@ -2,9 +2,7 @@
 
 Runs on one process, or on several with `torchrun --nproc_per_node N stages/train_template_fit.py ...`.
 """
-import sys
-
-from uniclothdiff.cli import main
+from _run import run
 
 if __name__ == "__main__":
-    sys.exit(main(["train_template_fit", *sys.argv[1:]]))
+    run("train_template_fit")

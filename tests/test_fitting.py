@@ -131,3 +131,28 @@ def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path,
     wrong = build_template("cloth", SquareSpec(kind="square", resolution=5, side_m=0.2), 4, 1e3, 1e-3, 0)
     with pytest.raises(ValueError, match="vertices"):
         load_predictor(tmp_path / "m", wrong)
+
+
+@pytest.mark.parametrize("kind", ["dpm", "ddm"])
+def test_the_regression_variant_reads_its_own_loss_and_saves_no_diffusion_recipe(template, tmp_path, kind):
+    from helpers import tiny_params_dict
+
+    from uniclothdiff.config import RegressionParams, parse_params
+    from uniclothdiff.fitting import load_predictor, make_predictor, net_config, save_model
+
+    params = parse_params(tiny_params_dict())
+    pred = (_dpm if kind == "dpm" else _ddm)(template, "regression")
+    batch = (_dpm_batch if kind == "dpm" else _ddm_batch)(template)
+    mse, l1 = (make_predictor(kind, pred.net, "regression", pred.stats, getattr(params, kind).diffusion, 0.0,
+                              RegressionParams(loss=name)) for name in ("mse", "l1"))
+    out = pred.loss(pred.net, batch)  # the regression output for zero input noise, against the target
+    assert torch.isclose(mse.loss(pred.net, batch), out)
+    assert not torch.isclose(l1.loss(pred.net, batch), out)
+    cfg = {**net_config(params, kind), **({"n_history": 3, "n_future": 5} if kind == "ddm" else {})}  # as _ddm's
+    save_model(tmp_path / "m", pred.net, kind, "cloth", "regression", cfg, pred.stats, template, None, 0.0,
+               RegressionParams(loss="l1"))
+    loaded = load_predictor(tmp_path / "m", template)
+    assert loaded.config["diffusion"] is None and loaded.config["regression"] == {"loss": "l1"}
+    assert torch.isclose(loaded.loss(loaded.net, batch), l1.loss(pred.net, batch))
+    with pytest.raises(ValueError, match="regression loss = 'huber'"):
+        type(pred)(pred.net, "regression", pred.stats, regression_loss="huber")

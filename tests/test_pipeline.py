@@ -105,7 +105,9 @@ def test_report_writes_every_table_and_figure_from_therun(project):
     md = (project / "reports" / "tables.md").read_text()
     for heading in ("## Table 1", "## Table 2", "## Table 3", "## Table 4", "## Table 5", "## Ratios"):
         assert heading in md
-    assert "| simulate@cloth |" in md and "| plan@cloth |" in md  # the stages' wall times
+    timings = (project / "reports" / "timings.md").read_text()  # the stages' wall times, apart from the results
+    assert "| simulate@cloth |" in timings and "| plan@cloth |" in timings and "wall_s" not in md
+    assert "| simulate@cloth |" not in md and "(timings.md)" in md
     t4 = md.split("## Table 4")[1].split("## Table 5")[0]
     assert "| cloth | **DDM** | " in t4 and "n/a" not in t4
     figures = project / "reports" / "figures" / "results"
@@ -126,3 +128,88 @@ def test_changing_the_ddm_learning_rate_retrains_only_the_ddms(project):
     assert "Running stage 'train_dpm" not in out and "Running stage 'fuse" not in out
     assert "Running stage 'train_gnn" not in out and "Running stage 'train_template_fit" not in out
     assert "Running stage 'evaluate@cloth'" in out and "Running stage 'plan@cloth'" in out
+
+
+def _stages_run(out: str) -> set[str]:
+    return {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage '")}
+
+
+def test_an_inference_knob_reruns_only_evaluation_planning_and_what_follows(project):
+    out = run(["dvc", "exp", "run", "-S", "ddm.commit=1"], project)
+    assert {"evaluate@cloth", "plan@cloth"} <= _stages_run(out) <= {"evaluate@cloth", "plan@cloth", "deploy", "report"}
+
+
+def test_a_diffusion_recipe_change_retrains_no_regression_model(project):
+    out = run(["dvc", "exp", "run", "-S", "dpm.diffusion.schedule=cosine"], project)
+    ran = _stages_run(out)
+    assert "train_dpm@cloth-diffusion" in ran
+    assert not any(s.startswith(("train_dpm@cloth-regression", "train_ddm", "train_gnn", "train_template_fit"))
+                   for s in ran)
+
+
+def test_metrics_are_study_numbers_without_timings_or_strings(project):
+    shown = json.JSONDecoder().raw_decode(run(["dvc", "metrics", "show", "--json"], project))[0]
+    files = {f: v["data"] for rev in shown.values() for f, v in rev["data"].items()}
+    assert files and not any(f.startswith("reports/timings") for f in files)
+
+    def leaves(x, key=""):
+        if isinstance(x, dict):
+            for k, v in x.items():
+                yield from leaves(v, k)
+        elif isinstance(x, list):
+            for v in x:
+                yield from leaves(v, key)
+        else:
+            yield key, x
+
+    for f, data in files.items():
+        for key, value in leaves(data):
+            assert not isinstance(value, str), (f, key, value)
+            assert "wall" not in key and not key.endswith("_s"), (f, key)
+
+
+def _exp_revs(shown) -> dict[str, dict]:
+    """{experiment name: its record} from `dvc exp show --json`."""
+    out = {}
+
+    def walk(x):
+        if isinstance(x, dict):
+            if x.get("name") and "data" in x and x.get("rev") != "workspace":
+                out[x["name"]] = x
+            for v in x.values():
+                walk(v)
+        elif isinstance(x, list):
+            for v in x:
+                walk(v)
+    walk(shown)
+    return out
+
+
+def test_queued_experiments_run_their_own_code_and_params(project):
+    """`dvc exp run --queue` runs each experiment in a copy of the repository: it must import the copy's
+    package (the code DVC hashed), not the installed one (tests run with an editable install elsewhere)."""
+    import time
+
+    stage = project / "uniclothdiff" / "report" / "stage.py"
+    original = stage.read_text()
+    title = "# Results of this run, next to the paper's"
+    assert title in original
+    stage.write_text(original.replace(title, title + " (queued code)"))
+    run(["dvc", "exp", "run", "--queue", "--name", "code", "report"], project)
+    stage.write_text(original)
+    run(["dvc", "exp", "run", "--queue", "--name", "params", "-S", "evaluate.emd_points=32", "report"], project)
+    run(["dvc", "queue", "start", "--jobs", "1"], project)
+    deadline = time.time() + 600
+    while any(w in run(["dvc", "queue", "status"], project) for w in ("Queued", "Running")):
+        assert time.time() < deadline, run(["dvc", "queue", "status"], project)
+        time.sleep(2)
+    status = run(["dvc", "queue", "status"], project)
+    assert "Failed" not in status, status + run(["dvc", "queue", "logs", "code"], project)
+    exps = _exp_revs(json.JSONDecoder().raw_decode(run(["dvc", "exp", "show", "--json"], project))[0])
+    assert {"code", "params"} <= set(exps)
+    tables = {name: run(["git", "show", f"{exps[name]['rev']}:reports/tables.md"], project) for name in ("code", "params")}
+    assert "(queued code)" in tables["code"] and "(queued code)" not in tables["params"]
+    assert "(queued code)" not in (project / "reports" / "tables.md").read_text()
+    params = {name: exps[name]["data"]["params"]["params.yaml"]["data"]["evaluate"]["emd_points"]
+              for name in ("code", "params")}
+    assert params["params"] == 32 and params["code"] != 32

@@ -222,7 +222,12 @@ class DiffusionParams(_Section):
     schedule: Literal["linear", "cosine"] = "linear"
     sample_steps: int = Field(10, ge=1, le=10_000, description="DDIM steps at inference")
     eta: float = Field(1.0, ge=0.0, le=1.0, description="DDIM stochasticity (1 = ancestral on the sub-sequence)")
-    samples: int = Field(4, ge=1, le=256, description="samples per prediction for uncertainty")
+
+
+class RegressionParams(_Section):
+    """The regression ablation's own settings (its training reads these, never `diffusion`)."""
+
+    loss: Literal["mse", "l1"] = Field("mse", description="loss on the predicted targets (the paper: mse)")
 
 
 class _TrainParams(_Section):
@@ -251,7 +256,8 @@ class _TrainParams(_Section):
 
 class _ModelTrainParams(_TrainParams):
     net: NetParams = NetParams()
-    diffusion: DiffusionParams = DiffusionParams()
+    diffusion: DiffusionParams = DiffusionParams()  # read by the diffusion variant only
+    regression: RegressionParams = RegressionParams()  # read by the regression variant only
 
 
 class DPMParams(_ModelTrainParams):
@@ -296,6 +302,8 @@ class EvaluateParams(_Section):
                                     description="rollout steps per garment (capped by the test episodes)")
     emd_points: int = Field(512, ge=8, le=100_000, description="vertices kept for exact EMD (same indices)")
     max_items: int = Field(0, ge=0, le=1_000_000, description="test items evaluated per table (0: all)")
+    samples: int = Field(4, ge=1, le=256, description="samples per prediction of a diffusion model (DPM, DDM): "
+                                                      "the first is scored, all give the mean and the spread")
 
     @model_validator(mode="after")
     def _positive_horizons(self):

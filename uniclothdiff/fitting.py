@@ -80,16 +80,20 @@ def make_net(kind: str, cfg: dict, template, stats):
                           cfg["group_size"])
 
 
-def make_predictor(kind: str, net, variant: str, stats, diffusion=None, hand_radius_m: float = 0.0):
-    """A network wrapped with its objective and world-frame inference."""
+def make_predictor(kind: str, net, variant: str, stats, diffusion=None, hand_radius_m: float = 0.0,
+                   regression=None):
+    """A network wrapped with its objective and world-frame inference. A DPM or DDM reads the
+    diffusion settings for the diffusion variant and the regression settings for the other one."""
     from .baselines.gnn import GNNPredictor
     from .baselines.template_fit import TemplateFitPredictor
 
-    d = diffusion
+    d = diffusion if variant == "diffusion" else None
+    sched = (d.steps, d.schedule, d.sample_steps, d.eta) if d is not None else ()
+    loss = regression.loss if variant == "regression" and regression is not None else "mse"
     if kind == "dpm":
-        return PerceptionPredictor(net, variant, stats, d.steps, d.schedule, d.sample_steps, d.eta)
+        return PerceptionPredictor(net, variant, stats, *sched, regression_loss=loss)
     if kind == "ddm":
-        return DynamicsPredictor(net, variant, stats, d.steps, d.schedule, d.sample_steps, d.eta, hand_radius_m)
+        return DynamicsPredictor(net, variant, stats, *sched, hand_radius_m=hand_radius_m, regression_loss=loss)
     if kind == "gnn":
         return GNNPredictor(net, stats, hand_radius_m)
     return TemplateFitPredictor(net, stats)
@@ -175,21 +179,27 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     train_ds, val_ds, test_ds = splits(params, kind, data_dir, hand)
     cfg = net_config(params, kind)
     net = make_net(kind, cfg, template, train_ds.stats)
-    diffusion = getattr(mp, "diffusion", None)
-    predictor = make_predictor(kind, net, variant, train_ds.stats, diffusion, hand)
-    fingerprint = {"kind": kind, "params": mp.model_dump(mode="json"), "seed": params.seed, "variant": variant,
+    # Each variant reads its own recipe only (dvc.yaml lists dpm/ddm.<variant> for it), and no inference knob.
+    diffusion = getattr(mp, "diffusion", None) if variant == "diffusion" else None
+    regression = getattr(mp, "regression", None) if variant == "regression" else None
+    unread = {"commit", "regression" if variant == "diffusion" else "diffusion"}
+    predictor = make_predictor(kind, net, variant, train_ds.stats, diffusion, hand, regression)
+    fingerprint = {"kind": kind, "params": mp.model_dump(mode="json", exclude=unread), "seed": params.seed,
+                   "variant": variant,
                    "data": sha256_file(Path(data_dir) / "manifest.json"), "code": code_fingerprint()}
     if int(os.environ.get("RANK", "0")) == 0:
         _fresh_checkpoints(work_dir, fingerprint)
     val_kind = "dpm" if kind in PERCEPTION else "ddm"
     result = train(net, train_ds, predictor.loss, train_config(mp, params.seed), work_dir,
                    val_fn=lambda ema: validate(val_kind, make_predictor(kind, ema, variant, train_ds.stats, diffusion,
-                                                                        hand), val_ds),
+                                                                        hand, regression), val_ds),
                    live_dir=live_dir)
     if int(os.environ.get("RANK", "0")) != 0:
         return {}
-    val = validate(val_kind, make_predictor(kind, result.model, variant, train_ds.stats, diffusion, hand), val_ds)
-    save_model(model_dir, result.model, kind, garment, variant, cfg, train_ds.stats, template, diffusion, hand)
+    val = validate(val_kind, make_predictor(kind, result.model, variant, train_ds.stats, diffusion, hand, regression),
+                   val_ds)
+    save_model(model_dir, result.model, kind, garment, variant, cfg, train_ds.stats, template, diffusion, hand,
+               regression)
     metrics = {"val_mse_m2": val.get("mse_m2"), "final_train_loss": result.final_loss, "steps": result.steps_done,
                "train_items": len(train_ds), "val_items": len(val_ds) if val_ds else 0,
                "test_items": len(test_ds) if test_ds else 0,
@@ -203,10 +213,11 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
 
 
 def save_model(model_dir: Path, net, kind: str, garment: str, variant: str, cfg: dict, stats, template,
-               diffusion=None, hand_radius_m: float = 0.0) -> None:
+               diffusion=None, hand_radius_m: float = 0.0, regression=None) -> None:
     """Weights, normalisation statistics and everything load_predictor needs to rebuild the model."""
     config = {"kind": kind, "garment": garment, "variant": variant, "net": cfg,
               "diffusion": diffusion.model_dump() if diffusion else None,
+              **({"regression": regression.model_dump()} if regression else {}),
               "hand_radius_m": hand_radius_m, "n_vertices": template.n_vertices}
     Path(model_dir).mkdir(parents=True, exist_ok=True)
     save_weights(net, Path(model_dir) / "model", config, stats.as_tensors())
@@ -214,7 +225,7 @@ def save_model(model_dir: Path, net, kind: str, garment: str, variant: str, cfg:
 
 def load_predictor(model_dir: Path, template):
     """A trained model (EMA weights) from a train stage output, ready to predict; its config as .config."""
-    from .config import DiffusionParams
+    from .config import DiffusionParams, RegressionParams
 
     cfg = load_weights(None, Path(model_dir) / "model", config_only=True)[0]
     kind = cfg["kind"]
@@ -230,6 +241,7 @@ def load_predictor(model_dir: Path, template):
     net = make_net(kind, cfg["net"], template, stats)
     load_weights(net, Path(model_dir) / "model")
     d = DiffusionParams(**cfg["diffusion"]) if cfg["diffusion"] else None
-    predictor = make_predictor(kind, net.eval(), cfg["variant"], stats, d, cfg["hand_radius_m"])
+    r = RegressionParams(**cfg["regression"]) if cfg.get("regression") else None
+    predictor = make_predictor(kind, net.eval(), cfg["variant"], stats, d, cfg["hand_radius_m"], r)
     predictor.config = cfg
     return predictor

@@ -84,7 +84,9 @@ def test_header_and_figure_links(study):
     root, params, summary, md = study
     assert f"- **Code:** source hash `{code_fingerprint()[:12]}`" in md and "commit `" not in md
     assert f"hash `{params_hash(params)}`" in md and len(params_hash(params)) == 12
-    assert "| simulate@cloth | 1.0 |" in md and "| **total** | **10.0** |" in md
+    timings = (root / "reports" / "timings.md").read_text()  # wall times apart: a rerun leaves tables.md as it was
+    assert "| simulate@cloth | 1.0 |" in timings and "| **total** | **10.0** |" in timings
+    assert "simulate@cloth" not in md and "(timings.md)" in md
     assert "| cloth | " in md.split("**Data**")[1] and "12 (3 held out)" in md
     figs = sorted((root / "reports" / "figures" / "results").glob("*.png"))
     assert summary["figures"] == len(figs) == 6

@@ -46,8 +46,7 @@ def test_deploy_builds_the_bundle_and_a_fresh_process_reproduces_its_plan(deploy
     assert m["check_passed"] and m["garments"]["cloth"]["max_waypoint_difference_m"] <= 1e-6
     assert m["files"] == len(manifest["files"])
     # The metrics are content (a rerun anywhere writes the same file); the wall times go to the timing file.
-    assert m["code_sha256"] == manifest["code_sha256"] and m["params_sha256"] == manifest["params_sha256"]
-    assert set(m) == {"bundle_id", "code_sha256", "params_sha256", "files", "bytes", "check_passed", "garments"}
+    assert set(m) == {"files", "bytes", "check_passed", "garments"}  # numbers only: the ids are in the manifest
     assert set(m["garments"]["cloth"]) == {"grasp_vertex", "max_waypoint_difference_m"}
     t = json.loads((deployed / "timing.json").read_text())
     assert t["verb"] == "deploy" and t["wall_s"] > 0

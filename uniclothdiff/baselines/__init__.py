@@ -1,9 +1,8 @@
-"""Baselines the paper compares against: particle GNN dynamics, the analytical simulator from an
-estimated state, and a template-fit perception network. (The regression Transformers are the
-DPM/DDM networks trained with `variant: regression`, in models/.)"""
-from .analytical import obstacles_from_geometry, simulate_rollout
-from .gnn import GNNPredictor, GNNWindows, ParticleGNN
-from .template_fit import TemplateFitNet, TemplateFitPredictor
+"""Baselines the paper compares against: particle GNN dynamics (`gnn`), the analytical simulator
+from an estimated state (`analytical`), and a template-fit perception network (`template_fit`).
+(The regression Transformers are the DPM/DDM networks trained with `variant: regression`, in
+models/.)
 
-__all__ = ["obstacles_from_geometry", "simulate_rollout", "GNNPredictor", "GNNWindows", "ParticleGNN",
-           "TemplateFitNet", "TemplateFitPredictor"]
+Import from the submodules: this package imports none of them, so that a stage that trains the
+GNN does not load (and depend on) the simulator the analytical baseline drives.
+"""

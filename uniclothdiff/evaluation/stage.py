@@ -82,7 +82,7 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
         raise ValueError(f"{fuse_dir}: no held-out perception observations (simulate.test_fraction = 0?)")
     captures = list(read_observations(captures_dir)) if captures_dir else None
     estimates: dict = {}
-    percep = perception_table(perception, held_out, ev.emd_points, params.dpm.diffusion.samples, seed, captures,
+    percep = perception_table(perception, held_out, ev.emd_points, ev.samples, seed, captures,
                               estimates)
     examples = perception_examples(held_out, estimates)
     percep["ratios"] = mse_ratios(percep, "dpm")
@@ -92,7 +92,7 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
     if horizon is None:
         raise ValueError(f"evaluate.horizon has no entry for garment {garment!r} (has: {sorted(ev.horizon)})")
     cases, horizon = make_cases(_pick(list(read_episodes(sim_dir, split="test")), ev.max_items), history, horizon)
-    models = {name: LearnedDynamics(p, params.ddm.diffusion.samples, params.ddm.commit, seed)
+    models = {name: LearnedDynamics(p, ev.samples, params.ddm.commit, seed)
               for name, p in dynamics.items()}
     analytical = AnalyticalDynamics(template, params.simulate, [c.episode.rigid_geometry[c.start] for c in cases])
     grasp, actions = case_arrays(cases)

@@ -14,12 +14,19 @@ from ..data.datasets import DynamicsStats, PerceptionStats, grasp_mask
 from .diffusion import NoiseSchedule, ddim_sample, ddpm_sample, diffusion_loss
 
 VARIANTS = ("diffusion", "regression")
+REGRESSION_LOSSES = {"mse": F.mse_loss, "l1": F.l1_loss}  # params: dpm/ddm.regression.loss
 
 
 def _check_variant(variant: str) -> str:
     if variant not in VARIANTS:
         raise ValueError(f"variant = {variant!r}: must be one of {VARIANTS}")
     return variant
+
+
+def _regression_loss(name: str):
+    if name not in REGRESSION_LOSSES:
+        raise ValueError(f"regression loss = {name!r}: must be one of {sorted(REGRESSION_LOSSES)}")
+    return REGRESSION_LOSSES[name]
 
 
 # Targets are normalised to unit spread; at the noisiest steps x0 = (x_t - sqrt(1-abar) eps) / sqrt(abar)
@@ -38,17 +45,18 @@ class PerceptionPredictor:
     """The DPM (or its regression ablation): fused point cloud -> template-ordered mesh."""
 
     def __init__(self, net, variant: str, stats: PerceptionStats, diffusion_steps: int = 100,
-                 schedule: str = "cosine", sample_steps: int = 10, eta: float = 0.0):
+                 schedule: str = "cosine", sample_steps: int = 10, eta: float = 0.0, regression_loss: str = "mse"):
         self.net, self.variant, self.stats = net, _check_variant(variant), stats
         self.schedule = NoiseSchedule(diffusion_steps, schedule)
         self.sample_steps, self.eta = sample_steps, eta
+        self.regression_loss = _regression_loss(regression_loss)
 
     def loss(self, net, batch, generator=None) -> torch.Tensor:
-        """Training loss of one batch (epsilon MSE for diffusion, target MSE for regression)."""
+        """Training loss of one batch (epsilon MSE for diffusion, the regression loss on the target otherwise)."""
         points, target = batch["points"], batch["target"]
         if self.variant == "regression":
             zeros = torch.zeros_like(target)
-            return F.mse_loss(net(zeros, torch.zeros(len(target), device=target.device), points), target)
+            return self.regression_loss(net(zeros, torch.zeros(len(target), device=target.device), points), target)
         return diffusion_loss(lambda x, t: net(x, t, points), self.schedule, target, generator)
 
     @torch.no_grad()
@@ -73,10 +81,12 @@ class DynamicsPredictor:
     """The DDM (or its regression ablation): history + grasp + actions -> future meshes."""
 
     def __init__(self, net, variant: str, stats: DynamicsStats, diffusion_steps: int = 100,
-                 schedule: str = "cosine", sample_steps: int = 10, eta: float = 0.0, hand_radius_m: float = 0.0):
+                 schedule: str = "cosine", sample_steps: int = 10, eta: float = 0.0, hand_radius_m: float = 0.0,
+                 regression_loss: str = "mse"):
         self.net, self.variant, self.stats = net, _check_variant(variant), stats
         self.schedule = NoiseSchedule(diffusion_steps, schedule)
         self.sample_steps, self.eta, self.hand_radius_m = sample_steps, eta, hand_radius_m
+        self.regression_loss = _regression_loss(regression_loss)
 
     @property
     def history(self) -> int:
@@ -91,7 +101,7 @@ class DynamicsPredictor:
         target = batch["target"]
         cond = (batch["history"], batch["grasp_mask"], batch["actions"])
         if self.variant == "regression":
-            return F.mse_loss(net(torch.zeros_like(target), target.new_zeros(len(target)), *cond), target)
+            return self.regression_loss(net(torch.zeros_like(target), target.new_zeros(len(target)), *cond), target)
         return diffusion_loss(lambda x, t: net(x, t, *cond), self.schedule, target, generator)
 
     def _inputs(self, history_world, grasp, actions_world):

@@ -155,9 +155,8 @@ def deploy(params, models_dir: Path, assets_dir: Path, fuse_dir: Path, out: Path
         timings[g]["fresh_process_s"] = wall
     replace_folder(tmp, out)
     files, size = bundle_size(manifest)
-    metrics = {"bundle_id": manifest["bundle_id"], "code_sha256": manifest["code_sha256"],
-               "params_sha256": manifest["params_sha256"], "files": files, "bytes": size, "check_passed": True,
-               "garments": report}
+    # The DVC metric holds numbers only (`dvc metrics diff` compares them); the ids are in the manifest.
+    metrics = {"files": files, "bytes": size, "check_passed": True, "garments": report}
     Path(metrics_path).parent.mkdir(parents=True, exist_ok=True)
     write_json(metrics_path, metrics)
-    return metrics, timings
+    return {**metrics, **{k: manifest[k] for k in ("bundle_id", "code_sha256", "params_sha256")}}, timings
