@@ -237,6 +237,41 @@ def _adjacent(ring_ptr, ring_idx, i, j):
 
 
 @njit(cache=True)
+def stencil_separations(idx, is_vt, ring_ptr, ring_idx, separation, neighbour_separation):
+    """CCD separation of each stencil (P,): neighbour_separation where the stencil joins one-ring
+    neighbours (a VT vertex next to a triangle corner, an EE edge next to the other edge), else
+    separation."""
+    out = np.full(idx.shape[0], separation)
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        if is_vt[k]:
+            near = (_adjacent(ring_ptr, ring_idx, i[0], i[1]) or _adjacent(ring_ptr, ring_idx, i[0], i[2])
+                    or _adjacent(ring_ptr, ring_idx, i[0], i[3]))
+        else:
+            near = (_adjacent(ring_ptr, ring_idx, i[0], i[2]) or _adjacent(ring_ptr, ring_idx, i[0], i[3])
+                    or _adjacent(ring_ptr, ring_idx, i[1], i[2]) or _adjacent(ring_ptr, ring_idx, i[1], i[3]))
+        if near:
+            out[k] = neighbour_separation
+    return out
+
+
+@njit(cache=True)
+def element_boxes(lo, hi, cells):
+    """Lower and upper corners (C,3) of the boxes spanning per-vertex bounds lo/hi over each cell's
+    vertices (faces or edges)."""
+    n, m = cells.shape
+    cmin, cmax = np.empty((n, 3)), np.empty((n, 3))
+    for k in range(n):
+        for c in range(3):
+            a, b = lo[cells[k, 0], c], hi[cells[k, 0], c]
+            for j in range(1, m):
+                a = min(a, lo[cells[k, j], c])
+                b = max(b, hi[cells[k, j], c])
+            cmin[k, c], cmax[k, c] = a, b
+    return cmin, cmax
+
+
+@njit(cache=True)
 def _edge_slot(edge_keys, a, b):
     """Position of the edge (a < b) in the sorted keys a * V + b (V = len(vertex ids) bound)."""
     key = a * edge_keys[-1] + b

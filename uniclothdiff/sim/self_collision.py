@@ -37,7 +37,6 @@ class SelfCollision:
                                                            np.r_[self.edges[:, 1], self.edges[:, 0]])), shape=(n, n))
         ring.sort_indices()
         self.ring_ptr, self.ring_idx = ring.indptr.astype(np.int64), ring.indices.astype(np.int64)
-        self.ring = ring.tocsr()
         # Canonical (lowest-index) triangle of every edge and vertex, for one contact per feature.
         f = self.faces
         pairs = np.sort(np.r_[f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]], axis=1)
@@ -66,12 +65,10 @@ class SelfCollision:
     def _candidates(self, xa: np.ndarray, xb: np.ndarray, pad: float):
         """VT (vertex, face) and EE (edge, edge) pairs sharing no vertex whose boxes swept from
         xa to xb (per-vertex bounds, elementwise), padded by pad, overlap."""
-        lo, hi = np.minimum(xa, xb) - pad, np.maximum(xa, xb) + pad
-        vmin, vmax = np.ascontiguousarray(lo), np.ascontiguousarray(hi)
-        fmin = np.ascontiguousarray(lo[self.faces].min(axis=1))
-        fmax = np.ascontiguousarray(hi[self.faces].max(axis=1))
-        emin = np.ascontiguousarray(lo[self.edges].min(axis=1))
-        emax = np.ascontiguousarray(hi[self.edges].max(axis=1))
+        vmin = np.ascontiguousarray(np.minimum(xa, xb) - pad)
+        vmax = np.ascontiguousarray(np.maximum(xa, xb) + pad)
+        fmin, fmax = geometry.element_boxes(vmin, vmax, self.faces)
+        emin, emax = geometry.element_boxes(vmin, vmax, self.edges)
         vt = geometry.box_pairs(vmin, vmax, fmin, fmax, False)
         vt = vt[(self.faces[vt[:, 1]] != vt[:, :1]).all(axis=1)]
         ee = geometry.box_pairs(emin, emax, emin, emax, True)
@@ -88,14 +85,8 @@ class SelfCollision:
     def _separations(self, idx, is_vt, separation: float) -> np.ndarray:
         """CCD separation of each stencil: one-ring neighbours (a seam or crease folded flat, which
         only come close, not through) may come ten times closer before they count as a hit."""
-        firsts = [(0, j) for j in (1, 2, 3)]
-        seconds = [(0, 2), (0, 3), (1, 2), (1, 3)]
-        near = np.zeros(len(idx), dtype=bool)
-        for a, b in firsts:
-            near |= is_vt & (np.asarray(self.ring[idx[:, a], idx[:, b]]).ravel() > 0)
-        for a, b in seconds:
-            near |= ~is_vt & (np.asarray(self.ring[idx[:, a], idx[:, b]]).ravel() > 0)
-        return np.where(near, NEIGHBOUR_SEPARATION * separation, separation)
+        return geometry.stencil_separations(idx, is_vt, self.ring_ptr, self.ring_idx, separation,
+                                            NEIGHBOUR_SEPARATION * separation)
 
     def detect(self, x0: np.ndarray, predictions, margin_m: float):
         """Pairs that may come within the thickness during a step predicted to go from x0 to any of
