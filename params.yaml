@@ -43,7 +43,7 @@ simulate:
   yaw_range_deg: 30.0     # initial yaw within +-30 deg (180: any; a square's vertex order is then ambiguous)
   obstacle_probability: 0.25
   test_fraction: 0.2
-  perception_states: 160
+  perception_states: 128   # settled drops for the DPM (the T-shirt's take ~4 s each on one core)
   drop_height_m: [0.1, 0.3]
   settle_s: 1.0
   rest_speed_m_s: 0.02     # settling ends once every vertex is slower than this for 0.1 s
@@ -162,9 +162,9 @@ plan:                     # closed-loop MPC trials in the simulator (sized for t
     cloth: [fold_corner, pull, rotate]
     tshirt: [sleeves_in, pull, rotate]
   occlusions: [self, external, combined]
-  trials: 10              # seeded trials per task, occlusion types in turn (Table 2)
+  trials: 3               # seeded trials per task, occlusion types in turn (Table 2): one per cell here
   fold_task: {cloth: fold_corner, tshirt: sleeves_in}
-  variant_trials: 2       # fold trials per system variant (Table 3), also hand and uncertainty-aware runs
+  variant_trials: 1       # fold trials per system variant (Table 3), also hand and uncertainty-aware runs
   method: cem             # cem | mppi
   iterations: 3
   samples: 8
