@@ -20,7 +20,8 @@ from torch.utils.flop_counter import FlopCounterMode
 from uniclothdiff.assets import load_template
 from uniclothdiff.config import load_params
 from uniclothdiff.data.datasets import dynamics_splits, perception_splits
-from uniclothdiff.fitting import build_net, load_predictor, vertex_mse_m2
+from uniclothdiff.fitting import vertex_mse_m2
+from uniclothdiff.model_io import build_net, load_predictor
 from uniclothdiff.models.predictors import DynamicsPredictor, PerceptionPredictor
 
 

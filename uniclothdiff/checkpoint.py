@@ -349,3 +349,13 @@ def load_training(folder: Path, state: dict, *, model: torch.nn.Module, ema: tor
                            folder / "optimizer.safetensors")
     scheduler.load_state_dict(state["scheduler"])
     restore_rng(read_tensors(folder / "rng.safetensors"))
+
+
+def code_fingerprint() -> str:
+    """sha256 of the package's source: a checkpoint written by other code is never resumed."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent
+    for f in sorted(root.rglob("*.py")):
+        h.update(str(f.relative_to(root)).encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()

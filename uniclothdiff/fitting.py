@@ -1,8 +1,10 @@
-"""The train_dpm / train_ddm stages: data, network and objective from params, the shared training
-loop, then EMA weights (safetensors + JSON, with the normalisation statistics) and metrics."""
+"""The train stages (dpm, ddm, gnn, template_fit): data, network and objective from params, the shared
+training loop, then EMA weights (safetensors + JSON, with the normalisation statistics) and metrics.
+
+Building, saving and loading a model (build_net, make_net, make_predictor, save_model, load_predictor)
+live in model_io.py, which the serving path uses without importing the training loop."""
 from __future__ import annotations
 
-import inspect
 import json
 import os
 import shutil
@@ -11,28 +13,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .config import ConfigError
-from .data.datasets import DynamicsStats, PerceptionStats, dynamics_splits, perception_splits
+from .checkpoint import code_fingerprint
+from .data.datasets import dynamics_splits, perception_splits
 from .data.npz import sha256_file, write_json
-from .models.networks import PRESETS, DynamicsNet, PerceptionNet
-from .models.predictors import DynamicsPredictor, PerceptionPredictor
-from .checkpoint import load_stats
-from .training import TrainConfig, load_weights, save_weights, train
-
-NETS = {"dpm": PerceptionNet, "ddm": DynamicsNet}
-
-
-def build_net(kind: str, net_params, template, extra: dict | None = None):
-    """The network of a model kind at the preset's sizes with the params' overrides."""
-    cls = NETS[kind]
-    allowed = sorted(set(inspect.signature(cls.__init__).parameters) & set(PRESETS[net_params.preset]))
-    for key in net_params.overrides:
-        if key not in allowed:
-            raise ConfigError(f"params.yaml: {kind}.net.overrides.{key}: unknown size (allowed: {', '.join(allowed)})")
-    sizes = {**net_params.overrides, **(extra or {})}
-    torch.manual_seed(0)  # the same initial weights for a given seed of the study (set again by train)
-    return cls.from_preset(net_params.preset, template.vertices, template.patch_of_vertex, template.patch_centres,
-                           **sizes)
+from .model_io import PERCEPTION, make_net, make_predictor, save_model
+from .training import TrainConfig, train
 
 
 def train_config(mp, seed: int) -> TrainConfig:
@@ -42,10 +27,6 @@ def train_config(mp, seed: int) -> TrainConfig:
                        clip_norm=mp.clip_norm, ema_decay=mp.ema_decay, precision=mp.precision,
                        checkpoint_every=mp.checkpoint_every, log_every=mp.log_every,
                        val_every=mp.checkpoint_every, seed=seed)
-
-
-KINDS = ("dpm", "ddm", "gnn", "template_fit")
-PERCEPTION = ("dpm", "template_fit")  # fused cloud -> mesh; the others: history + actions -> future meshes
 
 
 def net_config(params, kind: str) -> dict:
@@ -60,39 +41,6 @@ def net_config(params, kind: str) -> dict:
         return {k: getattr(mp, k) for k in ("particles", "radius_m", "topk", "hidden", "message_steps", "history",
                                             "rollout_steps")}
     return {k: getattr(mp, k) for k in ("hidden", "layers", "groups", "group_size")}
-
-
-def make_net(kind: str, cfg: dict, template, stats):
-    """The network of a model kind from its saved sizes (the GNN's length scales come from the stats)."""
-    from .baselines.gnn import ParticleGNN
-    from .baselines.template_fit import TemplateFitNet
-    from .config import NetParams
-
-    torch.manual_seed(0)  # the same initial weights for a given seed of the study (set again by train)
-    if kind in ("dpm", "ddm"):
-        extra = {} if kind == "dpm" else {"n_history": cfg["n_history"], "n_future": cfg["n_future"]}
-        return build_net(kind, NetParams(preset=cfg["preset"], overrides=cfg["overrides"]), template, extra)
-    if kind == "gnn":
-        s = stats.pos_scale
-        return ParticleGNN(template.vertices, cfg["particles"], cfg["radius_m"] / s, cfg["topk"], cfg["hidden"],
-                           cfg["message_steps"], cfg["history"], vel_scale=np.asarray(stats.disp_std) / s)
-    return TemplateFitNet(template.vertices, template.edges, cfg["hidden"], cfg["layers"], cfg["groups"],
-                          cfg["group_size"])
-
-
-def make_predictor(kind: str, net, variant: str, stats, diffusion=None, hand_radius_m: float = 0.0):
-    """A network wrapped with its objective and world-frame inference."""
-    from .baselines.gnn import GNNPredictor
-    from .baselines.template_fit import TemplateFitPredictor
-
-    d = diffusion
-    if kind == "dpm":
-        return PerceptionPredictor(net, variant, stats, d.steps, d.schedule, d.sample_steps, d.eta)
-    if kind == "ddm":
-        return DynamicsPredictor(net, variant, stats, d.steps, d.schedule, d.sample_steps, d.eta, hand_radius_m)
-    if kind == "gnn":
-        return GNNPredictor(net, stats, hand_radius_m)
-    return TemplateFitPredictor(net, stats)
 
 
 def splits(params, kind: str, data_dir: Path, hand_radius_m: float = 0.0):
@@ -140,18 +88,6 @@ def validate(kind: str, predictor, dataset, batch: int = 16, generator_seed: int
     return {"mse_m2": float(torch.cat(errs).mean())}
 
 
-def code_fingerprint() -> str:
-    """sha256 of the package's source: a checkpoint written by other code is never resumed."""
-    import hashlib
-
-    h = hashlib.sha256()
-    root = Path(__file__).resolve().parent
-    for f in sorted(root.rglob("*.py")):
-        h.update(str(f.relative_to(root)).encode())
-        h.update(f.read_bytes())
-    return h.hexdigest()
-
-
 def _fresh_checkpoints(work: Path, fingerprint: dict) -> None:
     """Keep a checkpoint folder only if it belongs to this exact run (params, data); else empty it.
 
@@ -168,7 +104,7 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
         metrics_path: Path, live_dir: Path, work_dir: Path) -> dict:
     """Train one model; write model_dir/model.{safetensors,json}, the metrics JSON and dvclive logs.
 
-    kind is one of KINDS; variant is diffusion or regression for the DPM and DDM, regression otherwise.
+    kind is one of model_io.KINDS; variant is diffusion or regression for the DPM and DDM, regression otherwise.
     """
     mp = getattr(params, kind)
     hand = params.simulate.hand_radius_m if params.simulate.embodiment == "hand" else 0.0
@@ -200,36 +136,3 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     # training time is the sum of its pieces), so that the metrics are a function of the inputs.
     return {**metrics, "train_samples_per_s": result.steps_done * mp.batch_size / result.train_s
             if result.train_s else None}
-
-
-def save_model(model_dir: Path, net, kind: str, garment: str, variant: str, cfg: dict, stats, template,
-               diffusion=None, hand_radius_m: float = 0.0) -> None:
-    """Weights, normalisation statistics and everything load_predictor needs to rebuild the model."""
-    config = {"kind": kind, "garment": garment, "variant": variant, "net": cfg,
-              "diffusion": diffusion.model_dump() if diffusion else None,
-              "hand_radius_m": hand_radius_m, "n_vertices": template.n_vertices}
-    Path(model_dir).mkdir(parents=True, exist_ok=True)
-    save_weights(net, Path(model_dir) / "model", config, stats.as_tensors())
-
-
-def load_predictor(model_dir: Path, template):
-    """A trained model (EMA weights) from a train stage output, ready to predict; its config as .config."""
-    from .config import DiffusionParams
-
-    cfg = load_weights(None, Path(model_dir) / "model", config_only=True)[0]
-    kind = cfg["kind"]
-    if kind not in KINDS:
-        raise ValueError(f"{model_dir}: model kind {kind!r} is not one of {KINDS}")
-    if cfg["n_vertices"] != template.n_vertices:
-        raise ValueError(f"{model_dir}: trained for {cfg['n_vertices']} vertices, the template has "
-                         f"{template.n_vertices}")
-    stats_cls = PerceptionStats if kind in PERCEPTION else DynamicsStats
-    # The GNN's length scales depend on the stats: read them before building the network.
-    tensors = load_stats(Path(model_dir) / "model")
-    stats = stats_cls.from_tensors(tensors)
-    net = make_net(kind, cfg["net"], template, stats)
-    load_weights(net, Path(model_dir) / "model")
-    d = DiffusionParams(**cfg["diffusion"]) if cfg["diffusion"] else None
-    predictor = make_predictor(kind, net.eval(), cfg["variant"], stats, d, cfg["hand_radius_m"])
-    predictor.config = cfg
-    return predictor

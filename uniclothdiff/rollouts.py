@@ -3,7 +3,9 @@
     predict(histories (B, H, V, 3), grasp (B, T), actions (B, T, 3)) -> states (S, B, T, V, 3)
 
 numpy in and out, metres; S samples (1 for deterministic models). Any learned model with a
-`rollout` (DDM, regression Transformer, GNN) or the analytical simulator fits behind it.
+`rollout` (DDM, regression Transformer, GNN) fits behind it (LearnedDynamics), as does the analytical
+simulator (baselines.analytical.AnalyticalDynamics, kept apart so that this module imports no simulator:
+the serving path uses LearnedDynamics).
 """
 from __future__ import annotations
 
@@ -12,12 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .baselines.analytical import simulate_rollout
-
 
 @dataclass
 class LearnedDynamics:
-    """A trained DDM, regression Transformer or GNN (predictor from fitting.load_predictor)."""
+    """A trained DDM, regression Transformer or GNN (predictor from model_io.load_predictor)."""
 
     predictor: object
     samples: int = 1
@@ -49,22 +49,6 @@ class LearnedDynamics:
                                  torch.from_numpy(np.ascontiguousarray(actions[a:a + self.batch], dtype=np.float32)),
                                  samples=s, generator=g, **kw).numpy())
         return np.concatenate(out, axis=1)
-
-
-@dataclass
-class AnalyticalDynamics:
-    """The project's simulator from the given states (finite-difference velocities), one rigid scene per row."""
-
-    template: object
-    sim: object
-    rigid_geometry: list  # (K, 11) rows per batch item, or one array for every item
-    history: int = 2
-
-    def __call__(self, histories, grasp, actions) -> np.ndarray:
-        geo = self.rigid_geometry
-        rows = [geo] * len(histories) if isinstance(geo, np.ndarray) else geo
-        return np.stack([simulate_rollout(self.template, self.sim, h, g, a, r)
-                         for h, g, a, r in zip(histories, grasp, actions, rows)])[None]
 
 
 def no_motion(histories, grasp, actions) -> np.ndarray:

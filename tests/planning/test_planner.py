@@ -8,7 +8,7 @@ from uniclothdiff.metrics import emd_mm
 from uniclothdiff.planning.costs import CostWeights
 from uniclothdiff.planning.informed import check_goal, grasp_probabilities, informed_direction, keeps_grasp
 from uniclothdiff.planning.planner import Planner, PlannerConfig, clip_actions
-from uniclothdiff.rollouts import AnalyticalDynamics
+from uniclothdiff.baselines.analytical import AnalyticalDynamics
 from uniclothdiff.sim.episodes import _new_scene
 
 

@@ -1,9 +1,14 @@
 """Baselines the paper compares against: particle GNN dynamics, the analytical simulator from an
 estimated state, and a template-fit perception network. (The regression Transformers are the
-DPM/DDM networks trained with `variant: regression`, in models/.)"""
-from .analytical import obstacles_from_geometry, simulate_rollout
-from .gnn import GNNPredictor, GNNWindows, ParticleGNN
-from .template_fit import TemplateFitNet, TemplateFitPredictor
+DPM/DDM networks trained with `variant: regression`, in models/.)
 
-__all__ = ["obstacles_from_geometry", "simulate_rollout", "GNNPredictor", "GNNWindows", "ParticleGNN",
-           "TemplateFitNet", "TemplateFitPredictor"]
+Names are exported lazily (uniclothdiff.lazy): loading a GNN does not import the simulator."""
+from ..lazy import lazy_exports
+
+_EXPORTS = {
+    **dict.fromkeys(["AnalyticalDynamics", "obstacles_from_geometry", "simulate_rollout"], "analytical"),
+    **dict.fromkeys(["GNNPredictor", "GNNWindows", "ParticleGNN"], "gnn"),
+    **dict.fromkeys(["TemplateFitNet", "TemplateFitPredictor"], "template_fit"),
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

@@ -8,6 +8,8 @@ upright (ObstacleSpec has a yaw only: a box that tipped over during the episode 
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from ..sim.colliders import Collider
@@ -60,3 +62,19 @@ def simulate_rollout(template, sim, history: np.ndarray, grasp: np.ndarray, acti
         frames = [f if np.all(np.isfinite(f)) else last for f in frames]
         frames += [last] * (len(actions) - len(frames))
     return np.stack(frames).astype(np.float32)
+
+
+@dataclass
+class AnalyticalDynamics:
+    """The project's simulator from the given states (finite-difference velocities), one rigid scene per row."""
+
+    template: object
+    sim: object
+    rigid_geometry: list  # (K, 11) rows per batch item, or one array for every item
+    history: int = 2
+
+    def __call__(self, histories, grasp, actions) -> np.ndarray:
+        geo = self.rigid_geometry
+        rows = [geo] * len(histories) if isinstance(geo, np.ndarray) else geo
+        return np.stack([simulate_rollout(self.template, self.sim, h, g, a, r)
+                         for h, g, a, r in zip(histories, grasp, actions, rows)])[None]

@@ -15,11 +15,12 @@ from pathlib import Path
 import numpy as np
 
 from .. import model_folders
+from ..baselines.analytical import AnalyticalDynamics
 from ..data.episodes import read_episodes
 from ..data.npz import write_json, write_npz, write_text
 from ..data.observations import read_observations
-from ..fitting import load_predictor
-from ..rollouts import AnalyticalDynamics, LearnedDynamics, no_motion
+from ..model_io import load_predictor
+from ..rollouts import LearnedDynamics, no_motion
 from .dynamics import case_arrays, dynamics_table, make_cases, mse_ratios
 from .examples import dynamics_examples, perception_examples
 from .perception import estimate, perception_table

@@ -69,6 +69,14 @@ class PerceptionPredictor:
         return out * self.stats.pos_scale + centre[None]
 
 
+@torch.no_grad()
+def estimate(perception, observation_points: np.ndarray, seed: int) -> np.ndarray:
+    """One mesh estimate (V, 3) of a fused cloud (first sample for a diffusion model), as the closed-loop
+    trials and the service make it."""
+    g = torch.Generator().manual_seed(seed)
+    return perception.predict(torch.from_numpy(observation_points[None].astype(np.float32)), generator=g)[0, 0].numpy()
+
+
 class DynamicsPredictor:
     """The DDM (or its regression ablation): history + grasp + actions -> future meshes."""
 

@@ -1,13 +1,16 @@
-"""Simulated perception: segmented multi-view depth of a cloth state, fused into an augmented point cloud."""
-from .cameras import (Intrinsics, camera_from_world, look_at, perturb_extrinsics, pixel_directions, pose_error,
-                      preset, sample_camera_poses)
-from .fusion import augment_points, backproject, fuse_views, voxel_down_sample
-from .occluders import arm_occluder
-from .raycast import Frame, SceneGeometry, shape_triangles
-from .sensor import SensorModel
+"""Simulated perception: segmented multi-view depth of a cloth state, fused into an augmented point cloud.
 
-__all__ = [
-    "Frame", "Intrinsics", "SceneGeometry", "SensorModel", "arm_occluder", "augment_points",
-    "backproject", "camera_from_world", "fuse_views", "look_at", "perturb_extrinsics",
-    "pixel_directions", "pose_error", "preset", "sample_camera_poses", "shape_triangles", "voxel_down_sample",
-]
+Names are exported lazily (uniclothdiff.lazy): importing perception.fusion for the serving path does not
+import the ray caster."""
+from ..lazy import lazy_exports
+
+_EXPORTS = {
+    **dict.fromkeys(["Intrinsics", "camera_from_world", "look_at", "perturb_extrinsics", "pixel_directions",
+                     "pose_error", "preset", "sample_camera_poses"], "cameras"),
+    **dict.fromkeys(["augment_points", "backproject", "fuse_views", "voxel_down_sample"], "fusion"),
+    "arm_occluder": "occluders",
+    **dict.fromkeys(["Frame", "SceneGeometry", "shape_triangles"], "raycast"),
+    "SensorModel": "sensor",
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)

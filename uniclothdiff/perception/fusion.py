@@ -10,7 +10,6 @@ from typing import Sequence
 
 import numpy as np
 from scipy.spatial import cKDTree
-import open3d as o3d
 
 from .cameras import Intrinsics
 
@@ -42,6 +41,8 @@ def fuse_views(rng: np.random.Generator, frames_depth_list: Sequence, masks: Seq
 
 def voxel_down_sample(points: np.ndarray, voxel_m: float) -> np.ndarray:
     """Points averaged per voxel of edge voxel_m (open3d), float64."""
+    import open3d as o3d  # here, not at the top: importing this module stays light (the serving path)
+
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.asarray(points, dtype=np.float64)))
     return np.asarray(pc.voxel_down_sample(voxel_m).points)
 

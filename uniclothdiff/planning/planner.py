@@ -39,6 +39,13 @@ class PlannerConfig:
             raise ValueError(f"elites = {self.elites}: must be in [1, samples = {self.samples}]")
 
 
+def planner_config(pp, sim, spread_weight: float = 0.0) -> PlannerConfig:
+    """The planner of the plan params (pp) and the action bound of the simulate params (sim); floor at z = 0."""
+    return PlannerConfig(pp.method, pp.iterations, pp.samples, pp.horizon, pp.init_std_m, min(pp.init_std_m, 0.002),
+                         pp.elites, pp.mppi_lambda, pp.tau, pp.top_k, sim.action_max_m, 0.0,
+                         CostWeights(pp.cost_mse, pp.cost_chamfer, pp.cost_smoothness, spread_weight))
+
+
 @dataclass
 class Plan:
     grasp: int

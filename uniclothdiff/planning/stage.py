@@ -19,8 +19,7 @@ import torch
 
 from .. import flows, model_folders
 from ..data.npz import write_json, write_npz, write_text
-from .costs import CostWeights
-from .planner import PlannerConfig
+from .planner import planner_config
 from .trials import TrialSpec, run_trial
 
 PERCEPTION = {k: model_folders.PERCEPTION[k] for k in ("dpm", "transformer")}  # the paper's Table 3 variants
@@ -53,12 +52,6 @@ def example_spec(pp, garment: str) -> TrialSpec:
     return TrialSpec(pp.tasks[garment][0], 0, pp.occlusions[0], *MAIN[:2])
 
 
-def planner_config(pp, sim, spread_weight: float = 0.0) -> PlannerConfig:
-    return PlannerConfig(pp.method, pp.iterations, pp.samples, pp.horizon, pp.init_std_m, min(pp.init_std_m, 0.002),
-                         pp.elites, pp.mppi_lambda, pp.tau, pp.top_k, sim.action_max_m, 0.0,
-                         CostWeights(pp.cost_mse, pp.cost_chamfer, pp.cost_smoothness, spread_weight))
-
-
 @dataclass(frozen=True)
 class PlanJob:
     params: object
@@ -73,7 +66,7 @@ _MODELS: dict = {}
 
 
 def _model(models_dir: str, pattern: str, garment: str, template):
-    from ..fitting import load_predictor
+    from ..model_io import load_predictor
 
     key = (models_dir, pattern.format(g=garment))
     if key not in _MODELS:

@@ -14,9 +14,9 @@ import zlib
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from ..metrics import emd_mm
+from ..models.predictors import estimate
 from ..perception.dataset import observe
 from ..sim.episodes import _new_scene
 from .informed import keeps_grasp
@@ -47,13 +47,6 @@ def initial_scene(template, sim, rng, embodiment: str):
     scene = _new_scene(template, sim.model_copy(update={"embodiment": embodiment}), rng)
     scene.settle(0.3)
     return scene
-
-
-@torch.no_grad()
-def estimate(perception, observation_points: np.ndarray, seed: int) -> np.ndarray:
-    """One mesh estimate (V, 3) of a fused cloud (first sample for a diffusion model)."""
-    g = torch.Generator().manual_seed(seed)
-    return perception.predict(torch.from_numpy(observation_points[None].astype(np.float32)), generator=g)[0, 0].numpy()
 
 
 def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynamics, planner_config,

@@ -78,7 +78,7 @@ def write_manifest(folder: Path, info: dict) -> dict:
 
 def code_sha256() -> str:
     """sha256 of the package source: the fingerprint the training checkpoints carry."""
-    from ..fitting import code_fingerprint
+    from ..checkpoint import code_fingerprint
 
     return code_fingerprint()
 
@@ -232,7 +232,7 @@ def load_bundle(folder: Path) -> Bundle:
     """Verify a bundle against its manifest, then load its params, templates and models (CPU)."""
     from ..assets import load_template
     from ..checkpoint import CheckpointError
-    from ..fitting import load_predictor
+    from ..model_io import load_predictor
 
     folder = Path(folder)
     manifest = verify_bundle(folder)

@@ -31,11 +31,10 @@ from dataclasses import replace
 import numpy as np
 import torch
 
+from ..models.predictors import estimate as dpm_estimate
 from ..perception.fusion import augment_points
 from ..planning.informed import keeps_grasp
-from ..planning.planner import Planner
-from ..planning.stage import planner_config
-from ..planning.trials import estimate as dpm_estimate
+from ..planning.planner import Planner, planner_config
 from ..rollouts import LearnedDynamics
 from .alignment import AlignConfig, align_to_cloud
 from .bundle import code_sha256

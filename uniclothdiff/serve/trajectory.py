@@ -1,5 +1,7 @@
 """Optional: end-effector waypoints -> a joint trajectory with SAPIEN's Pinocchio model of the user's URDF.
 
+SAPIEN comes with the study extra (`pip install '.[study]'`); without it, --urdf is a one-line error.
+
 The URDF's root link is the robot base frame the service works in. Each waypoint is solved by
 closed-loop IK from the previous solution (the first from initial_qpos), keeping the end-effector
 orientation it has at initial_qpos unless one is given. An unreachable waypoint is a one-line ValueError.
@@ -14,7 +16,10 @@ import numpy as np
 def joint_trajectory(urdf: str | Path, ee_link: str, waypoints, initial_qpos=None, orientation_wxyz=None,
                      eps: float = 1e-4, max_iterations: int = 500) -> dict:
     """{"joints": active joint names, "qpos": (T, dof)} reaching each waypoint (T, 3) in turn."""
-    import sapien
+    try:
+        import sapien
+    except ImportError:  # SAPIEN is in the study extra, not the base (robot host) install
+        raise ValueError("--urdf: joint positions need SAPIEN (pip install 'uniclothdiff[study]')") from None
 
     urdf = Path(urdf)
     if not urdf.is_file():

@@ -1,0 +1,107 @@
+"""Saved models: a network rebuilt from its saved sizes, wrapped with its objective and world-frame
+inference, written (save_model) and read back (load_predictor) as safetensors + JSON.
+
+The train stages (fitting.py) write models with these functions; evaluate, plan and the deploy bundle
+read them back. It imports no training, simulation or study-only code, so the serving path can load
+models with the base install (the baselines' modules are imported only for a GNN or template-fit model).
+"""
+from __future__ import annotations
+
+import inspect
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .checkpoint import load_stats, load_weights, save_weights
+from .config import ConfigError
+from .data.datasets import DynamicsStats, PerceptionStats
+from .models.networks import PRESETS, DynamicsNet, PerceptionNet
+from .models.predictors import DynamicsPredictor, PerceptionPredictor
+
+KINDS = ("dpm", "ddm", "gnn", "template_fit")
+PERCEPTION = ("dpm", "template_fit")  # fused cloud -> mesh; the others: history + actions -> future meshes
+
+NETS = {"dpm": PerceptionNet, "ddm": DynamicsNet}
+
+
+def build_net(kind: str, net_params, template, extra: dict | None = None):
+    """The network of a model kind at the preset's sizes with the params' overrides."""
+    cls = NETS[kind]
+    allowed = sorted(set(inspect.signature(cls.__init__).parameters) & set(PRESETS[net_params.preset]))
+    for key in net_params.overrides:
+        if key not in allowed:
+            raise ConfigError(f"params.yaml: {kind}.net.overrides.{key}: unknown size (allowed: {', '.join(allowed)})")
+    sizes = {**net_params.overrides, **(extra or {})}
+    torch.manual_seed(0)  # the same initial weights for a given seed of the study (set again by train)
+    return cls.from_preset(net_params.preset, template.vertices, template.patch_of_vertex, template.patch_centres,
+                           **sizes)
+
+
+def make_net(kind: str, cfg: dict, template, stats):
+    """The network of a model kind from its saved sizes (the GNN's length scales come from the stats)."""
+    from .config import NetParams
+
+    torch.manual_seed(0)  # the same initial weights for a given seed of the study (set again by train)
+    if kind in ("dpm", "ddm"):
+        extra = {} if kind == "dpm" else {"n_history": cfg["n_history"], "n_future": cfg["n_future"]}
+        return build_net(kind, NetParams(preset=cfg["preset"], overrides=cfg["overrides"]), template, extra)
+    if kind == "gnn":
+        from .baselines.gnn import ParticleGNN
+
+        s = stats.pos_scale
+        return ParticleGNN(template.vertices, cfg["particles"], cfg["radius_m"] / s, cfg["topk"], cfg["hidden"],
+                           cfg["message_steps"], cfg["history"], vel_scale=np.asarray(stats.disp_std) / s)
+    from .baselines.template_fit import TemplateFitNet
+
+    return TemplateFitNet(template.vertices, template.edges, cfg["hidden"], cfg["layers"], cfg["groups"],
+                          cfg["group_size"])
+
+
+def make_predictor(kind: str, net, variant: str, stats, diffusion=None, hand_radius_m: float = 0.0):
+    """A network wrapped with its objective and world-frame inference."""
+    d = diffusion
+    if kind == "dpm":
+        return PerceptionPredictor(net, variant, stats, d.steps, d.schedule, d.sample_steps, d.eta)
+    if kind == "ddm":
+        return DynamicsPredictor(net, variant, stats, d.steps, d.schedule, d.sample_steps, d.eta, hand_radius_m)
+    if kind == "gnn":
+        from .baselines.gnn import GNNPredictor
+
+        return GNNPredictor(net, stats, hand_radius_m)
+    from .baselines.template_fit import TemplateFitPredictor
+
+    return TemplateFitPredictor(net, stats)
+
+
+def save_model(model_dir: Path, net, kind: str, garment: str, variant: str, cfg: dict, stats, template,
+               diffusion=None, hand_radius_m: float = 0.0) -> None:
+    """Weights, normalisation statistics and everything load_predictor needs to rebuild the model."""
+    config = {"kind": kind, "garment": garment, "variant": variant, "net": cfg,
+              "diffusion": diffusion.model_dump() if diffusion else None,
+              "hand_radius_m": hand_radius_m, "n_vertices": template.n_vertices}
+    Path(model_dir).mkdir(parents=True, exist_ok=True)
+    save_weights(net, Path(model_dir) / "model", config, stats.as_tensors())
+
+
+def load_predictor(model_dir: Path, template):
+    """A trained model (EMA weights) from a train stage output, ready to predict; its config as .config."""
+    from .config import DiffusionParams
+
+    cfg = load_weights(None, Path(model_dir) / "model", config_only=True)[0]
+    kind = cfg["kind"]
+    if kind not in KINDS:
+        raise ValueError(f"{model_dir}: model kind {kind!r} is not one of {KINDS}")
+    if cfg["n_vertices"] != template.n_vertices:
+        raise ValueError(f"{model_dir}: trained for {cfg['n_vertices']} vertices, the template has "
+                         f"{template.n_vertices}")
+    stats_cls = PerceptionStats if kind in PERCEPTION else DynamicsStats
+    # The GNN's length scales depend on the stats: read them before building the network.
+    tensors = load_stats(Path(model_dir) / "model")
+    stats = stats_cls.from_tensors(tensors)
+    net = make_net(kind, cfg["net"], template, stats)
+    load_weights(net, Path(model_dir) / "model")
+    d = DiffusionParams(**cfg["diffusion"]) if cfg["diffusion"] else None
+    predictor = make_predictor(kind, net.eval(), cfg["variant"], stats, d, cfg["hand_radius_m"])
+    predictor.config = cfg
+    return predictor
