@@ -325,98 +325,123 @@ def _write_timing(args, wall_s: float) -> None:
                       "cpu_count": os.cpu_count(), **getattr(args, "stage_timings", {})})
 
 
-def _garment_verb(sub, name: str, func):
-    """A verb working on one garment: --garment, --params and --assets, then its own options."""
-    s = sub.add_parser(name, help=func.__doc__)
-    s.add_argument("--garment", required=True)
-    s.add_argument("--params", default="params.yaml")
-    s.add_argument("--assets", default="data/assets")
+class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's default in --help, except where there is none (None) or the help already names it."""
+
+    def _get_help_string(self, action):
+        if action.default is None or "(default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
+def _verb(sub, name: str, func):
+    """A verb whose one-line description is its function's docstring; --help shows every default."""
+    s = sub.add_parser(name, help=func.__doc__, description=func.__doc__, formatter_class=_DefaultsHelp)
     s.set_defaults(func=func)
     return s
 
 
+def _garment_verb(sub, name: str, func):
+    """A verb working on one garment: --garment, --params and --assets, then its own options."""
+    s = _verb(sub, name, func)
+    s.add_argument("--garment", required=True, help="garment to work on (one of params.yaml's garments)")
+    s.add_argument("--params", default="params.yaml", help="params file")
+    s.add_argument("--assets", default="data/assets", help="garment templates (assets stage output)")
+    return s
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("uniclothdiff")
+    except PackageNotFoundError:  # a source tree that is not installed
+        from . import __version__
+
+        return __version__
+
+
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="uniclothdiff", description=__doc__)
+    p = argparse.ArgumentParser(prog="uniclothdiff", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
-    s = sub.add_parser("assets", help=cmd_assets.__doc__)
-    s.add_argument("--params", default="params.yaml")
-    s.add_argument("--out", default="data/assets")
-    s.set_defaults(func=cmd_assets)
+    s = _verb(sub, "assets", cmd_assets)
+    s.add_argument("--params", default="params.yaml", help="params file")
+    s.add_argument("--out", default="data/assets", help="output folder (templates + manifest.json)")
     s = _garment_verb(sub, "simulate", cmd_simulate)
-    s.add_argument("--out", default="data/simulate")
+    s.add_argument("--out", default="data/simulate", help="writes <out>/<garment>/")
     s = _garment_verb(sub, "fuse", cmd_fuse)
-    s.add_argument("--simulate", default="data/simulate")
-    s.add_argument("--out", default="data/fuse")
+    s.add_argument("--simulate", default="data/simulate", help="simulate stage output (reads <simulate>/<garment>)")
+    s.add_argument("--out", default="data/fuse", help="writes <out>/<garment>/")
     s.add_argument("--figure", default=None, help="write an example figure (PNG) of one saved observation")
     for kind, func, data in (("dpm", cmd_train_dpm, "data/fuse"), ("ddm", cmd_train_ddm, "data/simulate"),
                              ("gnn", cmd_train_gnn, "data/simulate"),
                              ("template_fit", cmd_train_template_fit, "data/fuse")):
         s = _garment_verb(sub, f"train_{kind}", func)
         if kind in ("dpm", "ddm"):
-            s.add_argument("--variant", required=True, choices=["diffusion", "regression"])
-        s.add_argument("--data", default=data)
-        s.add_argument("--out", default=f"models/{kind}")
+            s.add_argument("--variant", required=True, choices=["diffusion", "regression"],
+                           help="the diffusion model or its regression ablation")
+        s.add_argument("--data", default=data, help="training data (reads <data>/<garment>)")
+        s.add_argument("--out", default=f"models/{kind}", help="writes <out>/<garment>[-<variant>]/model.*")
         s.add_argument("--metrics", required=True, help="metrics JSON to write")
         s.add_argument("--live", required=True, help="dvclive folder")
     s = _garment_verb(sub, "evaluate", cmd_evaluate)
-    s.add_argument("--simulate", default="data/simulate")
-    s.add_argument("--fuse", default="data/fuse")
-    s.add_argument("--models", default="models")
+    s.add_argument("--simulate", default="data/simulate", help="simulate stage output")
+    s.add_argument("--fuse", default="data/fuse", help="fuse stage output")
+    s.add_argument("--models", default="models", help="train stage outputs")
     s.add_argument("--captures", default=None, help="ingest output folder of this garment's real captures")
     s.add_argument("--metrics", default="reports/metrics", help="writes <metrics>/<garment>/*.json")
     s.add_argument("--plots", default="reports/plots", help="writes <plots>/<garment>/*.csv")
     s = _garment_verb(sub, "plan", cmd_plan)
-    s.add_argument("--models", default="models")
+    s.add_argument("--models", default="models", help="train stage outputs")
     s.add_argument("--metrics", default="reports/metrics", help="writes <metrics>/<garment>/plan.json")
     s.add_argument("--plots", default="reports/plots", help="writes <plots>/<garment>/plan_*.csv")
-    s = sub.add_parser("ingest", help=cmd_ingest.__doc__)
-    s.add_argument("paths", nargs="+", metavar="PATH")
+    s = _verb(sub, "ingest", cmd_ingest)
+    s.add_argument("paths", nargs="+", metavar="PATH", help="capture files (PLY, PCD or NPZ `points`)")
     s.add_argument("--garment", required=True, help="template the captures show (for later stages)")
-    s.add_argument("--params", default="params.yaml")
-    s.add_argument("--out", default="data/captures")
-    s.set_defaults(func=cmd_ingest)
-    s = sub.add_parser("report", help=cmd_report.__doc__)
-    s.add_argument("--params", default="params.yaml")
+    s.add_argument("--params", default="params.yaml", help="params file (its fuse section)")
+    s.add_argument("--out", default="data/captures", help="writes <out>/<garment>/")
+    s = _verb(sub, "report", cmd_report)
+    s.add_argument("--params", default="params.yaml", help="params file")
     s.add_argument("--reports", default="reports", help="reads metrics/, plots/, timings/; writes tables.md, figures/")
     s.add_argument("--data", default="data", help="reads assets/ and the simulate and fuse manifests")
-    s.set_defaults(func=cmd_report)
-    s = sub.add_parser("provenance", help=cmd_provenance.__doc__)
+    s = _verb(sub, "provenance", cmd_provenance)
     s.add_argument("code_hash", nargs="?", metavar="CODE_HASH", help="a report's or a bundle's code hash")
-    s.set_defaults(func=cmd_provenance)
-    s = sub.add_parser("deploy", help=cmd_deploy.__doc__)
-    s.add_argument("--params", default="params.yaml")
-    s.add_argument("--models", default="models")
-    s.add_argument("--assets", default="data/assets")
+    s = _verb(sub, "deploy", cmd_deploy)
+    s.add_argument("--params", default="params.yaml", help="params file")
+    s.add_argument("--models", default="models", help="train stage outputs")
+    s.add_argument("--assets", default="data/assets", help="garment templates")
     s.add_argument("--fuse", default="data/fuse", help="held-out observations for the fresh-process check")
-    s.add_argument("--out", default="models/bundle")
-    s.add_argument("--metrics", default="reports/deploy.json")
+    s.add_argument("--out", default="models/bundle", help="the bundle folder to write")
+    s.add_argument("--metrics", default="reports/deploy.json", help="metrics JSON to write")
     s.add_argument("--threads", type=int, default=1, help="torch threads of the check (in-process and fresh)")
-    s.set_defaults(func=cmd_deploy)
-    s = sub.add_parser("serve", help=cmd_serve.__doc__)
-    s.add_argument("--bundle", default="models/bundle")
+    s = _verb(sub, "serve", cmd_serve)
+    s.add_argument("--bundle", default="models/bundle", help="bundle folder (verified against its manifest)")
     s.add_argument("--host", default="127.0.0.1", help="anything but loopback needs a token")
-    s.add_argument("--port", type=int, default=8000)
+    s.add_argument("--port", type=int, default=8000, help="TCP port")
     s.add_argument("--token-file", default=None, help="file whose first line is the bearer token (else "
                                                        "$UNICLOTHDIFF_TOKEN)")
     s.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
-    s.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"])
+    s.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"],
+                   help="uvicorn's log level (info and debug log every request)")
     s.add_argument("--self-check", action="store_true", help="before serving, repeat the bundle's check plans "
                                                              "here and refuse to start if they differ")
-    s.set_defaults(func=cmd_serve)
-    s = sub.add_parser("plan-once", help=cmd_plan_once.__doc__)
+    s = _verb(sub, "plan-once", cmd_plan_once)
     s.add_argument("capture", metavar="CAPTURE", help="PLY / PCD / NPZ `points` cloud (or NPZ `mesh`)")
     s.add_argument("--goal", required=True, help="NPZ `mesh` (V, 3), or a cloud file like CAPTURE")
-    s.add_argument("--garment", required=True)
+    s.add_argument("--garment", required=True, help="a garment of the bundle")
     where = s.add_mutually_exclusive_group()
     where.add_argument("--bundle", default="models/bundle", help="plan in this process from a bundle (default)")
     where.add_argument("--url", default=None, help="or ask a running service, e.g. http://127.0.0.1:8000")
     s.add_argument("--token-file", default=None, help="with --url: bearer token file (else $UNICLOTHDIFF_TOKEN)")
-    s.add_argument("--embodiment", default="gripper", choices=["gripper", "hand"])
-    s.add_argument("--method", default=None, choices=["cem", "mppi"])
-    s.add_argument("--iterations", type=int, default=None)
-    s.add_argument("--samples", type=int, default=None)
-    s.add_argument("--horizon", type=int, default=None)
-    s.add_argument("--seed", type=int, default=None)
+    s.add_argument("--embodiment", default="gripper", choices=["gripper", "hand"],
+                   help="must be the one the garment's DDM was trained for")
+    s.add_argument("--method", default=None, choices=["cem", "mppi"], help="planner (default: the bundle's plan params)")
+    s.add_argument("--iterations", type=int, default=None, help="planner iterations (default: the bundle's)")
+    s.add_argument("--samples", type=int, default=None, help="action sequences per iteration (default: the bundle's)")
+    s.add_argument("--horizon", type=int, default=None, help="actions per plan (default: the bundle's)")
+    s.add_argument("--seed", type=int, default=None, help="request seed (default: the bundle's seed)")
     s.add_argument("--uncertainty", action="store_true", help="add the per-vertex spread of DDM samples")
     s.add_argument("--states", action="store_true", help="add the predicted states")
     s.add_argument("--threads", type=int, default=None, help="torch threads (local planning)")
@@ -424,15 +449,19 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--ee-link", default=None, help="with --urdf: the end-effector link")
     s.add_argument("--initial-qpos", default=None, help="with --urdf: comma-separated start joint positions")
     s.add_argument("--out", default=None, help="write the plan JSON here (default: stdout)")
-    s.set_defaults(func=cmd_plan_once)
     for s in sub.choices.values():  # every stage verb can record its wall time
         s.add_argument("--timing", default=None, metavar="JSON", help="write the run's wall time here")
     return p
 
 
-def main(argv=None) -> int:
-    from .flows import MapItemError
+def _expected_errors() -> tuple:
+    """The errors reported as one line: bad params or inputs, and a fanned-out item that failed (a
+    MapItemError can only come from uniclothdiff.flows, which the serving verbs never import)."""
+    flows = sys.modules.get(f"{__package__}.flows")
+    return (ConfigError, ValueError, FileNotFoundError) + ((flows.MapItemError,) if flows else ())
 
+
+def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         t0 = time.time()
@@ -440,8 +469,8 @@ def main(argv=None) -> int:
         if rc == 0 and getattr(args, "timing", None):
             _write_timing(args, time.time() - t0)
         return rc
-    except (ConfigError, ValueError, FileNotFoundError, MapItemError) as err:
-        if os.environ.get("UNICLOTHDIFF_TRACEBACK"):
+    except Exception as err:
+        if not isinstance(err, _expected_errors()) or os.environ.get("UNICLOTHDIFF_TRACEBACK"):
             raise
         return _fail(str(err).splitlines()[0] if str(err) else type(err).__name__)
     except KeyboardInterrupt:
