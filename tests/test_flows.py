@@ -30,6 +30,16 @@ def test_import_is_cheap():
     assert out.stdout.strip() == "False"
 
 
+def test_prefect_home_is_in_the_working_directory_unless_set(tmp_path):
+    code = "import os, uniclothdiff.flows; print(os.environ['PREFECT_HOME'])"
+    env = {k: v for k, v in os.environ.items() if k != "PREFECT_HOME"}
+    env["PYTHONPATH"] = os.pathsep.join([str(REPO_ROOT), env.get("PYTHONPATH", "")])
+    run = lambda e: subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,  # noqa: E731
+                                   cwd=tmp_path, env=e, check=True).stdout.strip()
+    assert run(env) == str(tmp_path / ".prefect")
+    assert run({**env, "PREFECT_HOME": str(tmp_path / "mine")}) == str(tmp_path / "mine")
+
+
 def test_results_in_order_independent_of_workers():
     one = map_items(h.describe, ITEMS, workers=1)
     two = map_items(h.describe, ITEMS, workers=2, desc="two")

@@ -4,9 +4,11 @@
 returns the results in item order: on a Dask cluster (``dask_address``, via
 ``prefect_dask.DaskTaskRunner``), on a local process pool (``workers > 1``, via
 ``ProcessPoolTaskRunner``) or, for one worker, in-process without Prefect (same
-retry and ordering semantics).  Prefect is imported lazily; its home is the
-git-ignored ``<repo>/.prefect``, telemetry is off and its loggers are silent
-unless the user's environment says otherwise.  Prefect 3 needs an API server:
+retry and ordering semantics).  Prefect is imported lazily; its home is
+``.prefect`` in the working directory the stage runs in (the project root under
+``dvc repro``; git- and DVC-ignored), not the installed package's folder, unless
+``PREFECT_HOME`` is set; telemetry is off and its loggers are silent unless the
+user's environment says otherwise.  Prefect 3 needs an API server:
 without ``PREFECT_API_URL`` one ephemeral server (127.0.0.1) is started once per
 process and its URL is handed to the workers; a Dask cluster on other hosts
 needs a reachable server (``prefect server start`` + ``PREFECT_API_URL``).
@@ -21,10 +23,7 @@ import warnings
 from pathlib import Path
 from typing import Any, Callable, Iterable
 
-REPO_ROOT = Path(__file__).resolve().parents[1]
-
 ENV_DEFAULTS = {
-    "PREFECT_HOME": str(REPO_ROOT / ".prefect"),
     "PREFECT_SERVER_ANALYTICS_ENABLED": "false",
     "DO_NOT_TRACK": "1",
     "PREFECT_LOGGING_LEVEL": "CRITICAL",
@@ -41,7 +40,9 @@ class MapItemError(RuntimeError):
 
 
 def configure_prefect_env() -> None:
-    """Set Prefect environment defaults (never overriding the user's values)."""
+    """Set Prefect environment defaults (never overriding the user's values): PREFECT_HOME is
+    ./.prefect of the current working directory, where the stage runs."""
+    os.environ.setdefault("PREFECT_HOME", str(Path.cwd() / ".prefect"))
     for key, value in ENV_DEFAULTS.items():
         os.environ.setdefault(key, value)
 
