@@ -21,7 +21,7 @@ from uniclothdiff.assets import load_template
 from uniclothdiff.config import load_params
 from uniclothdiff.data.datasets import dynamics_splits, perception_splits
 from uniclothdiff.fitting import vertex_mse_m2
-from uniclothdiff.model_io import build_net, load_predictor
+from uniclothdiff.models.saved import build_net, load_predictor
 from uniclothdiff.models.predictors import DynamicsPredictor, PerceptionPredictor
 
 

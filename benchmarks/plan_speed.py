@@ -17,7 +17,7 @@ import torch
 from uniclothdiff.assets import load_template
 from uniclothdiff.config import load_params
 from uniclothdiff.data.episodes import read_episodes
-from uniclothdiff.model_io import load_predictor
+from uniclothdiff.models.saved import load_predictor
 from uniclothdiff.planning.planner import Planner, PlannerConfig
 from uniclothdiff.rollouts import LearnedDynamics
 

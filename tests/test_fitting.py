@@ -6,7 +6,7 @@ import torch
 from uniclothdiff.assets import build_template
 from uniclothdiff.config import NetParams, SquareSpec
 from uniclothdiff.data.datasets import DynamicsStats, PerceptionStats
-from uniclothdiff.model_io import build_net
+from uniclothdiff.models.saved import build_net
 from uniclothdiff.models.predictors import DynamicsPredictor, PerceptionPredictor
 
 
@@ -105,7 +105,7 @@ def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path,
 
     from uniclothdiff.config import parse_params
     from uniclothdiff.fitting import net_config
-    from uniclothdiff.model_io import PERCEPTION, load_predictor, make_net, make_predictor, save_model
+    from uniclothdiff.models.saved import PERCEPTION, load_predictor, make_net, make_predictor, save_model
 
     params = parse_params(tiny_params_dict())
     stats = PerceptionStats(0.05) if kind in PERCEPTION else DynamicsStats(np.full(3, 1e-3), np.full(3, 0.01),

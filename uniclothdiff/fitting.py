@@ -2,7 +2,7 @@
 training loop, then EMA weights (safetensors + JSON, with the normalisation statistics) and metrics.
 
 Building, saving and loading a model (build_net, make_net, make_predictor, save_model, load_predictor)
-live in model_io.py, which the serving path uses without importing the training loop."""
+live in models/saved.py, which the serving path uses without importing the training loop."""
 from __future__ import annotations
 
 import json
@@ -16,7 +16,7 @@ import torch
 from .checkpoint import code_fingerprint
 from .data.datasets import dynamics_splits, perception_splits
 from .data.npz import sha256_file, write_json
-from .model_io import PERCEPTION, make_net, make_predictor, save_model
+from .models.saved import PERCEPTION, make_net, make_predictor, save_model
 from .training import TrainConfig, train
 
 
@@ -104,7 +104,8 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
         metrics_path: Path, live_dir: Path, work_dir: Path) -> dict:
     """Train one model; write model_dir/model.{safetensors,json}, the metrics JSON and dvclive logs.
 
-    kind is one of model_io.KINDS; variant is diffusion or regression for the DPM and DDM, regression otherwise.
+    kind is one of models.saved.KINDS; variant is diffusion or regression for the DPM and DDM, regression
+    otherwise.
     """
     mp = getattr(params, kind)
     hand = params.simulate.hand_radius_m if params.simulate.embodiment == "hand" else 0.0

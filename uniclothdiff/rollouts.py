@@ -17,7 +17,7 @@ import torch
 
 @dataclass
 class LearnedDynamics:
-    """A trained DDM, regression Transformer or GNN (predictor from model_io.load_predictor)."""
+    """A trained DDM, regression Transformer or GNN (predictor from models.saved.load_predictor)."""
 
     predictor: object
     samples: int = 1

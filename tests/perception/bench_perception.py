@@ -8,7 +8,8 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 from conftest import grid_cloth, observe, table_rows  # noqa: E402
 
-from uniclothdiff.perception import SceneGeometry, look_at, preset  # noqa: E402
+from uniclothdiff.perception.cameras import look_at, preset  # noqa: E402
+from uniclothdiff.perception.raycast import SceneGeometry  # noqa: E402
 
 
 def _best(fn, repeat=7):

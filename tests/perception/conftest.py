@@ -2,8 +2,11 @@
 import numpy as np
 import pytest
 
-from uniclothdiff.perception import (SceneGeometry, SensorModel, arm_occluder, augment_points, fuse_views,
-                                     look_at, perturb_extrinsics, preset, sample_camera_poses)
+from uniclothdiff.perception.cameras import look_at, perturb_extrinsics, preset, sample_camera_poses
+from uniclothdiff.perception.fusion import augment_points, fuse_views
+from uniclothdiff.perception.occluders import arm_occluder
+from uniclothdiff.perception.raycast import SceneGeometry
+from uniclothdiff.perception.sensor import SensorModel
 
 CLOTH_Z = 0.001
 CAMERA_HEIGHT = 0.8  # above the cloth

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from uniclothdiff.perception import (Intrinsics, look_at, perturb_extrinsics, pose_error, preset,
-                                     sample_camera_poses)
+from uniclothdiff.perception.cameras import (Intrinsics, look_at, perturb_extrinsics, pose_error, preset,
+                                            sample_camera_poses)
 
 
 def _check_rotation(R):

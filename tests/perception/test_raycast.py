@@ -2,7 +2,10 @@
 import numpy as np
 from conftest import CAMERA_HEIGHT, CLOTH_Z, table_rows
 
-from uniclothdiff.perception import SceneGeometry, arm_occluder, backproject, look_at, pixel_directions, preset
+from uniclothdiff.perception.cameras import look_at, pixel_directions, preset
+from uniclothdiff.perception.fusion import backproject
+from uniclothdiff.perception.occluders import arm_occluder
+from uniclothdiff.perception.raycast import SceneGeometry
 
 
 def test_flat_cloth_renders_on_its_plane(flat_cloth, top_pose):

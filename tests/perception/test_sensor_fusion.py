@@ -3,8 +3,10 @@ import numpy as np
 import pytest
 from conftest import CAMERA_HEIGHT, CLOTH_Z, grid_cloth, observe, table_rows
 
-from uniclothdiff.perception import (SceneGeometry, SensorModel, augment_points, backproject, fuse_views, preset,
-                                     sample_camera_poses)
+from uniclothdiff.perception.cameras import preset, sample_camera_poses
+from uniclothdiff.perception.fusion import augment_points, backproject, fuse_views
+from uniclothdiff.perception.raycast import SceneGeometry
+from uniclothdiff.perception.sensor import SensorModel
 
 
 @pytest.fixture

@@ -12,7 +12,7 @@ from uniclothdiff.data.datasets import DynamicsStats, PerceptionStats
 from uniclothdiff.data.npz import write_json, write_npz
 from uniclothdiff.data.observations import pack_observations
 from uniclothdiff.fitting import net_config
-from uniclothdiff.model_io import make_net, save_model
+from uniclothdiff.models.saved import make_net, save_model
 
 MAX_POINTS = 4096
 MAX_BODY = 1 << 20

@@ -19,7 +19,7 @@ from ..baselines.analytical import AnalyticalDynamics
 from ..data.episodes import read_episodes
 from ..data.npz import write_json, write_npz, write_text
 from ..data.observations import read_observations
-from ..model_io import load_predictor
+from ..models.saved import load_predictor
 from ..rollouts import LearnedDynamics, no_motion
 from .dynamics import case_arrays, dynamics_table, make_cases, mse_ratios
 from .examples import dynamics_examples, perception_examples

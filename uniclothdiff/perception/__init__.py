@@ -1,16 +1,12 @@
 """Simulated perception: segmented multi-view depth of a cloth state, fused into an augmented point cloud.
 
-Names are exported lazily (uniclothdiff.lazy): importing perception.fusion for the serving path does not
-import the ray caster."""
-from ..lazy import lazy_exports
+    cameras.py    Intrinsics (d435 / l515 presets), look_at, randomised rig poses, calibration error
+    raycast.py    open3d ray casting of the cloth and the rigid scene (depth, cloth mask, visibility)
+    sensor.py     the depth sensor model (noise, dropout, quantisation)
+    fusion.py     back-projection, fusion, voxel grid and the training augmentation (augment_points)
+    occluders.py  the arm-like external occluder
+    dataset.py    the fuse stage; ingest.py real captures; figure.py the fuse example figure
 
-_EXPORTS = {
-    **dict.fromkeys(["Intrinsics", "camera_from_world", "look_at", "perturb_extrinsics", "pixel_directions",
-                     "pose_error", "preset", "sample_camera_poses"], "cameras"),
-    **dict.fromkeys(["augment_points", "backproject", "fuse_views", "voxel_down_sample"], "fusion"),
-    "arm_occluder": "occluders",
-    **dict.fromkeys(["Frame", "SceneGeometry", "shape_triangles"], "raycast"),
-    "SensorModel": "sensor",
-}
-__all__ = sorted(_EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+Import from the modules (`from uniclothdiff.perception.fusion import augment_points`): the package
+imports none of them, so the serving path (fusion, ingest) does not load the ray caster or the simulator.
+"""

@@ -1,15 +1,11 @@
 """Model-predictive planning: informed CEM/MPPI over end-effector actions, simulated tasks, closed-loop trials.
 
-Names are exported lazily (uniclothdiff.lazy): the serving path imports planning.planner without the
-simulator that tasks and trials need."""
-from ..lazy import lazy_exports
+    costs.py     weighted MSE + Chamfer to the goal + smoothness (+ sample spread)
+    informed.py  informed grasp and direction, goal checks, the held-vertex rule
+    planner.py   CEM / MPPI (Planner, PlannerConfig, planner_config from the plan params)
+    tasks.py     landmarks and scripted task moves (simulator)
+    trials.py    closed-loop trials in the simulator; stage.py the plan stage
 
-_EXPORTS = {
-    **dict.fromkeys(["CostWeights", "plan_costs"], "costs"),
-    **dict.fromkeys(["check_goal", "grasp_probabilities", "informed_direction"], "informed"),
-    **dict.fromkeys(["Plan", "Planner", "PlannerConfig", "clip_actions", "planner_config"], "planner"),
-    **dict.fromkeys(["TASKS", "execute_task", "landmarks", "task_moves"], "tasks"),
-    **dict.fromkeys(["TrialSpec", "run_trial"], "trials"),
-}
-__all__ = sorted(_EXPORTS)
-__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS)
+Import from the modules: the package imports none of them, so the serving path (costs, informed,
+planner) does not load the simulator that tasks and trials need.
+"""

@@ -66,7 +66,7 @@ _MODELS: dict = {}
 
 
 def _model(models_dir: str, pattern: str, garment: str, template):
-    from ..model_io import load_predictor
+    from ..models.saved import load_predictor
 
     key = (models_dir, pattern.format(g=garment))
     if key not in _MODELS:

@@ -232,7 +232,7 @@ def load_bundle(folder: Path) -> Bundle:
     """Verify a bundle against its manifest, then load its params, templates and models (CPU)."""
     from ..assets import load_template
     from ..checkpoint import CheckpointError
-    from ..model_io import load_predictor
+    from ..models.saved import load_predictor
 
     folder = Path(folder)
     manifest = verify_bundle(folder)

@@ -2,8 +2,8 @@
 inference, written (save_model) and read back (load_predictor) as safetensors + JSON.
 
 The train stages (fitting.py) write models with these functions; evaluate, plan and the deploy bundle
-read them back. It imports no training, simulation or study-only code, so the serving path can load
-models with the base install (the baselines' modules are imported only for a GNN or template-fit model).
+read them back. It imports no training, simulation or study-only code, so the serving path loads models
+with the base install (the baselines' modules are imported only for a GNN or template-fit model).
 """
 from __future__ import annotations
 
@@ -13,11 +13,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .checkpoint import load_stats, load_weights, save_weights
-from .config import ConfigError
-from .data.datasets import DynamicsStats, PerceptionStats
-from .models.networks import PRESETS, DynamicsNet, PerceptionNet
-from .models.predictors import DynamicsPredictor, PerceptionPredictor
+from ..checkpoint import load_stats, load_weights, save_weights
+from ..config import ConfigError
+from ..data.datasets import DynamicsStats, PerceptionStats
+from .networks import PRESETS, DynamicsNet, PerceptionNet
+from .predictors import DynamicsPredictor, PerceptionPredictor
 
 KINDS = ("dpm", "ddm", "gnn", "template_fit")
 PERCEPTION = ("dpm", "template_fit")  # fused cloud -> mesh; the others: history + actions -> future meshes
@@ -40,19 +40,19 @@ def build_net(kind: str, net_params, template, extra: dict | None = None):
 
 def make_net(kind: str, cfg: dict, template, stats):
     """The network of a model kind from its saved sizes (the GNN's length scales come from the stats)."""
-    from .config import NetParams
+    from ..config import NetParams
 
     torch.manual_seed(0)  # the same initial weights for a given seed of the study (set again by train)
     if kind in ("dpm", "ddm"):
         extra = {} if kind == "dpm" else {"n_history": cfg["n_history"], "n_future": cfg["n_future"]}
         return build_net(kind, NetParams(preset=cfg["preset"], overrides=cfg["overrides"]), template, extra)
     if kind == "gnn":
-        from .baselines.gnn import ParticleGNN
+        from ..baselines.gnn import ParticleGNN
 
         s = stats.pos_scale
         return ParticleGNN(template.vertices, cfg["particles"], cfg["radius_m"] / s, cfg["topk"], cfg["hidden"],
                            cfg["message_steps"], cfg["history"], vel_scale=np.asarray(stats.disp_std) / s)
-    from .baselines.template_fit import TemplateFitNet
+    from ..baselines.template_fit import TemplateFitNet
 
     return TemplateFitNet(template.vertices, template.edges, cfg["hidden"], cfg["layers"], cfg["groups"],
                           cfg["group_size"])
@@ -66,10 +66,10 @@ def make_predictor(kind: str, net, variant: str, stats, diffusion=None, hand_rad
     if kind == "ddm":
         return DynamicsPredictor(net, variant, stats, d.steps, d.schedule, d.sample_steps, d.eta, hand_radius_m)
     if kind == "gnn":
-        from .baselines.gnn import GNNPredictor
+        from ..baselines.gnn import GNNPredictor
 
         return GNNPredictor(net, stats, hand_radius_m)
-    from .baselines.template_fit import TemplateFitPredictor
+    from ..baselines.template_fit import TemplateFitPredictor
 
     return TemplateFitPredictor(net, stats)
 
@@ -86,7 +86,7 @@ def save_model(model_dir: Path, net, kind: str, garment: str, variant: str, cfg:
 
 def load_predictor(model_dir: Path, template):
     """A trained model (EMA weights) from a train stage output, ready to predict; its config as .config."""
-    from .config import DiffusionParams
+    from ..config import DiffusionParams
 
     cfg = load_weights(None, Path(model_dir) / "model", config_only=True)[0]
     kind = cfg["kind"]
