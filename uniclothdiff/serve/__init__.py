@@ -10,6 +10,7 @@
     client.py     the Python client (httpx)
     stage.py      the deploy stage: build, fresh-process check, publish
     trajectory.py optional waypoints -> joint trajectory with SAPIEN's Pinocchio model of a URDF
+                  (SAPIEN comes with the study extra)
 
 Modules import their heavy dependencies (torch, FastAPI, open3d) themselves; importing the
 package is cheap.
