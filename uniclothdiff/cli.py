@@ -212,7 +212,7 @@ def cmd_plan(args) -> int:
 
 def cmd_report(args) -> int:
     """The paper's tables (reports/tables.md) and figures (reports/figures/results/) from this run's outputs."""
-    from .report import build_report
+    from .report.stage import build_report
 
     params = load_params(args.params)
     r = build_report(params, Path(args.reports), Path(args.data))
@@ -470,7 +470,13 @@ def main(argv=None) -> int:
             _write_timing(args, time.time() - t0)
         return rc
     except Exception as err:
-        if not isinstance(err, _expected_errors()) or os.environ.get("UNICLOTHDIFF_TRACEBACK"):
+        if os.environ.get("UNICLOTHDIFF_TRACEBACK"):
+            raise
+        if isinstance(err, ModuleNotFoundError) and err.name and err.name.split(".")[0] != __package__:
+            # The base install (docs/deploy.md) lacks the study extra that the study verbs need.
+            return _fail(f"{args.verb}: no module named {err.name!r} (not installed; the study verbs need the "
+                         f"study extra: pip install -e '.[study]', or bash scripts/setup)")
+        if not isinstance(err, _expected_errors()):
             raise
         return _fail(str(err).splitlines()[0] if str(err) else type(err).__name__)
     except KeyboardInterrupt:

@@ -7,7 +7,7 @@ from synthetic import write_study
 
 from uniclothdiff.cli import main
 from uniclothdiff.checkpoint import code_fingerprint
-from uniclothdiff.report import build_report
+from uniclothdiff.report.stage import build_report
 from uniclothdiff.report import figures as F
 from uniclothdiff.report import tables as T
 from uniclothdiff.report.inputs import load_garment

@@ -105,6 +105,22 @@ print("loaded:", [n for n in loaded({FORBIDDEN!r}) if n != "open3d"], "open3d" i
     assert r.returncode == 0 and r.stdout.startswith("uniclothdiff "), r.stdout + r.stderr[-2000:]
 
 
+def test_without_the_study_extra_study_features_fail_in_one_line(bundle_dir, study, tmp_path):
+    write_npz(tmp_path / "goal.npz", {"mesh": study.goal})
+    blocked = BLOCK.format(blocked=STUDY_PACKAGES) + "import sys; from uniclothdiff.cli import main; "
+    cli = lambda args: python(blocked + f"sys.exit(main({args!r}))")  # noqa: E731
+    urdf = cli(["plan-once", str(tmp_path / "goal.npz"), "--goal", str(tmp_path / "goal.npz"), "--garment", "cloth",
+                "--bundle", str(bundle_dir), "--urdf", "robot.urdf", "--ee-link", "tool"])
+    simulate = cli(["simulate", "--garment", "cloth"])
+    for r, says in ((urdf, "--urdf: joint positions need SAPIEN"), (simulate, "no module named")):
+        assert r.returncode == 2 and "Traceback" not in r.stderr, r.stderr[-2000:]
+        line = r.stderr.strip().splitlines()[-1]
+        assert line.startswith("error: ") and says in line and "study" in line, line
+    # The robot host can still name its code hash (docs/deploy.md): provenance needs no study package.
+    r = cli(["provenance"])
+    assert r.returncode == 0 and len(r.stdout.strip()) == 12, r.stderr[-2000:]
+
+
 def test_the_blocker_really_blocks_a_study_verb():
     """The block above is effective: a study verb that needs the simulator fails to import under it."""
     r = python(BLOCK.format(blocked=STUDY_PACKAGES) + "import uniclothdiff.sim.scene")

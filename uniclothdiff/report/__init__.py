@@ -1,4 +1,11 @@
-"""The report stage: the paper's tables and figures regenerated from this run's outputs."""
-from .stage import build_figures, build_report, render_tables
+"""The report stage: the paper's tables and figures regenerated from this run's outputs.
 
-__all__ = ["build_figures", "build_report", "render_tables"]
+    paper.py       the paper's published Tables 1-5
+    inputs.py      reads the stage outputs
+    tables.py      markdown tables; figures.py matplotlib figures
+    provenance.py  the header's code and params hashes; the commits naming a code hash
+    stage.py       the report stage (build_report, build_figures, render_tables)
+
+Import from the modules: the package imports none of them, so `uniclothdiff provenance` (provenance.py)
+runs on the base install, without matplotlib.
+"""
