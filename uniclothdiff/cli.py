@@ -437,7 +437,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--token-file", default=None, help="with --url: bearer token file (else $UNICLOTHDIFF_TOKEN)")
     s.add_argument("--embodiment", default="gripper", choices=["gripper", "hand"],
                    help="must be the one the garment's DDM was trained for")
-    s.add_argument("--method", default=None, choices=["cem", "mppi"], help="planner (default: the bundle's plan params)")
+    s.add_argument("--method", default=None, choices=["cem", "mppi"],
+                   help="planner (default: the bundle's plan params)")
     s.add_argument("--iterations", type=int, default=None, help="planner iterations (default: the bundle's)")
     s.add_argument("--samples", type=int, default=None, help="action sequences per iteration (default: the bundle's)")
     s.add_argument("--horizon", type=int, default=None, help="actions per plan (default: the bundle's)")

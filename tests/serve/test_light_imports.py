@@ -99,7 +99,7 @@ print("loaded:", [n for n in loaded({FORBIDDEN!r}) if n != "open3d"], "open3d" i
     assert np.isfinite(plan["cost"]) and plan["alignment"] is not None
 
     for verb in ("serve", "plan-once"):
-        r = python(BLOCK.format(blocked=STUDY_PACKAGES) + f"from uniclothdiff.cli import main; main([{verb!r}, '--help'])")
+        r = python(BLOCK.format(blocked=STUDY_PACKAGES) + f"from uniclothdiff.cli import main; main([{verb!r}, '-h'])")
         assert r.returncode == 0 and "(default:" in r.stdout, r.stderr[-2000:]
     r = python(BLOCK.format(blocked=STUDY_PACKAGES) + "from uniclothdiff.cli import main; main(['--version'])")
     assert r.returncode == 0 and r.stdout.startswith("uniclothdiff "), r.stdout + r.stderr[-2000:]

@@ -74,7 +74,8 @@ def estimate(perception, observation_points: np.ndarray, seed: int) -> np.ndarra
     """One mesh estimate (V, 3) of a fused cloud (first sample for a diffusion model), as the closed-loop
     trials and the service make it."""
     g = torch.Generator().manual_seed(seed)
-    return perception.predict(torch.from_numpy(observation_points[None].astype(np.float32)), generator=g)[0, 0].numpy()
+    points = torch.from_numpy(observation_points[None].astype(np.float32))
+    return perception.predict(points, generator=g)[0, 0].numpy()
 
 
 class DynamicsPredictor:
