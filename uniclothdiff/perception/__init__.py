@@ -1,13 +1,12 @@
-"""Simulated perception: segmented multi-view depth of a cloth state, fused into an augmented point cloud."""
-from .cameras import (Intrinsics, camera_from_world, look_at, perturb_extrinsics, pixel_directions, pose_error,
-                      preset, sample_camera_poses)
-from .fusion import augment_points, backproject, fuse_views, voxel_down_sample
-from .occluders import arm_occluder
-from .raycast import Frame, SceneGeometry, shape_triangles
-from .sensor import SensorModel
+"""Simulated perception: segmented multi-view depth of a cloth state, fused into an augmented point cloud.
 
-__all__ = [
-    "Frame", "Intrinsics", "SceneGeometry", "SensorModel", "arm_occluder", "augment_points",
-    "backproject", "camera_from_world", "fuse_views", "look_at", "perturb_extrinsics",
-    "pixel_directions", "pose_error", "preset", "sample_camera_poses", "shape_triangles", "voxel_down_sample",
-]
+    cameras.py    Intrinsics (d435 / l515 presets), look_at, randomised rig poses, calibration error
+    raycast.py    open3d ray casting of the cloth and the rigid scene (depth, cloth mask, visibility)
+    sensor.py     the depth sensor model (noise, dropout, quantisation)
+    fusion.py     back-projection, fusion, voxel grid and the training augmentation (augment_points)
+    occluders.py  the arm-like external occluder
+    dataset.py    the fuse stage; ingest.py real captures; figure.py the fuse example figure
+
+Import from the modules (`from uniclothdiff.perception.fusion import augment_points`): the package
+imports none of them, so the serving path (fusion, ingest) does not load the ray caster or the simulator.
+"""
