@@ -5,6 +5,13 @@ The estimate gives positions only; the velocity is the finite difference of the 
 estimated frames over one action's duration (substeps x dt). The rigid scene (table and
 obstacle boxes) is rebuilt from the episode's recorded geometry at the start frame, at rest and
 upright (ObstacleSpec has a yaw only: a box that tipped over during the episode comes back upright).
+
+Self-collision needs a start without crossings: its continuous collision detection keeps a
+crossing-free state crossing-free, but it cannot untangle layers that already pass through each
+other, and the impact zones of a crossed start (a learned estimate often has hundreds of crossing
+edges) grow over the whole cloth at a cost of seconds per step. A start state with crossings is
+therefore simulated with self-collision off (contact with the table and boxes stays on);
+`start_crossings` tells the evaluation how many starts that was.
 """
 from __future__ import annotations
 
@@ -12,6 +19,7 @@ import numpy as np
 
 from ..sim.colliders import Collider
 from ..sim.episodes import solver_for
+from ..sim.intersection import crossings
 from ..sim.rigid import ObstacleSpec
 from ..sim.scene import ClothScene
 
@@ -34,13 +42,21 @@ def finite_difference_velocity(history: np.ndarray, sim) -> np.ndarray:
     return (np.asarray(history[-1], np.float64) - history[-2]) / (sim.substeps * sim.dt_s)
 
 
+def start_crossings(template, state: np.ndarray) -> int:
+    """Crossing edges of a start state (V, 3): 0 for a state the simulator can start from as is."""
+    return crossings(np.asarray(state, np.float64), template.faces, template.edges)
+
+
 def simulate_rollout(template, sim, history: np.ndarray, grasp: np.ndarray, actions: np.ndarray,
                      rigid_geometry: np.ndarray, velocity: np.ndarray | None = None) -> np.ndarray:
     """States (T, V, 3) after each of T actions, starting from history[-1].
 
     velocity overrides the finite-difference estimate (a ground-truth start state has one).
-    The end effector starts open; the first grasp index closes it on that vertex.
+    The end effector starts open; the first grasp index closes it on that vertex. A start with
+    crossings is simulated without self-collision (see the module's docstring).
     """
+    if sim.self_collision and start_crossings(template, history[-1]):
+        sim = sim.model_copy(update={"self_collision": False})
     solver = solver_for(template, sim)
     scene = ClothScene(solver, np.asarray(history[-1], np.float64), table_half_size_m=sim.table_half_size_m,
                        obstacles=obstacles_from_geometry(rigid_geometry), embodiment=sim.embodiment,

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .. import model_folders
+from ..baselines.analytical import start_crossings
 from ..data.episodes import read_episodes
 from ..data.npz import write_json, write_npz, write_text
 from ..data.observations import read_observations
@@ -108,6 +109,9 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
         examples.update(dynamics_examples(key, rollouts, cases, hist))
         tables[key]["ratios"] = mse_ratios(tables[key], "ddm")
         tables[key]["input"] = "simulator states" if key == "dynamics_gt" else "DPM estimates of the fused clouds"
+    # The analytical baseline drops self-collision for a start state with crossings (baselines/analytical.py).
+    tables["dynamics_perceived"]["analytical_crossed_starts"] = {
+        "crossed": sum(start_crossings(template, h[-1]) > 0 for h in est_hist), "cases": len(cases)}
     tables["dynamics_perceived"]["perceived_history_mse_mm2"] = float(np.mean(np.sum((est_hist - gt_hist) ** 2,
                                                                                       -1)) * 1e6)
 

@@ -133,7 +133,8 @@ class SelfCollision:
 
         The first zone_rounds rounds move impact zones rigidly (then by a translation); after that,
         the vertices of every pair still colliding keep their start positions, which ends since the
-        held set only grows. Returns (positions, number of vertices in impact zones). Pinned
+        held set only grows; pairs of held vertices that still collide were too close at x0 already
+        (an x0 with crossings, e.g. a learned estimate), and are left as they are. Returns (positions, number of vertices in impact zones). Pinned
         vertices keep their motion in zones; a zone never takes its members below floor_z.
         """
         x1 = x1.copy()
@@ -151,6 +152,7 @@ class SelfCollision:
         if pinned is not None and len(pinned):
             pin_mask[np.asarray(pinned)] = True
         in_zone = np.zeros(self.n_vertices, dtype=bool)
+        held = np.zeros(self.n_vertices, dtype=bool)
         rnd = 0
         while True:
             x1_rel = _co_moving(x0, x1)
@@ -168,7 +170,10 @@ class SelfCollision:
                 break
             in_zone[hit.ravel()] = True
             if rnd >= zone_rounds:  # the last resort: the colliding vertices stay where they were
-                held = np.unique(hit.ravel())
+                fresh = hit.ravel()[~held[hit.ravel()]]
+                if len(fresh) == 0:
+                    break  # only pairs that did not move collide: too close already at x0
+                held[fresh] = True
                 x1[held] = x0[held]
                 rnd += 1
                 continue
