@@ -10,7 +10,6 @@ stages:
       - uniclothdiff/config.py
       - uniclothdiff/assets
       - uniclothdiff/data
-      - uniclothdiff/flows.py
     params:
       - seed
       - garments
@@ -99,7 +98,6 @@ stages:
       - uniclothdiff/checkpoint.py
       - uniclothdiff/data
       - uniclothdiff/fitting.py
-      - uniclothdiff/flows.py
       - uniclothdiff/models
       - uniclothdiff/training.py
       - data/assets/${item.garment}.npz
@@ -154,7 +152,6 @@ stages:
       - uniclothdiff/checkpoint.py
       - uniclothdiff/data
       - uniclothdiff/fitting.py
-      - uniclothdiff/flows.py
       - uniclothdiff/models
       - uniclothdiff/training.py
       - data/assets/${item.garment}.npz
@@ -210,7 +207,6 @@ stages:
         - uniclothdiff/checkpoint.py
         - uniclothdiff/data
         - uniclothdiff/fitting.py
-        - uniclothdiff/flows.py
         - uniclothdiff/models
         - uniclothdiff/training.py
         - data/assets/${item}.npz
@@ -250,7 +246,6 @@ stages:
         - uniclothdiff/checkpoint.py
         - uniclothdiff/data
         - uniclothdiff/fitting.py
-        - uniclothdiff/flows.py
         - uniclothdiff/models
         - uniclothdiff/training.py
         - data/assets/${item}.npz
@@ -285,14 +280,11 @@ stages:
         - uniclothdiff/checkpoint.py
         - uniclothdiff/data
         - uniclothdiff/evaluation
-        - uniclothdiff/fitting.py
-        - uniclothdiff/flows.py
         - uniclothdiff/metrics.py
         - uniclothdiff/model_folders.py
         - uniclothdiff/models
         - uniclothdiff/rollouts.py
         - uniclothdiff/sim
-        - uniclothdiff/training.py
         - data/assets/${item}.npz
         - data/simulate/${item}
         - data/fuse/${item}
@@ -340,7 +332,6 @@ stages:
         - uniclothdiff/baselines
         - uniclothdiff/checkpoint.py
         - uniclothdiff/data
-        - uniclothdiff/fitting.py
         - uniclothdiff/flows.py
         - uniclothdiff/metrics.py
         - uniclothdiff/model_folders.py
@@ -349,7 +340,6 @@ stages:
         - uniclothdiff/planning
         - uniclothdiff/rollouts.py
         - uniclothdiff/sim
-        - uniclothdiff/training.py
         - data/assets/${item}.npz
         - models/dpm/${item}-diffusion
         - models/dpm/${item}-regression
