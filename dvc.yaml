@@ -372,7 +372,8 @@ stages:
   deploy:  # the robot-host bundle (DPM, DDM, templates, planner params, manifest) checked in a fresh process
     cmd: >-
       python stages/deploy.py --params params.yaml --models models --assets data/assets --fuse data/fuse
-      --out models/bundle --metrics reports/deploy.json --timing reports/timings/deploy.json
+      --out models/bundle --metrics reports/deploy.json --provenance reports/bundle.json
+      --timing reports/timings/deploy.json
     deps:
       - stages/deploy.py
       - stages/_run.py
@@ -391,6 +392,8 @@ stages:
       - deploy
     outs:
       - models/bundle
+      - reports/bundle.json:  # the bundle id, code and params hashes (provenance, not a metric)
+          cache: false
       - reports/timings/deploy.json:
           cache: false
 

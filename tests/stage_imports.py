@@ -4,8 +4,9 @@ its `deps` in dvc.yaml do not cover.
 A stage's command is `python stages/X.py ...`; the script imports `stages/_run.py`, which calls
 the `uniclothdiff` verb X. Of `uniclothdiff/cli.py` only what that verb runs counts: the
 module-level imports, `main`, `build_parser`, `_write_timing`, the verb's `cmd_*` function and
-the module functions they call (not the other verbs' `cmd_*`, which `build_parser` only names). Every other module counts whole: each import statement in it,
-also one inside a function, and the `__init__.py` of every package on the way.
+the module functions they call (not the other verbs' `cmd_*`, which `build_parser` only names).
+Every other module counts whole: each import statement in it, also one inside a function, and the
+`__init__.py` of every package on the way.
 """
 from __future__ import annotations
 

@@ -65,7 +65,7 @@ def test_baselines_are_trained_and_evaluate_writes_every_table(project):
     metrics = project / "reports" / "metrics" / "cloth"
     perception = json.loads((metrics / "perception.json").read_text())
     assert set(perception["methods"]) == {"dpm", "transformer", "template_fit"}
-    assert perception["real_world"].startswith("not measured")
+    assert "real_world" not in perception  # no captures ingested
     for key, methods in (("dynamics_gt", {"ddm", "transformer", "gnn", "no_motion"}),
                          ("dynamics_perceived", {"ddm", "transformer", "gnn", "analytical", "no_motion"})):
         table = json.loads((metrics / f"{key}.json").read_text())
@@ -207,7 +207,8 @@ def test_queued_experiments_run_their_own_code_and_params(project):
     assert "Failed" not in status, status + run(["dvc", "queue", "logs", "code"], project)
     exps = _exp_revs(json.JSONDecoder().raw_decode(run(["dvc", "exp", "show", "--json"], project))[0])
     assert {"code", "params"} <= set(exps)
-    tables = {name: run(["git", "show", f"{exps[name]['rev']}:reports/tables.md"], project) for name in ("code", "params")}
+    tables = {name: run(["git", "show", f"{exps[name]['rev']}:reports/tables.md"], project)
+              for name in ("code", "params")}
     assert "(queued code)" in tables["code"] and "(queued code)" not in tables["params"]
     assert "(queued code)" not in (project / "reports" / "tables.md").read_text()
     params = {name: exps[name]["data"]["params"]["params.yaml"]["data"]["evaluate"]["emd_points"]

@@ -248,7 +248,8 @@ def cmd_deploy(args) -> int:
         need.update({str(assets / f"{g}.npz"): "assets", str(fuse / g / "manifest.json"): f"fuse@{g}",
                      **_model_inputs(models, MODELS.values(), g)})
     _require(need)
-    m, timings = deploy(params, models, assets, fuse, Path(args.out), Path(args.metrics), args.threads)
+    m, timings = deploy(params, models, assets, fuse, Path(args.out), Path(args.metrics), args.threads,
+                        Path(args.provenance))
     args.stage_timings = {"garments": timings}
     checks = ", ".join(f"{g} grasp {r['grasp_vertex']} (plan {timings[g]['plan_s']:.2f} s)"
                        for g, r in m["garments"].items())
@@ -414,7 +415,9 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--assets", default="data/assets", help="garment templates")
     s.add_argument("--fuse", default="data/fuse", help="held-out observations for the fresh-process check")
     s.add_argument("--out", default="models/bundle", help="the bundle folder to write")
-    s.add_argument("--metrics", default="reports/deploy.json", help="metrics JSON to write")
+    s.add_argument("--metrics", default="reports/deploy.json", help="metrics JSON to write (numbers only)")
+    s.add_argument("--provenance", default="reports/bundle.json",
+                   help="JSON of the bundle id and its code and params hashes (git-tracked)")
     s.add_argument("--threads", type=int, default=1, help="torch threads of the check (in-process and fresh)")
     s = _verb(sub, "serve", cmd_serve)
     s.add_argument("--bundle", default="models/bundle", help="bundle folder (verified against its manifest)")

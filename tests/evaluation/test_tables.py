@@ -90,8 +90,7 @@ def test_perception_rows_score_the_offset_of_a_shifted_estimate():
     assert table["methods"]["oracle"]["mse_mm2"]["mean"] == pytest.approx(0.0, abs=1e-6)
     assert table["methods"]["shifted"]["mse_mm2"]["mean"] == pytest.approx(25.0, rel=1e-4)
     assert table["methods"]["shifted"]["emd_mm"]["mean"] == pytest.approx(5.0, rel=1e-4)
-    assert table["test_items"] == 5 and table["real_world"].startswith("not measured")
-    assert set(table["not_reproduced"]) == {"garmentnets", "medor"}
+    assert table["test_items"] == 5 and "real_world" not in table  # no captures: nothing measured, no text
     real = perception_table({"oracle": _Shifted(lookup, 0.0)}, obs, 64, 1, captures=obs[:2])["real_world"]
     assert real["oracle"]["cd_mm"]["n"] == 2 and real["oracle"]["cd_mm"]["mean"] > 0
 

@@ -62,8 +62,7 @@ def write_garment(root: Path, p, g: str, rng: np.random.Generator):
                     "template_fit": row((3000.0, 300.0), (15.0, 1.0), (30.0, 3.0))},
         "uncertainty": {"dpm": {"samples": 4, "mean_spread_mm": 30.0, "spearman_pooled": 0.41,
                                 "spearman_per_item": summary(0.45, 0.05), "sample_mean_mse_mm2": 1000.0}},
-        "not_reproduced": {"garmentnets": "needs its checkpoint", "medor": "needs its checkpoint"},
-        "real_world": "not measured (no captures ingested)", "test_items": 4})
+        "test_items": 4})
     for key, base in (("dynamics_gt", 100.0), ("dynamics_perceived", 300.0)):
         methods = {"ddm": base, "transformer": 2 * base, "gnn": 3 * base, "no_motion": 5 * base}
         if key == "dynamics_perceived":

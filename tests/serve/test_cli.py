@@ -35,7 +35,8 @@ def deployed(study, tmp_path_factory):
     (root / "params.yaml").write_text(yaml.safe_dump(tiny_deploy_params_dict()))
     rc = main(["deploy", "--params", str(root / "params.yaml"), "--models", str(study.models), "--assets",
                str(study.assets), "--fuse", str(study.fuse), "--out", str(root / "bundle"), "--metrics",
-               str(root / "deploy.json"), "--timing", str(root / "timing.json")])
+               str(root / "deploy.json"), "--provenance", str(root / "bundle.json"),
+               "--timing", str(root / "timing.json")])
     assert rc == 0
     return root
 
@@ -46,7 +47,9 @@ def test_deploy_builds_the_bundle_and_a_fresh_process_reproduces_its_plan(deploy
     assert m["check_passed"] and m["garments"]["cloth"]["max_waypoint_difference_m"] <= 1e-6
     assert m["files"] == len(manifest["files"])
     # The metrics are content (a rerun anywhere writes the same file); the wall times go to the timing file.
-    assert set(m) == {"files", "bytes", "check_passed", "garments"}  # numbers only: the ids are in the manifest
+    assert set(m) == {"files", "bytes", "check_passed", "garments"}  # numbers only: the ids are apart
+    ids = json.loads((deployed / "bundle.json").read_text())
+    assert ids == {k: manifest[k] for k in ("bundle_id", "code_sha256", "params_sha256")}
     assert set(m["garments"]["cloth"]) == {"grasp_vertex", "max_waypoint_difference_m"}
     t = json.loads((deployed / "timing.json").read_text())
     assert t["verb"] == "deploy" and t["wall_s"] > 0

@@ -12,12 +12,6 @@ import torch
 from ..metrics import chamfer_mm, emd_mm, summary
 from .scoring import row, score_many, uncertainty
 
-NOT_REPRODUCED = {
-    "garmentnets": "needs its CLOTH3D-trained checkpoint and a GPU (canonical-space volumetric network)",
-    "medor": "needs its CLOTH3D-trained checkpoint and a GPU (test-time mesh optimisation)",
-}
-
-
 @torch.no_grad()
 def estimate(predictor, clouds: np.ndarray, samples: int = 1, seed: int = 0, batch: int = 16) -> np.ndarray:
     """Mesh estimates (S, N, V, 3) of fused clouds (N, P, 3), in metres (S = 1 for a regression)."""
@@ -53,7 +47,7 @@ def perception_table(methods: dict, observations: list, emd_points: int, samples
     table = {"methods": {}, "uncertainty": {}, "test_items": len(observations),
              "occlusion_counts": {k: sum(o.occlusion == k for o in observations)
                                   for k in sorted({o.occlusion for o in observations})},
-             "not_reproduced": NOT_REPRODUCED}
+             }
     real = {}
     for name, predictor in methods.items():
         est = estimate(predictor, clouds, samples, seed)
@@ -65,5 +59,6 @@ def perception_table(methods: dict, observations: list, emd_points: int, samples
         if captures:
             cap = estimate(predictor, np.stack([c.points for c in captures]), 1, seed)[0]
             real[name] = capture_scores(cap, [c.points for c in captures], emd_points, seed)
-    table["real_world"] = real or "not measured (no captures ingested; see README, `uniclothdiff ingest`)"
+    if real:  # absent without captures (the report says "not measured"): metrics hold numbers only
+        table["real_world"] = real
     return table

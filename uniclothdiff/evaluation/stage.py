@@ -108,7 +108,6 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
         tables[key], curves[key] = dynamics_table(rollouts, cases, ev.emd_points, seed)
         examples.update(dynamics_examples(key, rollouts, cases, hist))
         tables[key]["ratios"] = mse_ratios(tables[key], "ddm")
-        tables[key]["input"] = "simulator states" if key == "dynamics_gt" else "DPM estimates of the fused clouds"
     # The analytical baseline drops self-collision for a start state with crossings (baselines/analytical.py).
     tables["dynamics_perceived"]["analytical_crossed_starts"] = {
         "crossed": sum(start_crossings(template, h[-1]) > 0 for h in est_hist), "cases": len(cases)}

@@ -7,6 +7,11 @@ or compared numerically with ours (ours are in mm^2 and mm). Each entry is (mean
 from __future__ import annotations
 
 # Table 1: state estimation. Simulation MSE, CD, EMD; real world CD, EMD; every column x 10^-1.
+# Table 1 baselines this study does not run, and why (the report's Table 1 says so in their rows).
+NOT_REPRODUCED = {
+    "garmentnets": "needs its CLOTH3D-trained checkpoint and a GPU (canonical-space volumetric network)",
+    "medor": "needs its CLOTH3D-trained checkpoint and a GPU (test-time mesh optimisation)",
+}
 TABLE1_SCALE = "x10^-1"
 TABLE1 = {
     "cloth": {

@@ -95,7 +95,7 @@ def table1(results: dict, notes: Notes) -> str:
     rows = []
     for g, r in results.items():
         pub = paper.TABLE1.get(g, {})
-        methods, skipped = r.perception["methods"], r.perception.get("not_reproduced", {})
+        methods, skipped = r.perception["methods"], paper.NOT_REPRODUCED
         real = r.perception.get("real_world")
         for name in PERCEPTION_NAMES:
             if name not in methods and name not in pub:

@@ -127,8 +127,10 @@ def self_check(engine: Engine, atol: float = 1e-4) -> dict[str, float]:
 
 
 def deploy(params, models_dir: Path, assets_dir: Path, fuse_dir: Path, out: Path, metrics_path: Path,
-           threads: int = 1) -> tuple[dict, dict]:
-    """Build, check and publish the bundle: (the metrics written to metrics_path, the timings per garment)."""
+           threads: int = 1, provenance_path: Path | None = None) -> tuple[dict, dict]:
+    """Build, check and publish the bundle: (the metrics written to metrics_path with the ids, the timings
+    per garment). The metrics are numbers only; the bundle id and the code and params hashes go to
+    provenance_path (a git-tracked record, so that `git log -S BUNDLE_ID` finds the commit of a bundle)."""
     out = Path(out)
     tmp = out.with_name(out.name + ".partial")
     manifest = build_bundle(params, models_dir, assets_dir, tmp)
@@ -155,8 +157,11 @@ def deploy(params, models_dir: Path, assets_dir: Path, fuse_dir: Path, out: Path
         timings[g]["fresh_process_s"] = wall
     replace_folder(tmp, out)
     files, size = bundle_size(manifest)
-    # The DVC metric holds numbers only (`dvc metrics diff` compares them); the ids are in the manifest.
+    # The DVC metric holds numbers only (`dvc metrics diff` compares them); the ids go to the provenance file.
     metrics = {"files": files, "bytes": size, "check_passed": True, "garments": report}
+    ids = {k: manifest[k] for k in ("bundle_id", "code_sha256", "params_sha256")}
     Path(metrics_path).parent.mkdir(parents=True, exist_ok=True)
     write_json(metrics_path, metrics)
-    return {**metrics, **{k: manifest[k] for k in ("bundle_id", "code_sha256", "params_sha256")}}, timings
+    if provenance_path is not None:
+        write_json(provenance_path, ids)
+    return {**metrics, **ids}, timings
