@@ -237,20 +237,25 @@ def _adjacent(ring_ptr, ring_idx, i, j):
 
 
 @njit(cache=True)
+def _ring_stencil(ring_ptr, ring_idx, st, is_vt):
+    """Whether a stencil joins one-ring neighbours: the VT vertex and a triangle corner, or an end of
+    one EE edge and an end of the other."""
+    first = 1 if is_vt else 2
+    for a in range(first):
+        for b in range(first, 4):
+            if _adjacent(ring_ptr, ring_idx, st[a], st[b]):
+                return True
+    return False
+
+
+@njit(cache=True)
 def stencil_separations(idx, is_vt, ring_ptr, ring_idx, separation, neighbour_separation):
     """CCD separation of each stencil (P,): neighbour_separation where the stencil joins one-ring
     neighbours (a VT vertex next to a triangle corner, an EE edge next to the other edge), else
     separation."""
     out = np.full(idx.shape[0], separation)
     for k in range(idx.shape[0]):
-        i = idx[k]
-        if is_vt[k]:
-            near = (_adjacent(ring_ptr, ring_idx, i[0], i[1]) or _adjacent(ring_ptr, ring_idx, i[0], i[2])
-                    or _adjacent(ring_ptr, ring_idx, i[0], i[3]))
-        else:
-            near = (_adjacent(ring_ptr, ring_idx, i[0], i[2]) or _adjacent(ring_ptr, ring_idx, i[0], i[3])
-                    or _adjacent(ring_ptr, ring_idx, i[1], i[2]) or _adjacent(ring_ptr, ring_idx, i[1], i[3]))
-        if near:
+        if _ring_stencil(ring_ptr, ring_idx, idx[k], is_vt[k]):
             out[k] = neighbour_separation
     return out
 
@@ -360,11 +365,7 @@ def proximity_stencils(x, faces, edges, vt, ee, distance, rest_near, ring_ptr, r
                     inside = False
             if not inside:
                 continue
-        neighbours = False
-        for a in range(1 if is_vt else 2):
-            for b in range(1 if is_vt else 2, 4):
-                if _adjacent(ring_ptr, ring_idx, st[a], st[b]):
-                    neighbours = True
+        neighbours = _ring_stencil(ring_ptr, ring_idx, st, is_vt)
         if not neighbours and rest_near.shape[0]:
             key = pair_key(vt[k, 0], vt[k, 1], faces.shape[0], True) if is_vt else \
                 pair_key(ee[k - vt.shape[0], 0], ee[k - vt.shape[0], 1], edges.shape[0], False)

@@ -125,8 +125,9 @@ class SelfCollision:
         The first zone_rounds rounds move impact zones rigidly (then by a translation); after that,
         the vertices of every pair still colliding keep their start positions, which ends since the
         held set only grows; pairs of held vertices that still collide were too close at x0 already
-        (an x0 with crossings, e.g. a learned estimate), and are left as they are. Returns (positions, number of vertices in impact zones). Pinned
-        vertices keep their motion in zones; a zone never takes its members below floor_z.
+        (an x0 with crossings, e.g. a learned estimate), and are left as they are. Returns (positions,
+        number of vertices in impact zones). Pinned vertices keep their motion in zones; a zone never
+        takes its members below floor_z.
         """
         x1 = x1.copy()
         parent = np.arange(self.n_vertices)
