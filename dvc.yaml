@@ -174,7 +174,9 @@ stages:
       - ddm.checkpoint_every
       - ddm.log_every
       - ddm.val_fraction
+      - ddm.history_noise_m
       - ddm.${item.variant}
+      - dynamics_prior
       - simulate.embodiment
       - simulate.hand_radius_m
     outs:
@@ -214,6 +216,8 @@ stages:
       params:
         - seed
         - gnn
+        - dynamics_prior
+        - ddm.future
         - simulate.embodiment
         - simulate.hand_radius_m
       outs:
@@ -428,24 +432,26 @@ plots:
       title: "cloth: vertex MSE (mm^2) per step, ground-truth input"
       x: step
       y:
-        reports/plots/cloth/dynamics_gt.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, no_motion_mse_mm2]
+        reports/plots/cloth/dynamics_gt.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, no_motion_mse_mm2,
+              constant_velocity_mse_mm2]
   - dynamics_perceived_cloth:
       title: "cloth: vertex MSE (mm^2) per step, perceived input"
       x: step
       y:
-        reports/plots/cloth/dynamics_perceived.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, analytical_mse_mm2, 
-              no_motion_mse_mm2]
+        reports/plots/cloth/dynamics_perceived.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, analytical_mse_mm2,
+              no_motion_mse_mm2, constant_velocity_mse_mm2]
   - dynamics_gt_tshirt:
       title: "tshirt: vertex MSE (mm^2) per step, ground-truth input"
       x: step
       y:
-        reports/plots/tshirt/dynamics_gt.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, no_motion_mse_mm2]
+        reports/plots/tshirt/dynamics_gt.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, no_motion_mse_mm2,
+              constant_velocity_mse_mm2]
   - dynamics_perceived_tshirt:
       title: "tshirt: vertex MSE (mm^2) per step, perceived input"
       x: step
       y:
-        reports/plots/tshirt/dynamics_perceived.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, analytical_mse_mm2, 
-              no_motion_mse_mm2]
+        reports/plots/tshirt/dynamics_perceived.csv: [ddm_mse_mm2, transformer_mse_mm2, gnn_mse_mm2, analytical_mse_mm2,
+              no_motion_mse_mm2, constant_velocity_mse_mm2]
   - plan_threshold_cloth:
       title: "cloth: DDM+DPM success rate against the EMD threshold (mm)"
       x: threshold_mm

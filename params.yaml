@@ -77,7 +77,8 @@ fuse:
   workspace_max_m: [0.6, 0.4, 0.8]
 dpm:                      # Diffusion Perception Model (and its regression ablation)
   net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
-  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0}   # the diffusion variant's recipe
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
+              prediction: eps, weighting: uniform}   # eps | x0 | v; uniform | min_snr
   regression: {loss: mse}   # the regression variant's (mse or l1)
   steps: 600
   batch_size: 16
@@ -94,9 +95,11 @@ dpm:                      # Diffusion Perception Model (and its regression ablat
   val_fraction: 0.1
 ddm:                      # Diffusion Dynamics Model (and its regression ablation)
   net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
-  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0}   # the diffusion variant's recipe
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
+              prediction: eps, weighting: uniform}   # eps | x0 | v; uniform | min_snr
   regression: {loss: mse}   # the regression variant's (mse or l1)
   history: 3
+  history_noise_m: 0.0      # training noise on the history positions (against rollout drift)
   future: 5
   commit: 5
   steps: 250
@@ -112,6 +115,11 @@ ddm:                      # Diffusion Dynamics Model (and its regression ablatio
   checkpoint_every: 100
   log_every: 10
   val_fraction: 0.1
+dynamics_prior:           # what every dynamics model (DDM, Transformer, GNN) is told; docs/architecture.md
+  velocity: true          # each vertex's last per-step displacement
+  vertex_action: true     # the action on the grasped vertices of each future frame
+  height: true            # absolute height above the table (positions centred in x-y only)
+  pin_grasp: true         # grasped vertices follow the action exactly (the simulator's grasp is hard)
 gnn:                      # particle-GNN dynamics baseline (AdaptiGraph-style); same data and budget as the DDM
   particles: 100
   radius_m: 0.08

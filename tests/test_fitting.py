@@ -16,10 +16,10 @@ def template():
 
 
 
-def _ddm(template, variant="diffusion"):
+def _ddm(template, variant="diffusion", **recipe):
     net = build_net("ddm", NetParams(preset="tiny"), template, {"n_history": 3, "n_future": 5})
     stats = DynamicsStats(np.zeros(3), np.full(3, 0.01), np.full(3, 0.02), 0.05)
-    return DynamicsPredictor(net, variant, stats, diffusion_steps=20, sample_steps=4)
+    return DynamicsPredictor(net, variant, stats, diffusion_steps=20, sample_steps=4, **recipe)
 
 
 def _dpm(template, variant="diffusion"):
@@ -39,11 +39,7 @@ def _dpm_batch(template, b=2):
     return {"points": torch.randn(b, 64, 3, generator=g), "target": torch.randn(b, template.n_vertices, 3, generator=g)}
 
 
-@pytest.mark.parametrize("kind", ["dpm", "ddm"])
-@pytest.mark.parametrize("variant", ["diffusion", "regression"])
-def test_each_model_overfits_one_batch(template, kind, variant):
-    pred = (_dpm if kind == "dpm" else _ddm)(template, variant)
-    batch = (_dpm_batch if kind == "dpm" else _ddm_batch)(template)
+def _overfit(pred, batch):
     opt = torch.optim.Adam(pred.net.parameters(), lr=1e-2)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, 400)
     losses = []
@@ -55,7 +51,75 @@ def test_each_model_overfits_one_batch(template, kind, variant):
         opt.step()
         sched.step()
         losses.append(loss.item())
+    return losses
+
+
+@pytest.mark.parametrize("kind", ["dpm", "ddm"])
+@pytest.mark.parametrize("variant", ["diffusion", "regression"])
+def test_each_model_overfits_one_batch(template, kind, variant):
+    pred = (_dpm if kind == "dpm" else _ddm)(template, variant)
+    losses = _overfit(pred, (_dpm_batch if kind == "dpm" else _ddm_batch)(template))
     assert losses[-1] < losses[0] / 10
+
+
+@pytest.mark.parametrize("recipe", [{"prediction": "x0"}, {"prediction": "v"}, {"weighting": "min_snr"},
+                                    {"prediction": "x0", "weighting": "min_snr"}, {"schedule": "scaled_linear"}])
+def test_each_diffusion_recipe_option_overfits_one_batch(template, recipe):
+    losses = _overfit(_ddm(template, **recipe), _ddm_batch(template))
+    assert losses[-1] < losses[0] / 10, (recipe, losses[0], losses[-1])
+
+
+def _trained_regression(template):
+    """A regression DDM moved off its zero initialisation, so that its predictions depend on the inputs."""
+    pred = _ddm(template, "regression")
+    with torch.no_grad():
+        for p in pred.net.parameters():
+            p.add_(0.05 * torch.randn(p.shape, generator=torch.Generator().manual_seed(p.numel())))
+    return pred
+
+
+def test_a_rollout_over_any_horizon_gives_the_same_first_steps(template):
+    # Windows never hold invented actions: the last one holds the actions that remain, and the causal
+    # network predicts them as the longer window would, so horizon 7 is the first 7 steps of horizon 10.
+    pred = _trained_regression(template)
+    g = torch.Generator().manual_seed(3)
+    hist = torch.rand(2, 3, template.n_vertices, 3, generator=g)
+    acts = 0.02 * torch.randn(2, 10, 3, generator=g)
+    grasp = torch.zeros(2, 10, dtype=torch.long)
+    long = pred.rollout(hist, grasp, acts)
+    for horizon in (3, 7):
+        torch.testing.assert_close(pred.rollout(hist, grasp[:, :horizon], acts[:, :horizon]), long[:, :, :horizon],
+                                   atol=1e-5, rtol=0)
+
+
+def test_grasped_vertices_follow_the_action_and_a_release_frees_them(template):
+    pred = _trained_regression(template)
+    hist = torch.rand(1, 3, template.n_vertices, 3)
+    acts = torch.tensor([[[0.03, 0.0, 0.01]] * 5])
+    grasp = torch.tensor([[4, 4, 4, -1, -1]])
+    out = pred.predict(hist, grasp, acts)[0, 0]
+    steps = out[:, 4] - torch.cat([hist[0, -1:, 4], out[:-1, 4]])
+    torch.testing.assert_close(steps[:3], acts[0, :3])
+    assert not torch.allclose(steps[3:], acts[0, 3:])
+
+
+def test_a_window_carries_the_grasp_of_every_future_step(template):
+    from uniclothdiff.data.datasets import DynamicsWindows
+    from uniclothdiff.data.episodes import Episode
+
+    v, steps = template.n_vertices, 8
+    pos = np.repeat(template.vertices[None].astype(np.float32), steps + 1, axis=0)
+    pos += np.linspace(0, 0.05, steps + 1, dtype=np.float32)[:, None, None]
+    grasp = np.array([2, 2, 2, 2, -1, 7, 7, 7])  # released, then a regrasp inside the window
+    ep = Episode(pos, np.full((steps, 3), 0.01, np.float32), grasp, pos[:, 0], np.zeros((steps + 1, 1, 11)),
+                 "cloth", 0, 0, "directional", "train")
+    ds = DynamicsWindows([ep], history=3, future=5)
+    mask = ds[0]["grasp_mask"]  # steps 2..6: grasp 2, 2, -1, 7, 7
+    assert mask.shape == (5, v)
+    assert [int(m.argmax()) if m.any() else -1 for m in mask] == [2, 2, -1, 7, 7]
+    # Heights stay absolute (x-y centred only), so the window knows how high the cloth is.
+    np.testing.assert_allclose(ds[0]["history"][-1, :, 2].mean() * ds.stats.pos_scale, pos[2, :, 2].mean(),
+                               atol=1e-5)
 
 
 def test_a_ddm_prediction_sums_displacements_onto_the_last_frame(template):
@@ -105,7 +169,7 @@ def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path,
 
     from uniclothdiff.config import parse_params
     from uniclothdiff.fitting import net_config
-    from uniclothdiff.models.saved import PERCEPTION, load_predictor, make_net, make_predictor, save_model
+    from uniclothdiff.models.saved import PERCEPTION, load_predictor, make_net, make_predictor, model_prior, save_model
 
     params = parse_params(tiny_params_dict())
     stats = PerceptionStats(0.05) if kind in PERCEPTION else DynamicsStats(np.full(3, 1e-3), np.full(3, 0.01),
@@ -117,7 +181,7 @@ def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path,
     mp = getattr(params, kind)
     diffusion = getattr(mp, "diffusion", None)
     variant = "regression"
-    before = make_predictor(kind, net, variant, stats, diffusion)
+    before = make_predictor(kind, net, variant, stats, diffusion, prior=model_prior(net_config(params, kind)))
     save_model(tmp_path / "m", net, kind, "cloth", variant, net_config(params, kind), stats, template, diffusion)
     after = load_predictor(tmp_path / "m", template)
     assert after.config["kind"] == kind

@@ -219,7 +219,10 @@ class NetParams(_Section):
 
 class DiffusionParams(_Section):
     steps: int = Field(1000, ge=2, le=10_000, description="diffusion steps T of training and DDPM sampling")
-    schedule: Literal["linear", "cosine"] = "linear"
+    schedule: Literal["linear", "scaled_linear", "cosine"] = "linear"
+    prediction: Literal["eps", "x0", "v"] = Field("eps", description="what the network predicts")
+    weighting: Literal["uniform", "min_snr"] = Field("uniform", description="loss weighting over timesteps "
+                                                                            "(min_snr: gamma 5)")
     sample_steps: int = Field(10, ge=1, le=10_000, description="DDIM steps at inference")
     eta: float = Field(1.0, ge=0.0, le=1.0, description="DDIM stochasticity (1 = ancestral on the sub-sequence)")
 
@@ -266,6 +269,7 @@ class DPMParams(_ModelTrainParams):
 
 class DDMParams(_ModelTrainParams):
     history: int = Field(3, ge=1, le=32)
+    history_noise_m: float = Field(0.0, ge=0.0, le=0.1, description="training noise on the history positions")
     future: int = Field(5, ge=1, le=64)
     commit: int = Field(5, ge=1, le=64, description="steps committed per autoregressive rollout step")
 
@@ -274,6 +278,15 @@ class DDMParams(_ModelTrainParams):
         if self.commit > self.future:
             raise ValueError(f"commit = {self.commit} must be <= future = {self.future}")
         return self
+
+
+class DynamicsPriorParams(_Section):
+    """What every dynamics model (DDM, regression Transformer, GNN) is told (data.datasets.DynamicsPrior)."""
+
+    velocity: bool = Field(True, description="each vertex's last per-step displacement")
+    vertex_action: bool = Field(True, description="the action on the grasped vertices of each future frame")
+    height: bool = Field(True, description="absolute height above the table (positions centred in x-y only)")
+    pin_grasp: bool = Field(True, description="grasped vertices follow the action exactly")
 
 
 class GNNParams(_TrainParams):
@@ -406,6 +419,7 @@ class Params(_Section):
     fuse: FuseParams = FuseParams()
     dpm: DPMParams = DPMParams()
     ddm: DDMParams = DDMParams()
+    dynamics_prior: DynamicsPriorParams = DynamicsPriorParams()
     gnn: GNNParams = GNNParams()
     template_fit: TemplateFitParams = TemplateFitParams()
     evaluate: EvaluateParams = EvaluateParams()

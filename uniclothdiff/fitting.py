@@ -14,9 +14,11 @@ import numpy as np
 import torch
 
 from .checkpoint import code_fingerprint
-from .data.datasets import dynamics_splits, perception_splits
+from .data.datasets import DynamicsPrior, dynamics_splits, perception_splits
 from .data.npz import sha256_file, write_json
 from .models.saved import PERCEPTION, make_net, make_predictor, save_model
+
+DYNAMICS = ("ddm", "gnn")
 from .training import TrainConfig, train
 
 
@@ -34,12 +36,13 @@ def net_config(params, kind: str) -> dict:
     mp = getattr(params, kind)
     if kind == "dpm":
         return {"preset": mp.net.preset, "overrides": dict(mp.net.overrides)}
+    prior = params.dynamics_prior.model_dump()
     if kind == "ddm":
         return {"preset": mp.net.preset, "overrides": dict(mp.net.overrides), "n_history": mp.history,
-                "n_future": mp.future}
+                "n_future": mp.future, "prior": prior}
     if kind == "gnn":
-        return {k: getattr(mp, k) for k in ("particles", "radius_m", "topk", "hidden", "message_steps", "history",
-                                            "rollout_steps")}
+        return {**{k: getattr(mp, k) for k in ("particles", "radius_m", "topk", "hidden", "message_steps", "history",
+                                               "rollout_steps")}, "prior": prior}
     return {k: getattr(mp, k) for k in ("hidden", "layers", "groups", "group_size")}
 
 
@@ -50,9 +53,11 @@ def splits(params, kind: str, data_dir: Path, hand_radius_m: float = 0.0):
     mp = getattr(params, kind)
     if kind in PERCEPTION:
         return perception_splits(data_dir, mp.val_fraction)
+    prior = DynamicsPrior(**params.dynamics_prior.model_dump())
     if kind == "ddm":
-        return dynamics_splits(data_dir, mp.history, mp.future, mp.val_fraction, hand_radius_m)
-    return dynamics_splits(data_dir, mp.history, mp.rollout_steps, mp.val_fraction, hand_radius_m, GNNWindows)
+        return dynamics_splits(data_dir, mp.history, mp.future, mp.val_fraction, hand_radius_m, prior=prior)
+    return dynamics_splits(data_dir, mp.history, mp.rollout_steps, mp.val_fraction, hand_radius_m, GNNWindows,
+                           prior, val_future=params.ddm.future)
 
 
 def vertex_mse_m2(pred: np.ndarray, truth: np.ndarray) -> float:
@@ -61,7 +66,8 @@ def vertex_mse_m2(pred: np.ndarray, truth: np.ndarray) -> float:
 
 
 def validate(kind: str, predictor, dataset, batch: int = 16, generator_seed: int = 0, max_items: int = 32) -> dict:
-    """Held-out per-vertex MSE (m^2) of one prediction per item (DDIM for diffusion variants).
+    """Held-out per-vertex MSE (m^2) of one prediction per item (DDIM for diffusion variants), over the
+    dataset's windows (for dynamics models: the DDM's ddm.future steps, whatever the model trains on).
 
     At most max_items evenly spaced items, so that validating during training stays cheap.
     """
@@ -78,12 +84,12 @@ def validate(kind: str, predictor, dataset, batch: int = 16, generator_seed: int
             pts = torch.stack([it["points"] for it in items]) * s
             truth = torch.stack([it["target"] for it in items]) * s
             pred = predictor.predict(pts, generator=g)[0]
-        else:
+        else:  # every dynamics model rolls out the same windows (val_steps future steps)
             raw = [dataset.raw(i) for i in chunk]
             hist = torch.from_numpy(np.stack([r[0] for r in raw]))
             truth = hist[:, -1:] + torch.cumsum(torch.from_numpy(np.stack([r[1] for r in raw])), dim=1)
-            pred = predictor.predict(hist, [r[3] for r in raw], torch.from_numpy(np.stack([r[2] for r in raw])),
-                                     generator=g)[0]
+            pred = predictor.rollout(hist, torch.from_numpy(np.stack([r[3] for r in raw])),
+                                     torch.from_numpy(np.stack([r[2] for r in raw])), generator=g)[0]
         errs.append(((pred - truth) ** 2).sum(-1).flatten(1).mean(1))
     return {"mse_m2": float(torch.cat(errs).mean())}
 
@@ -116,7 +122,11 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     diffusion = getattr(mp, "diffusion", None) if variant == "diffusion" else None
     regression = getattr(mp, "regression", None) if variant == "regression" else None
     unread = {"commit", "regression" if variant == "diffusion" else "diffusion"}
-    predictor = make_predictor(kind, net, variant, train_ds.stats, diffusion, hand, regression)
+    prior = DynamicsPrior(**params.dynamics_prior.model_dump()) if kind in DYNAMICS else None
+    noise = mp.history_noise_m if kind == "ddm" else 0.0
+    wrap = lambda n: make_predictor(kind, n, variant, train_ds.stats, diffusion, hand, regression,  # noqa: E731
+                                    *((prior, noise) if prior else ()))
+    predictor = wrap(net)
     fingerprint = {"kind": kind, "params": mp.model_dump(mode="json", exclude=unread), "seed": params.seed,
                    "variant": variant,
                    "data": sha256_file(Path(data_dir) / "manifest.json"), "code": code_fingerprint()}
@@ -124,13 +134,11 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
         _fresh_checkpoints(work_dir, fingerprint)
     val_kind = "dpm" if kind in PERCEPTION else "ddm"
     result = train(net, train_ds, predictor.loss, train_config(mp, params.seed), work_dir,
-                   val_fn=lambda ema: validate(val_kind, make_predictor(kind, ema, variant, train_ds.stats, diffusion,
-                                                                        hand, regression), val_ds),
+                   val_fn=lambda ema: validate(val_kind, wrap(ema), val_ds),
                    live_dir=live_dir)
     if int(os.environ.get("RANK", "0")) != 0:
         return {}
-    val = validate(val_kind, make_predictor(kind, result.model, variant, train_ds.stats, diffusion, hand, regression),
-                   val_ds)
+    val = validate(val_kind, wrap(result.model), val_ds)
     save_model(model_dir, result.model, kind, garment, variant, cfg, train_ds.stats, template, diffusion, hand,
                regression)
     metrics = {"val_mse_m2": val.get("mse_m2"), "final_train_loss": result.final_loss, "steps": result.steps_done,

@@ -5,7 +5,7 @@
 numpy in and out, metres; S samples (1 for deterministic models). Any learned model with a
 `rollout` (DDM, regression Transformer, GNN) fits behind it (LearnedDynamics), as does the analytical
 simulator (baselines.analytical.AnalyticalDynamics, kept apart so that this module imports no simulator:
-the serving path uses LearnedDynamics).
+the serving path uses LearnedDynamics). no_motion and constant_velocity are the reference rows.
 """
 from __future__ import annotations
 
@@ -54,3 +54,10 @@ class LearnedDynamics:
 def no_motion(histories, grasp, actions) -> np.ndarray:
     """Reference model: the cloth stays where it was last seen."""
     return np.repeat(np.asarray(histories)[:, -1:], np.asarray(actions).shape[1], axis=1)[None]
+
+
+def constant_velocity(histories, grasp, actions) -> np.ndarray:
+    """Reference model: every vertex keeps its last per-step displacement."""
+    h = np.asarray(histories)
+    steps = np.arange(1, np.asarray(actions).shape[1] + 1)[None, :, None, None]
+    return (h[:, -1:] + steps * (h[:, -1:] - h[:, -2:-1]))[None]

@@ -77,9 +77,40 @@ def test_dynamics_uses_history_and_actions(template):
     y = net(*inputs)
     assert not torch.allclose(net(x, t, hist + torch.randn_like(hist), grasp, act), y)
     assert not torch.allclose(net(x, t, hist, grasp, act + 1.0), y)
-    # Translating the whole history leaves the prediction unchanged: inputs are relative to its centroid.
-    shifted = net(x, t, hist + torch.tensor([0.3, -0.2, 0.1]), grasp, act)
-    assert torch.allclose(shifted, y, atol=1e-5)
+    # Heights reach the network (the predictor centres positions in x-y only, DynamicsPrior.height).
+    assert not torch.allclose(net(x, t, hist + torch.tensor([0.0, 0.0, 0.1]), grasp, act), y)
+
+
+def test_dynamics_inputs_switch_off(template):
+    # With the velocity and vertex-action priors off, the network cannot tell those inputs apart.
+    net, (inputs, target) = build("dynamics", template)
+    net = DynamicsNet.from_preset("tiny", *template, velocity=False, vertex_action=False, causal=False)
+    adam_steps(net, inputs, target, 5)
+    net.eval()
+    x, t, hist, grasp, act = inputs
+    feats = net.frame_features(x, hist, grasp[:, None].expand(-1, F, -1), act)
+    assert torch.all(feats[..., 3:6] == 0) and torch.all(feats[..., 7:10] == 0)
+    on = DynamicsNet.from_preset("tiny", *template)
+    feats = on.frame_features(x, hist, grasp[:, None].expand(-1, F, -1), act)
+    # The grasped vertex (0) of a future frame carries its action; the others carry none.
+    torch.testing.assert_close(feats[:, H:, 0, 7:10], act)
+    assert torch.all(feats[:, H:, 1:, 7:10] == 0)
+    torch.testing.assert_close(feats[:, H:, :, 3:6], (hist[:, -1] - hist[:, -2])[:, None].expand(-1, F, -1, -1))
+
+
+def test_dynamics_is_causal_in_time(template):
+    # A future frame sees the history, earlier frames and earlier actions only: a short window predicts
+    # exactly the first frames of a long one, whatever the later actions are.
+    net, (inputs, target) = build("dynamics", template)
+    adam_steps(net, inputs, target, 5, lr=1e-2)
+    net.eval()
+    x, t, hist, grasp, act = inputs
+    later = act.clone()
+    later[:, 3:] += 1.0
+    full = net(x, t, hist, grasp, act)
+    torch.testing.assert_close(net(x[:, :3], t, hist, grasp, act[:, :3]), full[:, :3], atol=1e-5, rtol=0)
+    torch.testing.assert_close(net(x, t, hist, grasp, later)[:, :3], full[:, :3], atol=1e-5, rtol=0)
+    assert not torch.allclose(net(x, t, hist, grasp, later)[:, 3:], full[:, 3:])
 
 
 def test_presets_build_at_every_size(template):

@@ -6,7 +6,9 @@ from its top-k nearest particles within a radius (rebuilt from the current posit
 propagation network (node and edge encoders, a few residual message-passing steps) predicts each
 particle's next displacement from relative-position features of the last H frames, particle
 attributes (tool, grasped, height above the table) and the action given to grasped particles.
-Grasped particles follow the action exactly. Particle displacements reach every vertex by the
+Grasped particles follow the action exactly. Each of these end-effector priors is switchable
+(params: dynamics_prior, data.datasets.DynamicsPrior), the same ones the DDM gets; with vertex_action
+off the action still reaches the end-effector particle, the GNN's only way to know it. Particle displacements reach every vertex by the
 inverse-distance interpolation of the models' decoder, computed on the rest template.
 """
 from __future__ import annotations
@@ -15,7 +17,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from ..data.datasets import DynamicsStats, DynamicsWindows
+from ..data.datasets import DynamicsPrior, DynamicsStats, DynamicsWindows, history_centre
 from ..models.decoder import centre_weights
 from ..models.embeddings import mlp
 from ..models.point_encoder import farthest_point_sample
@@ -25,15 +27,15 @@ from ..models.tokenizer import as_tensor
 class GNNWindows(DynamicsWindows):
     """DDM windows with the grasp vertex of every future step (the GNN steps one action at a time).
 
-    Positions are normalised by pos_scale after removing the last frame's x-y centroid only, so
-    heights above the table stay absolute.
+    Positions are normalised by pos_scale after removing the last frame's x-y centroid (the 3-D one
+    without the height prior), so heights above the table stay absolute.
     """
 
     def __getitem__(self, i):
         hist, disp, acts, _ = self.raw(i)
         k, s = self.windows[i]
         e, s_ = self.stats, s + self.history - 1
-        centre = np.r_[hist[-1, :, :2].mean(axis=0), 0.0]
+        centre = history_centre(hist[-1], self.prior.height)
         return {"history": torch.from_numpy(((hist - centre) / e.pos_scale).astype(np.float32)),
                 "grasp": torch.from_numpy(self.episodes[k].grasp[s_:s_ + self.future].astype(np.int64)),
                 "actions": torch.from_numpy((acts / e.action_std).astype(np.float32)),
@@ -47,8 +49,10 @@ class ParticleGNN(nn.Module):
     """
 
     def __init__(self, template_vertices, n_particles: int = 100, radius: float = 0.8, topk: int = 5,
-                 hidden: int = 150, message_steps: int = 3, history: int = 3, vel_scale=(1.0, 1.0, 1.0)):
+                 hidden: int = 150, message_steps: int = 3, history: int = 3, vel_scale=(1.0, 1.0, 1.0),
+                 prior: DynamicsPrior = DynamicsPrior()):
         super().__init__()
+        self.prior = prior
         verts = as_tensor(template_vertices, torch.float32)
         n = min(n_particles, len(verts))
         particles = farthest_point_sample(verts[None], n)[0]
@@ -88,8 +92,12 @@ class ParticleGNN(nn.Module):
         is_tool = torch.zeros(b, m, device=x.device, dtype=x.dtype)
         is_tool[:, -1] = 1.0
         driven = grasped * tool_active[:, None].to(x.dtype)
-        nodes = torch.cat([vel.permute(0, 2, 1, 3).flatten(2), is_tool[..., None], driven[..., None], x[..., 2:],
-                           action[:, None] * driven[..., None]], dim=-1)
+        told = driven if self.prior.vertex_action else driven * is_tool  # who reads the action
+        # Velocities still give the edges their relative motion; the prior switches the node inputs.
+        node_vel = vel if self.prior.velocity else torch.zeros_like(vel)
+        height = x[..., 2:] if self.prior.height else torch.zeros_like(x[..., 2:])
+        nodes = torch.cat([node_vel.permute(0, 2, 1, 3).flatten(2), is_tool[..., None], driven[..., None], height,
+                           action[:, None] * told[..., None]], dim=-1)
         send, valid = self.edges(x, tool_active)
         rows = torch.arange(b, device=x.device)[:, None, None]
         rel = (x[:, :, None] - x[rows, send]) / self.radius
@@ -113,8 +121,9 @@ class GNNPredictor:
 
     variant = "regression"
 
-    def __init__(self, net: ParticleGNN, stats: DynamicsStats, hand_radius_m: float = 0.0):
-        self.net, self.stats, self.hand_radius_m = net, stats, hand_radius_m
+    def __init__(self, net: ParticleGNN, stats: DynamicsStats, hand_radius_m: float = 0.0,
+                 prior: DynamicsPrior = DynamicsPrior()):
+        self.net, self.stats, self.hand_radius_m, self.prior = net, stats, hand_radius_m, prior
 
     def _grasp_flags(self, x_vertices: torch.Tensor, grasp: torch.Tensor) -> torch.Tensor:
         """(B, N+1) 1 on the particle nearest the grasped vertex (for a hand: all within its radius) and the tool."""
@@ -155,11 +164,13 @@ class GNNPredictor:
             out = net(parts, flags, active, actions[:, t])[:, :-1]
             disp = out * std + mean
             step = actions[:, t] * a_std
-            driven = (flags[:, :-1] * active[:, None].to(dt))[..., None]
-            disp = disp * (1 - driven) + step[:, None] * driven  # grasped particles follow the action
+            if self.prior.pin_grasp:  # grasped particles, and the grasped vertex, follow the action
+                driven = (flags[:, :-1] * active[:, None].to(dt))[..., None]
+                disp = disp * (1 - driven) + step[:, None] * driven
             x_next = verts[-1] + net.interpolate(disp)
-            pinned = active[:, None] & (torch.arange(x_next.shape[1], device=dev)[None] == g.clamp_min(0)[:, None])
-            x_next = torch.where(pinned[..., None], (verts[-1] + step[:, None]), x_next)
+            if self.prior.pin_grasp:
+                pinned = active[:, None] & (torch.arange(x_next.shape[1], device=dev)[None] == g.clamp_min(0)[:, None])
+                x_next = torch.where(pinned[..., None], (verts[-1] + step[:, None]), x_next)
             out_x.append(x_next)
             out_d.append((disp - mean) / std)
             verts = verts[1:] + [x_next]
@@ -177,8 +188,7 @@ class GNNPredictor:
 
     def _normalise(self, history_world, actions_world):
         s = self.stats
-        centre = torch.cat([history_world[:, -1, :, :2].mean(dim=1), history_world.new_zeros(len(history_world), 1)],
-                           dim=-1)[:, None, None]
+        centre = history_centre(history_world[:, -1], self.prior.height)
         acts = actions_world / torch.as_tensor(s.action_std, dtype=history_world.dtype, device=history_world.device)
         return (history_world - centre) / s.pos_scale, acts, centre
 
@@ -192,6 +202,7 @@ class GNNPredictor:
 
     @torch.no_grad()
     def predict(self, history_world, grasp, actions_world, samples: int = 1, generator=None, **_) -> torch.Tensor:
-        """The DDM's window interface: one grasp vertex per window (B,), actions (B, F, 3) -> (1, B, F, V, 3)."""
-        g = torch.as_tensor(np.asarray(grasp), dtype=torch.long)[:, None].expand(-1, actions_world.shape[1])
-        return self.rollout(history_world, g, actions_world)
+        """The DDM's window interface: grasp vertex per step (B, F) or per window (B,), actions (B, F, 3)
+        -> (1, B, F, V, 3)."""
+        g = torch.as_tensor(np.asarray(grasp), dtype=torch.long).reshape(len(history_world), -1)
+        return self.rollout(history_world, g.expand(-1, actions_world.shape[1]), actions_world)

@@ -70,23 +70,66 @@ def perception_splits(fuse_dir, val_fraction: float):
 
 @dataclass(frozen=True)
 class DynamicsStats:
-    """Per-axis statistics of per-step displacements and actions, and the position scale (m)."""
+    """Per-axis statistics of per-step displacements and actions, and the position scale (m).
+
+    target_lo / target_hi: the per-axis range of the normalised displacements in the training split
+    (the diffusion sampler clips its x0 estimate to it); None where unknown.
+    """
 
     disp_mean: np.ndarray
     disp_std: np.ndarray
     action_std: np.ndarray
     pos_scale: float
+    target_lo: np.ndarray | None = None
+    target_hi: np.ndarray | None = None
 
     def as_tensors(self) -> dict[str, torch.Tensor]:
-        return {"disp_mean": torch.tensor(self.disp_mean, dtype=torch.float32),
-                "disp_std": torch.tensor(self.disp_std, dtype=torch.float32),
-                "action_std": torch.tensor(self.action_std, dtype=torch.float32),
-                "pos_scale": torch.tensor([self.pos_scale], dtype=torch.float32)}
+        out = {"disp_mean": torch.tensor(self.disp_mean, dtype=torch.float32),
+               "disp_std": torch.tensor(self.disp_std, dtype=torch.float32),
+               "action_std": torch.tensor(self.action_std, dtype=torch.float32),
+               "pos_scale": torch.tensor([self.pos_scale], dtype=torch.float32)}
+        if self.target_lo is not None:
+            out.update(target_lo=torch.tensor(self.target_lo, dtype=torch.float32),
+                       target_hi=torch.tensor(self.target_hi, dtype=torch.float32))
+        return out
 
     @staticmethod
     def from_tensors(t) -> "DynamicsStats":
+        rng = (t["target_lo"].numpy(), t["target_hi"].numpy()) if "target_lo" in t else (None, None)
         return DynamicsStats(t["disp_mean"].numpy(), t["disp_std"].numpy(), t["action_std"].numpy(),
-                             float(t["pos_scale"][0]))
+                             float(t["pos_scale"][0]), *rng)
+
+
+@dataclass(frozen=True)
+class DynamicsPrior:
+    """What every dynamics model (the DDM, its regression ablation, the GNN) is told beyond the
+    history positions, the grasp mask and the action tokens (params: dynamics_prior).
+
+    velocity: each vertex's last per-step displacement; vertex_action: the action written on the
+    grasped vertices of each future frame; height: positions keep their height above the table
+    (centred in x-y only; off: centred in 3-D); pin_grasp: grasped vertices follow the action exactly
+    (the simulator's grasp is a hard constraint).
+    """
+
+    velocity: bool = True
+    vertex_action: bool = True
+    height: bool = True
+    pin_grasp: bool = True
+
+
+
+def history_centre(last_frame, height: bool):
+    """The point a window's positions are taken relative to: the last frame's centroid, with z = 0
+    (the table) when heights stay absolute. numpy (V, 3) -> (3,) or torch (B, V, 3) -> (B, 1, 1, 3)."""
+    if isinstance(last_frame, np.ndarray):
+        c = last_frame.mean(axis=0)
+        if height:
+            c[2] = 0.0
+        return c
+    c = last_frame.mean(dim=1)
+    if height:
+        c = torch.cat([c[:, :2], c.new_zeros(len(c), 1)], dim=1)
+    return c[:, None, None]
 
 
 def grasp_mask(positions: np.ndarray, vertex: int, hand_radius_m: float = 0.0) -> np.ndarray:
@@ -103,8 +146,8 @@ class DynamicsWindows(torch.utils.data.Dataset):
     """Every window of H history frames and F future steps inside the given episodes."""
 
     def __init__(self, episodes, history: int, future: int, stats: DynamicsStats | None = None,
-                 hand_radius_m: float = 0.0):
-        self.history, self.future, self.hand_radius_m = history, future, hand_radius_m
+                 hand_radius_m: float = 0.0, prior: DynamicsPrior = DynamicsPrior()):
+        self.history, self.future, self.hand_radius_m, self.prior = history, future, hand_radius_m, prior
         self.episodes = [e for e in episodes if e.n_steps >= history - 1 + future]
         if not self.episodes:
             raise ValueError(f"no episode is long enough for {history} history frames and {future} future steps")
@@ -116,30 +159,40 @@ class DynamicsWindows(torch.utils.data.Dataset):
         acts = np.concatenate([e.actions for e in self.episodes])
         rel = np.concatenate([(e.positions - e.positions.mean(axis=1, keepdims=True)).reshape(-1, 3)
                               for e in self.episodes])
-        return DynamicsStats(disp.mean(0), np.maximum(disp.std(0), 1e-6), np.maximum(acts.std(0), 1e-6),
-                             float(rel.std()) or 1.0)
+        mean, std = disp.mean(0), np.maximum(disp.std(0), 1e-6)
+        norm = (disp - mean) / std
+        return DynamicsStats(mean, std, np.maximum(acts.std(0), 1e-6), float(rel.std()) or 1.0,
+                             norm.min(0), norm.max(0))
 
     def raw(self, i):
-        """Window i in metres: history (H,V,3), future displacements (F,V,3), actions (F,3), grasp vertex."""
+        """Window i in metres: history (H,V,3), future displacements (F,V,3), actions (F,3), and the
+        grasped vertex of each future step (F,) (-1: released)."""
         k, s = self.windows[i]
         e, H, F = self.episodes[k], self.history, self.future
         hist = e.positions[s:s + H]
         fut = e.positions[s + H - 1:s + H + F]
-        return hist, np.diff(fut, axis=0), e.actions[s + H - 1:s + H - 1 + F], int(e.grasp[s + H - 1])
+        return (hist, np.diff(fut, axis=0), e.actions[s + H - 1:s + H - 1 + F],
+                np.asarray(e.grasp[s + H - 1:s + H - 1 + F], dtype=np.int64))
 
     def __len__(self):
         return len(self.windows)
 
     def __getitem__(self, i):
-        hist, disp, acts, vertex = self.raw(i)
-        return normalise_window(hist, acts, vertex, self.stats, self.hand_radius_m, disp)
+        hist, disp, acts, grasp = self.raw(i)
+        return normalise_window(hist, acts, grasp, self.stats, self.hand_radius_m, disp, self.prior.height)
 
 
-def normalise_window(hist, actions, vertex, stats: DynamicsStats, hand_radius_m=0.0, disp=None) -> dict:
-    """Model inputs of one window (and its target when disp is given)."""
-    centre = hist[-1].mean(axis=0)
+def grasp_masks(positions: np.ndarray, grasp, hand_radius_m: float = 0.0) -> np.ndarray:
+    """(F, V) float32: the grasp mask of each future step, on the positions where the window starts."""
+    return np.stack([grasp_mask(positions, int(g), hand_radius_m) for g in np.asarray(grasp).reshape(-1)])
+
+
+def normalise_window(hist, actions, grasp, stats: DynamicsStats, hand_radius_m=0.0, disp=None,
+                     height: bool = True) -> dict:
+    """Model inputs of one window (and its target when disp is given); grasp is the vertex of each future step."""
+    centre = history_centre(hist[-1], height)
     item = {"history": torch.from_numpy(((hist - centre) / stats.pos_scale).astype(np.float32)),
-            "grasp_mask": torch.from_numpy(grasp_mask(hist[-1], vertex, hand_radius_m)),
+            "grasp_mask": torch.from_numpy(grasp_masks(hist[-1], grasp, hand_radius_m)),
             "actions": torch.from_numpy((np.asarray(actions) / stats.action_std).astype(np.float32))}
     if disp is not None:
         item["target"] = torch.from_numpy(((disp - stats.disp_mean) / stats.disp_std).astype(np.float32))
@@ -147,20 +200,23 @@ def normalise_window(hist, actions, vertex, stats: DynamicsStats, hand_radius_m=
 
 
 def dynamics_splits(sim_dir, history: int, future: int, val_fraction: float, hand_radius_m: float = 0.0,
-                    windows=None):
+                    windows=None, prior: DynamicsPrior = DynamicsPrior(), val_future: int | None = None):
     """Train / validation / test window datasets of a simulate output (stats from train only).
 
-    windows is the dataset class (DynamicsWindows, or a subclass with other item tensors).
+    windows is the training dataset class (DynamicsWindows, or a subclass with other item tensors);
+    validation and test windows are DynamicsWindows of val_future steps (default: future), so that
+    models trained on different window lengths validate on the same ones.
     """
     windows = windows or DynamicsWindows
     eps = list(read_episodes(sim_dir))
     train_idx, val_idx = split_train_val([e.index for e in eps if e.split == "train"], val_fraction)
     train = windows([e for e in eps if e.index in train_idx and e.split == "train"], history, future,
-                            hand_radius_m=hand_radius_m)
+                    hand_radius_m=hand_radius_m, prior=prior)
 
     def pick(keep):
         try:
-            return windows(keep, history, future, train.stats, hand_radius_m) if keep else None
+            return DynamicsWindows(keep, history, val_future or future, train.stats, hand_radius_m,
+                                   prior) if keep else None
         except ValueError:
             return None
 

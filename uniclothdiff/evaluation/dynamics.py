@@ -65,7 +65,7 @@ def dynamics_table(rollouts: dict, cases: list[Case], emd_points: int, seed: int
     table = {"methods": {}, "uncertainty": {}, "episodes": len(cases), "horizon": cases[0].horizon,
              "start_frame": cases[0].start}
     curves = {}
-    for name, pred in rollouts.items():
+    for name, pred in with_sample_means(rollouts).items():
         per = score_many(pred[0], truth, emd_points, seed)  # (B, T) per metric
         table["methods"][name] = {**row({m: per[m].mean(axis=1) for m in METRICS}),
                                   "final_step_mse_mm2": summary(per["mse_mm2"][:, -1])}
@@ -73,6 +73,17 @@ def dynamics_table(rollouts: dict, cases: list[Case], emd_points: int, seed: int
         if pred.shape[0] > 1:
             table["uncertainty"][name] = uncertainty(pred, truth)
     return table, curves
+
+
+def with_sample_means(predictions: dict) -> dict:
+    """The predictions, and for each method with several samples (S, ...) its first sample (the
+    method's row) followed by `<method>_mean`, the mean of its samples, as a method of its own."""
+    out = {}
+    for name, pred in predictions.items():
+        out[name] = pred
+        if pred.shape[0] > 1:
+            out[f"{name}_mean"] = pred.mean(axis=0, keepdims=True)
+    return out
 
 
 def mse_ratios(table: dict, reference: str) -> dict:

@@ -1,7 +1,7 @@
 """Perception table (the paper's Table 1): template-ordered mesh estimates from fused clouds.
 
 Every method sees the same held-out observations. A diffusion model's row scores its first
-sample; its other samples give the uncertainty block. Real-world columns need captures (no
+sample, its `<name>_mean` row the mean of its samples; the samples' spread gives the uncertainty block. Real-world columns need captures (no
 ground-truth mesh): they compare the estimate with the captured cloud itself.
 """
 from __future__ import annotations
@@ -56,6 +56,7 @@ def perception_table(methods: dict, observations: list, emd_points: int, samples
             estimates[name] = est[0]
         if est.shape[0] > 1:
             table["uncertainty"][name] = uncertainty(est, truth)
+            table["methods"][f"{name}_mean"] = row(score_many(est.mean(axis=0), truth, emd_points, seed))
         if captures:
             cap = estimate(predictor, np.stack([c.points for c in captures]), 1, seed)[0]
             real[name] = capture_scores(cap, [c.points for c in captures], emd_points, seed)

@@ -20,7 +20,7 @@ from ..data.episodes import read_episodes
 from ..data.npz import write_json, write_npz, write_text
 from ..data.observations import read_observations
 from ..models.saved import load_predictor
-from ..rollouts import LearnedDynamics, no_motion
+from ..rollouts import LearnedDynamics, constant_velocity, no_motion
 from .dynamics import case_arrays, dynamics_table, make_cases, mse_ratios
 from .examples import dynamics_examples, perception_examples
 from .perception import estimate, perception_table
@@ -105,6 +105,7 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
         if key == "dynamics_perceived":
             rollouts["analytical"] = analytical(hist, grasp, actions)
         rollouts["no_motion"] = no_motion(hist, grasp, actions)
+        rollouts["constant_velocity"] = constant_velocity(hist, grasp, actions)
         tables[key], curves[key] = dynamics_table(rollouts, cases, ev.emd_points, seed)
         examples.update(dynamics_examples(key, rollouts, cases, hist))
         tables[key]["ratios"] = mse_ratios(tables[key], "ddm")

@@ -33,11 +33,12 @@ class Attention(nn.Module):
         self.kv = nn.Linear(kv_dim or dim, 2 * dim)
         self.proj = nn.Linear(dim, dim)
 
-    def forward(self, x: torch.Tensor, kv: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, kv: torch.Tensor | None = None, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """mask: bool, True where a query may attend a key, broadcast to (B, heads, L, M)."""
         b, n, d = x.shape
         k, v = self.kv(x if kv is None else kv).chunk(2, dim=-1)
         q, k, v = (t.unflatten(-1, (self.heads, -1)).transpose(1, 2) for t in (self.q(x), k, v))
-        y = F.scaled_dot_product_attention(q, k, v, dropout_p=self.dropout if self.training else 0.0)
+        y = F.scaled_dot_product_attention(q, k, v, attn_mask=mask, dropout_p=self.dropout if self.training else 0.0)
         return self.proj(y.transpose(1, 2).reshape(b, n, d))
 
 
@@ -58,13 +59,15 @@ class TransformerBlock(nn.Module):
         self.mlp = nn.Sequential(mlp([dim, int(dim * mlp_ratio), dim]), nn.Dropout(dropout))
         self.ada = adaln(dim, 9)
 
-    def forward(self, x: torch.Tensor, c: torch.Tensor, cond: torch.Tensor | None = None) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, c: torch.Tensor, cond: torch.Tensor | None = None,
+                cond_mask: torch.Tensor | None = None) -> torch.Tensor:
+        """cond_mask: bool (B, 1, 1, M), the cond tokens each item may attend (None: all)."""
         s1, sc1, g1, s2, sc2, g2, s3, sc3, g3 = self.ada(c).chunk(9, dim=-1)
         x = x + g1[:, None] * self.attn(modulate(self.norm1(x), s1, sc1))
         if cond is not None:
             if self.cross is None:
                 raise ValueError("TransformerBlock: got cond tokens but was built with cond_dim=None")
-            x = x + g2[:, None] * self.cross(modulate(self.norm2(x), s2, sc2), cond)
+            x = x + g2[:, None] * self.cross(modulate(self.norm2(x), s2, sc2), cond, cond_mask)
         return x + g3[:, None] * self.mlp(modulate(self.norm3(x), s3, sc3))
 
 
@@ -77,10 +80,11 @@ class TemporalAttention(nn.Module):
         self.attn = Attention(dim, heads, dropout=dropout)
         self.ada = adaln(dim, 3)
 
-    def forward(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+    def forward(self, x: torch.Tensor, c: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """mask: bool (T, T), True where frame i may attend frame j (None: every frame)."""
         b, t, p, d = x.shape
         shift, scale, gate = (m[:, None, None] for m in self.ada(c).chunk(3, dim=-1))
         h = self.norm(x) * (1 + scale) + shift
         # Patches become the batch so attention runs over the T frames of each patch.
-        h = self.attn(h.transpose(1, 2).reshape(b * p, t, d)).reshape(b, p, t, d).transpose(1, 2)
+        h = self.attn(h.transpose(1, 2).reshape(b * p, t, d), mask=mask).reshape(b, p, t, d).transpose(1, 2)
         return x + gate * h

@@ -1,8 +1,10 @@
-"""Model-agnostic Gaussian diffusion: noise schedules, the epsilon-prediction loss, DDPM and DDIM samplers.
+"""Model-agnostic Gaussian diffusion: noise schedules, the training loss, DDPM and DDIM samplers.
 
-The denoiser is any callable ``eps_fn(x_t, t) -> eps`` where ``x_t`` is (B, ...) and ``t`` is a (B,)
+The samplers take any callable ``eps_fn(x_t, t) -> eps`` where ``x_t`` is (B, ...) and ``t`` is a (B,)
 long tensor of timesteps in [0, steps). Timestep ``-1`` stands for "clean data" (abar = 1), so the
-last sampler step from ``t`` to ``-1`` returns the predicted x0.
+last sampler step from ``t`` to ``-1`` returns the predicted x0. A network may predict epsilon, x0 or
+v (Salimans & Ho 2022); ``as_eps_fn`` turns its output into epsilon, and ``diffusion_loss`` trains it
+with a uniform or a min-SNR (Hang et al. 2023) weighting over timesteps.
 """
 from __future__ import annotations
 
@@ -13,6 +15,9 @@ import torch
 import torch.nn.functional as F
 
 EpsFn = Callable[[torch.Tensor, torch.Tensor], torch.Tensor]
+SCHEDULES = ("linear", "scaled_linear", "cosine")
+PREDICTIONS = ("eps", "x0", "v")
+WEIGHTINGS = ("uniform", "min_snr")
 
 
 class NoiseSchedule:
@@ -27,10 +32,12 @@ class NoiseSchedule:
         self.steps, self.schedule = int(steps), schedule
         if schedule == "linear":
             betas = torch.linspace(beta_start, beta_end, self.steps, dtype=torch.float64)
+        elif schedule == "scaled_linear":  # linear in sqrt(beta) (Stable Diffusion's, the official code's)
+            betas = torch.linspace(beta_start ** 0.5, beta_end ** 0.5, self.steps, dtype=torch.float64) ** 2
         elif schedule == "cosine":
             betas = _cosine_betas(self.steps)
         else:
-            raise ValueError(f"unknown schedule {schedule!r}, expected 'linear' or 'cosine'")
+            raise ValueError(f"unknown schedule {schedule!r}, expected one of {SCHEDULES}")
         self.betas = betas
         self.alphas = 1.0 - betas
         self.alphas_cumprod = torch.cumprod(self.alphas, dim=0)
@@ -89,21 +96,61 @@ def _gather(values: torch.Tensor, t: torch.Tensor, like: torch.Tensor) -> torch.
     return out.view(-1, *([1] * (like.dim() - 1)))
 
 
-def diffusion_loss(eps_fn: EpsFn, schedule: NoiseSchedule, x0: torch.Tensor,
-                   generator: torch.Generator | None = None) -> torch.Tensor:
-    """Epsilon-prediction MSE at a uniformly drawn timestep per sample."""
+def _check(name: str, value: str, allowed: tuple) -> str:
+    if value not in allowed:
+        raise ValueError(f"{name} = {value!r}: must be one of {allowed}")
+    return value
+
+
+def as_eps_fn(model_fn: EpsFn, schedule: NoiseSchedule, prediction: str = "eps") -> EpsFn:
+    """The sampler's eps_fn of a network that predicts epsilon, x0 or v."""
+    _check("prediction", prediction, PREDICTIONS)
+    if prediction == "eps":
+        return model_fn
+
+    def eps_fn(x_t, t):
+        out = model_fn(x_t, t)
+        if prediction == "x0":
+            return schedule.predict_eps(x_t, t, out)
+        a = schedule.abar(_as_t(t, x_t), x_t)
+        return (1.0 - a).sqrt() * x_t + a.sqrt() * out  # v = sqrt(abar) eps - sqrt(1 - abar) x0
+
+    return eps_fn
+
+
+def diffusion_loss(model_fn: EpsFn, schedule: NoiseSchedule, x0: torch.Tensor,
+                   generator: torch.Generator | None = None, prediction: str = "eps",
+                   weighting: str = "uniform", snr_gamma: float = 5.0) -> torch.Tensor:
+    """MSE of the network's target (epsilon, x0 or v) at a uniformly drawn timestep per sample.
+
+    weighting "min_snr" weights each sample by min(SNR, gamma) in x0 units, i.e. min(SNR, gamma) / SNR
+    for epsilon and min(SNR, gamma) / (SNR + 1) for v; "uniform" leaves the chosen target unweighted.
+    """
+    _check("prediction", prediction, PREDICTIONS)
+    _check("weighting", weighting, WEIGHTINGS)
     t = torch.randint(0, schedule.steps, (x0.shape[0],), generator=generator, device=x0.device)
     noise = torch.randn(x0.shape, generator=generator, device=x0.device, dtype=x0.dtype)
-    return F.mse_loss(eps_fn(schedule.q_sample(x0, t, noise), t), noise)
+    out = model_fn(schedule.q_sample(x0, t, noise), t)
+    a = schedule.abar(t, x0)
+    target = {"eps": noise, "x0": x0, "v": a.sqrt() * noise - (1.0 - a).sqrt() * x0}[prediction]
+    if weighting == "uniform":
+        return F.mse_loss(out, target)
+    snr = a / (1.0 - a)
+    w = snr.clamp(max=snr_gamma) / {"eps": snr, "x0": torch.ones_like(snr), "v": snr + 1.0}[prediction]
+    return (w * (out - target) ** 2).mean()
 
 
 def _x0_and_eps(eps_fn: EpsFn, schedule: NoiseSchedule, x_t: torch.Tensor, t: torch.Tensor,
                 clip_x0: float | None):
-    """Predicted x0 and eps; after clipping x0, eps is recomputed so the two stay consistent with x_t."""
+    """Predicted x0 and eps; after clipping x0, eps is recomputed so the two stay consistent with x_t.
+
+    clip_x0: a bound b (x0 in [-b, b]) or a (lo, hi) pair of tensors broadcasting against x0 (per axis).
+    """
     eps = eps_fn(x_t, t)
     x0 = schedule.predict_x0(x_t, t, eps)
     if clip_x0 is not None:
-        x0 = x0.clamp(-clip_x0, clip_x0)
+        lo, hi = clip_x0 if isinstance(clip_x0, tuple) else (-clip_x0, clip_x0)
+        x0 = x0.clamp(lo, hi)
         eps = schedule.predict_eps(x_t, t, x0)
     return x0, eps
 

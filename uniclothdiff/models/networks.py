@@ -6,7 +6,7 @@ import inspect
 import torch
 import torch.nn as nn
 
-from .blocks import TemporalAttention, TransformerBlock
+from .blocks import TemporalAttention, TransformerBlock, adaln, modulate
 from .decoder import VertexDecoder
 from .embeddings import FourierActionEmbedding, TimestepEmbedder
 from .point_encoder import PointCloudEncoder
@@ -16,17 +16,17 @@ from .tokenizer import MeshTokenizer
 PRESETS: dict[str, dict] = {
     "tiny": dict(dim=32, heads=2, layers=1, cond_dim=32, tokenizer_hidden=32, pc_groups=16, pc_group_size=8,
                  pc_hidden=(16, 32), pc_pos_dim=16, decoder_hidden=(64, 32), mlp_ratio=2.0,
-                 n_history=3, n_future=5, action_freqs=8, action_hidden=(32, 32)),
+                 n_history=3, n_future=5, action_freqs=8, action_hidden=(32, 32), causal=True),
     "small": dict(dim=128, heads=4, layers=2, cond_dim=128, tokenizer_hidden=64, pc_groups=64, pc_group_size=16,
                   pc_hidden=(64, 128), pc_pos_dim=64, decoder_hidden=(128, 64), mlp_ratio=4.0,
-                  n_history=3, n_future=5, action_freqs=8, action_hidden=(128, 128)),
+                  n_history=3, n_future=5, action_freqs=8, action_hidden=(128, 128), causal=True),
     # The default study on a 2-core CPU: a quarter of "small"'s DDM cost.
     "cpu": dict(dim=64, heads=4, layers=2, cond_dim=64, tokenizer_hidden=32, pc_groups=32, pc_group_size=16,
                 pc_hidden=(32, 64), pc_pos_dim=32, decoder_hidden=(64, 32), mlp_ratio=4.0,
-                n_history=3, n_future=5, action_freqs=8, action_hidden=(64, 64)),
+                n_history=3, n_future=5, action_freqs=8, action_hidden=(64, 64), causal=True),
     "paper": dict(dim=16 * 88, heads=16, layers=4, cond_dim=1024, tokenizer_hidden=128, pc_groups=256,
                   pc_group_size=64, pc_hidden=(128, 512), pc_pos_dim=128, decoder_hidden=(512, 256), mlp_ratio=4.0,
-                  n_history=3, n_future=5, action_freqs=8, action_hidden=(512, 512)),
+                  n_history=3, n_future=5, action_freqs=8, action_hidden=(512, 512), causal=True),
 }
 
 
@@ -67,20 +67,33 @@ class PerceptionNet(_FromPreset, nn.Module):
 
 
 class DynamicsNet(_FromPreset, nn.Module):
-    """DDM denoiser: noisy future displacements x (B, F, V, 3), t (B,), history (B, H, V, 3),
-    grasp_mask (B, V), actions (B, F, 3) -> (B, F, V, 3).
+    """DDM denoiser: noisy future displacements x (B, F, V, 3), t (B,), history (B, H, V, 3), the grasp
+    mask of each future step (B, F, V) (or (B, V) for all of them) and actions (B, F, 3) -> (B, F, V, 3).
 
-    The regression ablation is the same network fed x = 0 and t = 0.
+    Inputs are normalised: positions in pos_scale units, actions in action_std units, x in the target's
+    units (displacement minus mean over std). vel_gain and act_gain turn a position difference and an
+    action into those target units, so the velocity and vertex-action inputs (DynamicsPrior) read like
+    the displacement the network predicts. With causal=True a future frame attends the history and the
+    future frames up to itself only, and the actions up to its own: physics is causal, and a window of
+    F' < F frames then predicts exactly the first F' frames of a longer one. The regression ablation is
+    the same network fed x = 0 and t = 0.
     """
 
-    IN_DIM = 8  # [history position (3), grasp (1), future x (3), frame-type flag (1)]
+    # [position (3), velocity (3), grasp (1), action on the vertex (3), future x (3), future flag (1)];
+    # future frames carry the last observed position and velocity.
+    IN_DIM = 14
 
     def __init__(self, vertices, patch_of_vertex, patch_centres, dim: int, heads: int, layers: int,
                  cond_dim: int, tokenizer_hidden: int, decoder_hidden: tuple[int, ...], mlp_ratio: float = 4.0,
                  n_history: int = 3, n_future: int = 5, action_freqs: int = 8,
-                 action_hidden: tuple[int, ...] = (512, 512), dropout: float = 0.0):
+                 action_hidden: tuple[int, ...] = (512, 512), dropout: float = 0.0, causal: bool = True,
+                 velocity: bool = True, vertex_action: bool = True, vel_gain=(1.0, 1.0, 1.0),
+                 act_gain=(1.0, 1.0, 1.0)):
         super().__init__()
-        self.n_history, self.n_future = n_history, n_future
+        self.n_history, self.n_future, self.causal = n_history, n_future, bool(causal)
+        self.velocity, self.vertex_action = bool(velocity), bool(vertex_action)
+        self.register_buffer("vel_gain", torch.as_tensor(vel_gain, dtype=torch.float32).reshape(3))
+        self.register_buffer("act_gain", torch.as_tensor(act_gain, dtype=torch.float32).reshape(3))
         self.t_embed = TimestepEmbedder(dim)
         self.tokenizer = MeshTokenizer(self.IN_DIM, tokenizer_hidden, dim, vertices, patch_of_vertex, patch_centres)
         self.actions = FourierActionEmbedding(action_freqs, tuple(action_hidden), cond_dim)
@@ -89,19 +102,37 @@ class DynamicsNet(_FromPreset, nn.Module):
         self.frame_embed = nn.Parameter(torch.randn(n_history + n_future, 1, dim) * 0.02)
         self.spatial = nn.ModuleList(TransformerBlock(dim, heads, cond_dim, mlp_ratio, dropout) for _ in range(layers))
         self.temporal = nn.ModuleList(TemporalAttention(dim, heads, dropout) for _ in range(layers))
-        self.norm = nn.LayerNorm(dim)
+        self.norm = nn.LayerNorm(dim, elementwise_affine=False)
+        self.final_ada = adaln(dim, 2)  # the decoder sees t too (DiT's final layer)
         self.decoder = VertexDecoder(dim, tokenizer_hidden, tuple(decoder_hidden), 3, vertices, patch_centres)
 
-    def frame_features(self, x: torch.Tensor, history: torch.Tensor, grasp_mask: torch.Tensor) -> torch.Tensor:
+    def frame_features(self, x: torch.Tensor, history: torch.Tensor, grasp_mask: torch.Tensor,
+                       actions: torch.Tensor) -> torch.Tensor:
         """Per-frame per-vertex inputs (B, H+F, V, IN_DIM), history frames first."""
         b, f, v, _ = x.shape
         h = history.shape[1]
-        # Relative to the last observed centroid, so the model is blind to where the cloth lies on the table.
-        hist = history - history[:, -1:].mean(dim=2, keepdim=True)
-        grasp = grasp_mask.to(x.dtype)[:, None, :, None]
-        past = torch.cat([hist, grasp.expand(b, h, v, 1), x.new_zeros(b, h, v, 4)], dim=-1)
-        future = torch.cat([x.new_zeros(b, f, v, 3), grasp.expand(b, f, v, 1), x, x.new_ones(b, f, v, 1)], dim=-1)
+        grasp = grasp_mask.to(x.dtype)[..., None]  # (B, F, V, 1)
+        vel = torch.diff(history, dim=1, prepend=history[:, :1]) * self.vel_gain
+        if not self.velocity:
+            vel = torch.zeros_like(vel)
+        act = actions[:, :, None, :] * self.act_gain * grasp
+        if not self.vertex_action:
+            act = torch.zeros_like(act)
+        past = torch.cat([history, vel, grasp[:, :1].expand(b, h, v, 1), x.new_zeros(b, h, v, 7)], dim=-1)
+        future = torch.cat([history[:, -1:].expand(b, f, v, 3), vel[:, -1:].expand(b, f, v, 3), grasp, act, x,
+                            x.new_ones(b, f, v, 1)], dim=-1)
         return torch.cat([past, future], dim=1)
+
+    def masks(self, f: int, device) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+        """Causal masks: frames (T, T) for the temporal attention, actions (T, F) for the cross-attention
+        (a history frame attends the first action only). None, None when not causal."""
+        if not self.causal:
+            return None, None
+        h = self.n_history
+        i = torch.arange(h + f, device=device)
+        frames = (i[None] < h) | ((i[:, None] >= h) & (i[None] <= i[:, None]))
+        acts = torch.arange(f, device=device)[None] <= (i[:, None] - h).clamp_min(0)
+        return frames, acts
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, history: torch.Tensor, grasp_mask: torch.Tensor,
                 actions: torch.Tensor) -> torch.Tensor:
@@ -109,17 +140,23 @@ class DynamicsNet(_FromPreset, nn.Module):
         if history.shape[1] != self.n_history or f > self.n_future:
             raise ValueError(f"DynamicsNet: built for {self.n_history} history / <= {self.n_future} future frames, "
                              f"got {history.shape[1]} / {f}")
+        if grasp_mask.dim() == 2:  # one mask for the whole window
+            grasp_mask = grasp_mask[:, None].expand(b, f, v)
         frames = self.n_history + f
         c = self.t_embed(t)
         cond = self.actions(actions) + self.action_step[:f]
-        tokens, skip = self.tokenizer(self.frame_features(x, history, grasp_mask).flatten(0, 1))
+        tokens, skip = self.tokenizer(self.frame_features(x, history, grasp_mask, actions).flatten(0, 1))
         tokens = tokens.unflatten(0, (b, frames)) + self.frame_embed[:frames]  # (B, T, P, dim)
+        frame_mask, act_mask = self.masks(f, x.device)
+        if act_mask is not None:
+            act_mask = act_mask.repeat(b, 1)[:, None, None]  # (B*T, 1, 1, F)
         # Spatial blocks see every frame as its own batch item, sharing c and the action tokens.
         c_frames = c.repeat_interleave(frames, dim=0)
         cond_frames = cond.repeat_interleave(frames, dim=0)
         for spatial, temporal in zip(self.spatial, self.temporal):
-            tokens = spatial(tokens.flatten(0, 1), c_frames, cond_frames).unflatten(0, (b, frames))
-            tokens = temporal(tokens, c)
-        future = self.norm(tokens[:, self.n_history:]).flatten(0, 1)
+            tokens = spatial(tokens.flatten(0, 1), c_frames, cond_frames, act_mask).unflatten(0, (b, frames))
+            tokens = temporal(tokens, c, frame_mask)
+        shift, scale = self.final_ada(c).repeat_interleave(f, dim=0).chunk(2, dim=-1)
+        future = modulate(self.norm(tokens[:, self.n_history:].flatten(0, 1)), shift, scale)
         skip = skip.unflatten(0, (b, frames))[:, self.n_history:].flatten(0, 1)
         return self.decoder(future, skip).unflatten(0, (b, f))

@@ -10,8 +10,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..data.datasets import DynamicsStats, PerceptionStats, grasp_mask
-from .diffusion import NoiseSchedule, ddim_sample, ddpm_sample, diffusion_loss
+from ..data.datasets import DynamicsPrior, DynamicsStats, PerceptionStats, grasp_mask, history_centre
+from .diffusion import NoiseSchedule, as_eps_fn, ddim_sample, ddpm_sample, diffusion_loss
 
 VARIANTS = ("diffusion", "regression")
 REGRESSION_LOSSES = {"mse": F.mse_loss, "l1": F.l1_loss}  # params: dpm/ddm.regression.loss
@@ -34,21 +34,40 @@ def _regression_loss(name: str):
 CLIP_X0 = 3.0
 
 
-def _sample(eps_fn, schedule, shape, sample_steps, eta, generator, device):
+def _sample(eps_fn, schedule, shape, sample_steps, eta, generator, device, clip_x0=CLIP_X0):
     if sample_steps >= schedule.steps and eta == 1.0:
-        return ddpm_sample(eps_fn, schedule, shape, generator=generator, device=device, clip_x0=CLIP_X0)
+        return ddpm_sample(eps_fn, schedule, shape, generator=generator, device=device, clip_x0=clip_x0)
     return ddim_sample(eps_fn, schedule, shape, steps=sample_steps, eta=eta, generator=generator, device=device,
-                       clip_x0=CLIP_X0)
+                       clip_x0=clip_x0)
+
+
+class _Diffusion:
+    """The diffusion recipe of a predictor: schedule, what the network predicts, loss weighting, sampler."""
+
+    def __init__(self, steps: int, schedule: str, sample_steps: int, eta: float, prediction: str = "eps",
+                 weighting: str = "uniform"):
+        self.schedule = NoiseSchedule(steps, schedule)
+        self.sample_steps, self.eta, self.prediction, self.weighting = sample_steps, eta, prediction, weighting
+        as_eps_fn(None, self.schedule, prediction)  # checks the name
+
+    def loss(self, model_fn, x0, generator):
+        return diffusion_loss(model_fn, self.schedule, x0, generator, self.prediction, self.weighting)
+
+    def sample(self, model_fn, shape, sample_steps, eta, generator, device, clip_x0):
+        return _sample(as_eps_fn(model_fn, self.schedule, self.prediction), self.schedule, shape,
+                       sample_steps or self.sample_steps, self.eta if eta is None else eta, generator, device,
+                       clip_x0)
 
 
 class PerceptionPredictor:
     """The DPM (or its regression ablation): fused point cloud -> template-ordered mesh."""
 
     def __init__(self, net, variant: str, stats: PerceptionStats, diffusion_steps: int = 100,
-                 schedule: str = "cosine", sample_steps: int = 10, eta: float = 0.0, regression_loss: str = "mse"):
+                 schedule: str = "cosine", sample_steps: int = 10, eta: float = 0.0, regression_loss: str = "mse",
+                 prediction: str = "eps", weighting: str = "uniform"):
         self.net, self.variant, self.stats = net, _check_variant(variant), stats
-        self.schedule = NoiseSchedule(diffusion_steps, schedule)
-        self.sample_steps, self.eta = sample_steps, eta
+        self.diffusion = _Diffusion(diffusion_steps, schedule, sample_steps, eta, prediction, weighting)
+        self.schedule, self.sample_steps, self.eta = self.diffusion.schedule, sample_steps, eta
         self.regression_loss = _regression_loss(regression_loss)
 
     def loss(self, net, batch, generator=None) -> torch.Tensor:
@@ -57,7 +76,7 @@ class PerceptionPredictor:
         if self.variant == "regression":
             zeros = torch.zeros_like(target)
             return self.regression_loss(net(zeros, torch.zeros(len(target), device=target.device), points), target)
-        return diffusion_loss(lambda x, t: net(x, t, points), self.schedule, target, generator)
+        return self.diffusion.loss(lambda x, t: net(x, t, points), target, generator)
 
     @torch.no_grad()
     def predict(self, points_world: torch.Tensor, samples: int = 1, generator=None, sample_steps=None,
@@ -71,9 +90,8 @@ class PerceptionPredictor:
             out = self.net(pts.new_zeros(b, v, 3), pts.new_zeros(b), pts)[None]
         else:
             rep = pts.repeat(samples, 1, 1)
-            eps_fn = lambda x, t: self.net(x, t, rep)  # noqa: E731
-            out = _sample(eps_fn, self.schedule, (samples * b, v, 3), sample_steps or self.sample_steps,
-                          self.eta if eta is None else eta, generator, pts.device).unflatten(0, (samples, b))
+            out = self.diffusion.sample(lambda x, t: self.net(x, t, rep), (samples * b, v, 3), sample_steps, eta,
+                                        generator, pts.device, CLIP_X0).unflatten(0, (samples, b))
         return out * self.stats.pos_scale + centre[None]
 
 
@@ -87,14 +105,22 @@ def estimate(perception, observation_points: np.ndarray, seed: int) -> np.ndarra
 
 
 class DynamicsPredictor:
-    """The DDM (or its regression ablation): history + grasp + actions -> future meshes."""
+    """The DDM (or its regression ablation): history + grasp + actions -> future meshes.
+
+    prior (data.datasets.DynamicsPrior) says how positions are centred and whether grasped vertices
+    are pinned to the action; the velocity and vertex-action inputs are the network's (DynamicsNet).
+    history_noise_m: Gaussian noise (m) added to the history positions in training, against the drift
+    of the model's own rollouts.
+    """
 
     def __init__(self, net, variant: str, stats: DynamicsStats, diffusion_steps: int = 100,
                  schedule: str = "cosine", sample_steps: int = 10, eta: float = 0.0, hand_radius_m: float = 0.0,
-                 regression_loss: str = "mse"):
+                 regression_loss: str = "mse", prediction: str = "eps", weighting: str = "uniform",
+                 prior: DynamicsPrior = DynamicsPrior(), history_noise_m: float = 0.0):
         self.net, self.variant, self.stats = net, _check_variant(variant), stats
-        self.schedule = NoiseSchedule(diffusion_steps, schedule)
-        self.sample_steps, self.eta, self.hand_radius_m = sample_steps, eta, hand_radius_m
+        self.diffusion = _Diffusion(diffusion_steps, schedule, sample_steps, eta, prediction, weighting)
+        self.schedule, self.sample_steps, self.eta = self.diffusion.schedule, sample_steps, eta
+        self.hand_radius_m, self.prior, self.history_noise_m = hand_radius_m, prior, history_noise_m
         self.regression_loss = _regression_loss(regression_loss)
 
     @property
@@ -105,68 +131,82 @@ class DynamicsPredictor:
     def future(self) -> int:
         return self.net.n_future
 
+    def _clip(self):
+        """x0 bounds of the sampler: the training targets' per-axis range with 10% margin (else +-CLIP_X0)."""
+        s = self.stats
+        if s.target_lo is None:
+            return CLIP_X0
+        lo, hi = np.asarray(s.target_lo, np.float32), np.asarray(s.target_hi, np.float32)
+        pad = 0.1 * (hi - lo)
+        return torch.from_numpy(lo - pad), torch.from_numpy(hi + pad)
+
     def loss(self, net, batch, generator=None) -> torch.Tensor:
         """Training loss of one batch of windows."""
-        target = batch["target"]
-        cond = (batch["history"], batch["grasp_mask"], batch["actions"])
+        target, hist = batch["target"], batch["history"]
+        if self.history_noise_m > 0:
+            noise = torch.randn(hist.shape, generator=generator, device=hist.device, dtype=hist.dtype)
+            hist = hist + noise * (self.history_noise_m / self.stats.pos_scale)
+        cond = (hist, batch["grasp_mask"], batch["actions"])
         if self.variant == "regression":
             return self.regression_loss(net(torch.zeros_like(target), target.new_zeros(len(target)), *cond), target)
-        return diffusion_loss(lambda x, t: net(x, t, *cond), self.schedule, target, generator)
+        return self.diffusion.loss(lambda x, t: net(x, t, *cond), target, generator)
 
     def _inputs(self, history_world, grasp, actions_world):
+        """Normalised history (B, H, V, 3), grasp masks (B, F, V) on the last frame, normalised actions."""
         s = self.stats
-        centre = history_world[:, -1].mean(dim=1, keepdim=True)[:, None]
-        hist = (history_world - centre) / s.pos_scale
+        hist = (history_world - history_centre(history_world[:, -1], self.prior.height)) / s.pos_scale
         last = history_world[:, -1].cpu().numpy()
-        mask = torch.from_numpy(np.stack([grasp_mask(last[i], int(grasp[i]), self.hand_radius_m)
+        g = np.asarray(grasp).reshape(len(last), -1)
+        mask = torch.from_numpy(np.stack([[grasp_mask(last[i], int(v), self.hand_radius_m) for v in g[i]]
                                           for i in range(len(last))])).to(hist)
         acts = actions_world / torch.as_tensor(s.action_std, dtype=hist.dtype, device=hist.device)
-        return hist, mask, acts
+        return hist, mask.expand(-1, acts.shape[1], -1), acts
 
     @torch.no_grad()
     def predict(self, history_world, grasp, actions_world, samples: int = 1, generator=None, sample_steps=None,
                 eta=None) -> torch.Tensor:
-        """Future positions (S, B, F, V, 3) in metres from history (B, H, V, 3), grasp vertex (B,), actions (B, F, 3)."""
+        """Future positions (S, B, F, V, 3) in metres from history (B, H, V, 3), the grasped vertex of
+        each future step (B, F) (or one per window, (B,)), actions (B, F, 3)."""
         self.net.eval()
         hist, mask, acts = self._inputs(history_world, grasp, actions_world)
         b, f, v = hist.shape[0], acts.shape[1], hist.shape[2]
         if self.variant == "regression":
             disp = self.net(hist.new_zeros(b, f, v, 3), hist.new_zeros(b), hist, mask, acts)[None]
         else:
-            cond = (hist.repeat(samples, 1, 1, 1), mask.repeat(samples, 1), acts.repeat(samples, 1, 1))
-            eps_fn = lambda x, t: self.net(x, t, *cond)  # noqa: E731
-            disp = _sample(eps_fn, self.schedule, (samples * b, f, v, 3), sample_steps or self.sample_steps,
-                           self.eta if eta is None else eta, generator, hist.device).unflatten(0, (samples, b))
+            cond = (hist.repeat(samples, 1, 1, 1), mask.repeat(samples, 1, 1), acts.repeat(samples, 1, 1))
+            disp = self.diffusion.sample(lambda x, t: self.net(x, t, *cond), (samples * b, f, v, 3), sample_steps,
+                                         eta, generator, hist.device, self._clip()).unflatten(0, (samples, b))
         mean = torch.as_tensor(self.stats.disp_mean, dtype=disp.dtype, device=disp.device)
         std = torch.as_tensor(self.stats.disp_std, dtype=disp.dtype, device=disp.device)
         disp = disp * std + mean
+        if self.prior.pin_grasp:  # grasped vertices move with the end effector
+            pinned = mask[None, ..., None] > 0
+            disp = torch.where(pinned, actions_world[None, :, :, None, :].to(disp), disp)
         # Per-step displacements summed into positions, starting from the last observed frame.
         return history_world[None, :, -1:] + torch.cumsum(disp, dim=2)
 
     @torch.no_grad()
     def rollout(self, history_world, grasp, actions_world, commit: int | None = None, samples: int = 1,
                 generator=None, **kw) -> torch.Tensor:
-        """Autoregressive prediction for any horizon: predict F, keep `commit` steps, repeat.
+        """Autoregressive prediction for any horizon: predict a window, keep `commit` steps, repeat.
 
         history (B, H, V, 3), grasp (B, T) vertex per step, actions (B, T, 3) -> positions (S, B, T, V, 3).
-        Each sample rolls out on its own predictions.
+        Each sample rolls out on its own predictions. The last window holds only the actions that
+        remain (never invented ones); the causal network predicts its steps as a full window would.
         """
         commit = commit or self.future
         if not 1 <= commit <= self.future:
             raise ValueError(f"commit = {commit}: must be in [1, {self.future}]")
         b, horizon = actions_world.shape[:2]
         hist = history_world.repeat(samples, 1, 1, 1)
-        grasp = torch.as_tensor(grasp).repeat(samples, 1)
+        grasp = torch.as_tensor(grasp).reshape(b, horizon).repeat(samples, 1)
         acts = actions_world.repeat(samples, 1, 1)
         out = []
         t = 0
         while t < horizon:
-            chunk = acts[:, t:t + self.future]
-            pad = self.future - chunk.shape[1]
-            if pad:  # the network is built for F future steps: pad the tail with zero motion
-                chunk = torch.cat([chunk, chunk.new_zeros(chunk.shape[0], pad, 3)], dim=1)
-            pred = self.predict(hist, grasp[:, t], chunk, samples=1, generator=generator, **kw)[0]
-            keep = pred[:, :min(commit, horizon - t)]
+            f = min(self.future, horizon - t)
+            pred = self.predict(hist, grasp[:, t:t + f], acts[:, t:t + f], samples=1, generator=generator, **kw)[0]
+            keep = pred[:, :min(commit, f)]
             out.append(keep)
             hist = torch.cat([hist, keep], dim=1)[:, -self.history:]
             t += keep.shape[1]

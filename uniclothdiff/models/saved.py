@@ -15,7 +15,7 @@ import torch
 
 from ..checkpoint import load_stats, load_weights, save_weights
 from ..config import ConfigError
-from ..data.datasets import DynamicsStats, PerceptionStats
+from ..data.datasets import DynamicsPrior, DynamicsStats, PerceptionStats
 from .networks import PRESETS, DynamicsNet, PerceptionNet
 from .predictors import DynamicsPredictor, PerceptionPredictor
 
@@ -43,36 +43,50 @@ def make_net(kind: str, cfg: dict, template, stats):
     from ..config import NetParams
 
     torch.manual_seed(0)  # the same initial weights for a given seed of the study (set again by train)
-    if kind in ("dpm", "ddm"):
-        extra = {} if kind == "dpm" else {"n_history": cfg["n_history"], "n_future": cfg["n_future"]}
+    if kind == "dpm":
+        return build_net(kind, NetParams(preset=cfg["preset"], overrides=cfg["overrides"]), template)
+    prior = model_prior(cfg)
+    if kind == "ddm":
+        std = np.asarray(stats.disp_std)
+        extra = {"n_history": cfg["n_history"], "n_future": cfg["n_future"], "velocity": prior.velocity,
+                 "vertex_action": prior.vertex_action, "vel_gain": stats.pos_scale / std,
+                 "act_gain": np.asarray(stats.action_std) / std}
         return build_net(kind, NetParams(preset=cfg["preset"], overrides=cfg["overrides"]), template, extra)
     if kind == "gnn":
         from ..baselines.gnn import ParticleGNN
 
         s = stats.pos_scale
         return ParticleGNN(template.vertices, cfg["particles"], cfg["radius_m"] / s, cfg["topk"], cfg["hidden"],
-                           cfg["message_steps"], cfg["history"], vel_scale=np.asarray(stats.disp_std) / s)
+                           cfg["message_steps"], cfg["history"], vel_scale=np.asarray(stats.disp_std) / s,
+                           prior=prior)
     from ..baselines.template_fit import TemplateFitNet
 
     return TemplateFitNet(template.vertices, template.edges, cfg["hidden"], cfg["layers"], cfg["groups"],
                           cfg["group_size"])
 
 
+def model_prior(cfg: dict) -> DynamicsPrior:
+    """The dynamics prior of a DDM's or GNN's saved sizes (perception models have none)."""
+    return DynamicsPrior(**cfg["prior"]) if "prior" in cfg else DynamicsPrior()
+
+
 def make_predictor(kind: str, net, variant: str, stats, diffusion=None, hand_radius_m: float = 0.0,
-                   regression=None):
+                   regression=None, prior: DynamicsPrior = DynamicsPrior(), history_noise_m: float = 0.0):
     """A network wrapped with its objective and world-frame inference. A DPM or DDM reads the
     diffusion settings for the diffusion variant and the regression settings for the other one."""
     d = diffusion if variant == "diffusion" else None
-    sched = (d.steps, d.schedule, d.sample_steps, d.eta) if d is not None else ()
+    recipe = (dict(diffusion_steps=d.steps, schedule=d.schedule, sample_steps=d.sample_steps, eta=d.eta,
+                   prediction=d.prediction, weighting=d.weighting) if d is not None else {})
     loss = regression.loss if variant == "regression" and regression is not None else "mse"
     if kind == "dpm":
-        return PerceptionPredictor(net, variant, stats, *sched, regression_loss=loss)
+        return PerceptionPredictor(net, variant, stats, regression_loss=loss, **recipe)
     if kind == "ddm":
-        return DynamicsPredictor(net, variant, stats, *sched, hand_radius_m=hand_radius_m, regression_loss=loss)
+        return DynamicsPredictor(net, variant, stats, hand_radius_m=hand_radius_m, regression_loss=loss,
+                                 prior=prior, history_noise_m=history_noise_m, **recipe)
     if kind == "gnn":
         from ..baselines.gnn import GNNPredictor
 
-        return GNNPredictor(net, stats, hand_radius_m)
+        return GNNPredictor(net, stats, hand_radius_m, prior)
     from ..baselines.template_fit import TemplateFitPredictor
 
     return TemplateFitPredictor(net, stats)
@@ -108,6 +122,7 @@ def load_predictor(model_dir: Path, template):
     load_weights(net, Path(model_dir) / "model")
     d = DiffusionParams(**cfg["diffusion"]) if cfg["diffusion"] else None
     r = RegressionParams(**cfg["regression"]) if cfg.get("regression") else None
-    predictor = make_predictor(kind, net.eval(), cfg["variant"], stats, d, cfg["hand_radius_m"], r)
+    predictor = make_predictor(kind, net.eval(), cfg["variant"], stats, d, cfg["hand_radius_m"], r,
+                               model_prior(cfg["net"]))
     predictor.config = cfg
     return predictor

@@ -12,9 +12,12 @@ from pathlib import Path
 import numpy as np
 
 COLORS = {"ddm": "#e6550d", "dpm": "#e6550d", "transformer": "#3182bd", "gnn": "#31a354",
-          "template_fit": "#756bb1", "analytical": "#d62728", "no_motion": "#969696", "truth": "#252525"}
+          "template_fit": "#756bb1", "analytical": "#d62728", "no_motion": "#969696", "constant_velocity": "#636363",
+          "ddm_mean": "#fdae6b", "dpm_mean": "#fdae6b", "truth": "#252525"}
 LABELS = {"ddm": "DDM", "dpm": "DPM", "transformer": "Transformer", "gnn": "GNN", "template_fit": "Template fit",
-          "analytical": "Analytical sim.", "no_motion": "No motion", "truth": "Ground truth"}
+          "analytical": "Analytical sim.", "no_motion": "No motion", "constant_velocity": "Constant velocity",
+          "ddm_mean": "DDM (sample mean)", "dpm_mean": "DPM (sample mean)", "truth": "Ground truth"}
+REFERENCES = ("no_motion", "constant_velocity")  # dashed in the curves, left out of the example figures
 STYLE = {"figure.dpi": 110, "savefig.dpi": 110, "font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9,
          "legend.fontsize": 8, "axes.grid": True, "grid.alpha": 0.3, "axes.spines.top": False,
          "axes.spines.right": False}
@@ -66,7 +69,7 @@ def dynamics_curves(curves: dict, path: Path, metric: str = "mse_mm2") -> Path:
             for m in _methods(df, metric):
                 y = df[f"{m}_{metric}"].to_numpy(float)
                 ci = df.get(f"{m}_{metric}_ci95")
-                style = {"ls": "--"} if m == "no_motion" else {}
+                style = {"ls": "--"} if m in REFERENCES else {}
                 ax.plot(df["step"], y, marker="o", ms=3, color=COLORS.get(m), label=LABELS.get(m, m), **style)
                 if ci is not None:
                     ci = np.nan_to_num(ci.to_numpy(float))
@@ -108,7 +111,7 @@ def qualitative_rollouts(examples: dict, key: str, faces: np.ndarray, path: Path
     examples: the evaluate stage's examples.npz; key: dynamics_gt | dynamics_perceived.
     Rows: ground truth, then every method; columns: the recorded steps.
     """
-    methods = [m for m in examples[f"{key}_methods"].tolist() if m != "no_motion"]
+    methods = [m for m in examples[f"{key}_methods"].tolist() if m not in REFERENCES and not m.endswith("_mean")]
     truth, steps = examples[f"{key}_truth"], examples[f"{key}_steps"]
     errors = {m: _error_mm(examples[f"{key}_{m}"], truth) for m in methods}
     vmax = float(np.percentile(np.concatenate([e.ravel() for e in errors.values()]), 98)) or 1.0

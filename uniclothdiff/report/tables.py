@@ -11,9 +11,11 @@ import math
 from . import paper
 
 PERCEPTION_NAMES = {"garmentnets": "GarmentNets", "medor": "MEDOR", "template_fit": "Template fit (TRTM-style)",
-                    "transformer": "Transformer (DPM w/o diffusion)", "dpm": "**DPM**"}
+                    "transformer": "Transformer (DPM w/o diffusion)", "dpm": "**DPM**",
+                    "dpm_mean": "DPM, mean of the samples"}
 DYNAMICS_NAMES = {"gnn": "GNN (AdaptiGraph-style)", "transformer": "Transformer (DDM w/o diffusion)",
-                  "ddm": "**DDM**", "analytical": "Analytical simulator", "no_motion": "No motion (reference)"}
+                  "ddm": "**DDM**", "ddm_mean": "DDM, mean of the samples", "analytical": "Analytical simulator",
+                  "no_motion": "No motion (reference)", "constant_velocity": "Constant velocity (reference)"}
 VARIANT_NAMES = {"ddm+dpm": "**DDM + DPM**", "transformer+dpm": "Transformer + DPM", "gnn+dpm": "GNN + DPM",
                  "ddm+transformer": "DDM + Transformer", "transformer+transformer": "Transformer + Transformer",
                  "gnn+transformer": "GNN + Transformer"}
