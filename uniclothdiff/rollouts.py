@@ -14,6 +14,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from . import seeds
+
 
 @dataclass
 class LearnedDynamics:
@@ -35,7 +37,7 @@ class LearnedDynamics:
 
     def __call__(self, histories, grasp, actions) -> np.ndarray:
         p = self.predictor
-        g = torch.Generator().manual_seed(self.seed + self.calls)
+        g = torch.Generator().manual_seed(seeds.rollout(self.seed, self.calls))
         self.calls += 1
         s = self.samples if getattr(p, "variant", "regression") == "diffusion" else 1
         kw = {"commit": self.commit} if hasattr(p, "future") and self.commit else {}

@@ -18,7 +18,6 @@ from __future__ import annotations
 import contextlib
 import copy
 import dataclasses
-import hashlib
 import json
 import math
 import os
@@ -35,6 +34,7 @@ from torch.utils.data import Dataset, default_collate
 
 from . import checkpoint as ckpt
 from .checkpoint import CheckpointError, load_weights, save_weights
+from .seeds import derive_seed  # the training streams (seeds.py)
 
 __all__ = ["CheckpointError", "TrainConfig", "TrainResult", "batch_indices", "derive_seed", "ema_decay_at",
            "load_weights", "lr_factor", "micro_batch_size", "save_weights", "train"]
@@ -97,12 +97,6 @@ class TrainResult:
 
 
 # ----------------------------------------------------------------------------- pure pieces
-
-def derive_seed(*parts: int | str) -> int:
-    """A 63-bit seed that is a pure function of parts (stable across processes and runs)."""
-    digest = hashlib.blake2b(repr(parts).encode(), digest_size=8).digest()
-    return int.from_bytes(digest, "little") >> 1
-
 
 def lr_factor(step: int, cfg: TrainConfig) -> float:
     """LR multiplier at 0-based optimizer step: linear warm-up, then cosine to min_lr_ratio."""

@@ -4,13 +4,12 @@ from __future__ import annotations
 
 import shutil
 import time
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .. import flows
+from .. import flows, seeds
 from ..data.episodes import read_episodes, read_perception_states
 from ..data.npz import sha256_file, write_json, write_npz
 from ..data.observations import pack_observations
@@ -20,8 +19,6 @@ from .occluders import arm_occluder
 from .raycast import SceneGeometry
 from .sensor import SensorModel
 
-SOURCE_CODE = {"perception": 1, "episode": 2}
-_FUSE_KIND = 3
 _ATTEMPTS = 5
 
 
@@ -81,9 +78,7 @@ def observe(rng, positions, faces, rigid, fp, occlusion: str) -> dict:
 
 
 def _item_rng(seed, garment, state: State, attempt: int):
-    return np.random.default_rng(np.random.SeedSequence(
-        [seed, zlib.crc32(garment.encode()), _FUSE_KIND, SOURCE_CODE[state.source], state.index,
-         state.frame + 1, attempt]))
+    return np.random.default_rng(seeds.perception(seed, garment, state.source, state.index, state.frame, attempt))
 
 
 def run_fuse_job(job: FuseJob) -> list:

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .. import seeds
 from ..data.npz import write_json, write_npz
 from ..data.observations import pack_observations
 from .fusion import augment_points
@@ -70,7 +71,7 @@ def ingest(paths, garment: str, fp, seed: int, out_dir: Path) -> dict:
         clouds.append(pts)
     rows = []
     for k, (p, pts) in enumerate(zip(paths, clouds)):
-        rng = np.random.default_rng(np.random.SeedSequence([seed, k]))
+        rng = np.random.default_rng(seeds.capture(seed, k))
         points, info = augment_points(rng, pts, (0.0, 0.0), 0.0, fp.voxel_m, fp.points)
         rows.append({"points": points, "positions": None, "occlusion": "real",
                      "intrinsics": np.full(6, np.nan), "cameras": np.zeros((0, 4, 4)),

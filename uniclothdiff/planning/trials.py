@@ -10,11 +10,11 @@ of the goal; success is judged on the *true* final state (after release and sett
 """
 from __future__ import annotations
 
-import zlib
 from dataclasses import dataclass
 
 import numpy as np
 
+from .. import seeds
 from ..metrics import emd_mm
 from ..models.predictors import estimate
 from ..perception.dataset import observe
@@ -23,7 +23,6 @@ from .informed import keeps_grasp
 from .planner import Planner
 from .tasks import execute_task, task_moves
 
-_PLAN_KIND = 4
 
 
 @dataclass(frozen=True)
@@ -39,8 +38,7 @@ class TrialSpec:
 
 def trial_rng(seed: int, garment: str, spec: TrialSpec, stream: int) -> np.random.Generator:
     """Stream 0: the initial state (shared by every variant of the same task and index); 1: the loop."""
-    return np.random.default_rng(np.random.SeedSequence(
-        [seed, zlib.crc32(garment.encode()), _PLAN_KIND, zlib.crc32(spec.task.encode()), spec.index, stream]))
+    return np.random.default_rng(seeds.planning(seed, garment, spec.task, spec.index, stream))
 
 
 def initial_scene(template, sim, rng, embodiment: str):

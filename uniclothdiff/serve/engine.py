@@ -24,13 +24,13 @@ from __future__ import annotations
 import queue
 import threading
 import time
-import zlib
 from concurrent.futures import Future
 from dataclasses import replace
 
 import numpy as np
 import torch
 
+from .. import seeds
 from ..models.predictors import estimate as dpm_estimate
 from ..perception.fusion import augment_points
 from ..planning.informed import keeps_grasp
@@ -40,13 +40,6 @@ from .alignment import AlignConfig, align_to_cloud
 from .bundle import code_sha256
 from .schema import (Alignment, EstimateRequest, EstimateResponse, Grasp, Limits, PlanBudget, PlanRequest,
                      PlanResponse, RequestError, Timing, Uncertainty, validate)
-
-# Stream tags of the per-request seeds (any fixed, distinct numbers).
-_RESAMPLE, _DPM, _DPM_SPREAD, _PLANNER, _DDM, _DDM_SPREAD = range(6)
-
-
-def _seed(seed: int, garment: str, stream: int, index: int = 0) -> int:
-    return int(np.random.SeedSequence([seed, zlib.crc32(garment.encode()), stream, index]).generate_state(1)[0])
 
 
 def spread_m(samples: np.ndarray) -> np.ndarray:
@@ -123,13 +116,13 @@ class Engine:
     def _cloud_to_mesh(self, garment: str, points: np.ndarray, seed: int, index: int, align: bool, name: str):
         """(vertices (V, 3), resampled cloud, distinct points, alignment info | None) of one cloud."""
         fp, dp = self.bundle.fuse, self.bundle.deploy
-        rng = np.random.default_rng(_seed(seed, garment, _RESAMPLE, index))
+        rng = np.random.default_rng(seeds.serving(seed, garment, "resample", index))
         pts, info = augment_points(rng, points, (0.0, 0.0), 0.0, fp.voxel_m, fp.points)
         if info["n_unique"] < dp.min_points:
             raise RequestError(422, f"{name}: {info['n_unique']} distinct points "
                                     f"on the {fp.voxel_m * 1e3:g} mm voxel grid, fewer than deploy.min_points = "
                                     f"{dp.min_points}")
-        vertices = dpm_estimate(self.bundle.garments[garment].dpm, pts, _seed(seed, garment, _DPM, index))
+        vertices = dpm_estimate(self.bundle.garments[garment].dpm, pts, seeds.serving(seed, garment, "dpm", index))
         vertices = np.asarray(vertices, dtype=np.float64)
         if not np.isfinite(vertices).all():
             raise RuntimeError(f"DPM of {garment} gave non-finite vertices")
@@ -177,7 +170,7 @@ class Engine:
         spread = None
         if req.uncertainty:
             k = self.bundle.deploy.uncertainty_samples
-            gen = torch.Generator().manual_seed(_seed(seed, g, _DPM_SPREAD))
+            gen = torch.Generator().manual_seed(seeds.serving(seed, g, "dpm_spread"))
             samples = self.bundle.garments[g].dpm.predict(torch.from_numpy(pts[None]), samples=k, generator=gen)
             spread = spread_m(samples[:, 0].numpy())
         dt = time.perf_counter() - t0
@@ -215,10 +208,10 @@ class Engine:
         spread_weight = pp.uncertainty_weight if req.uncertainty_aware else 0.0
         config = replace(planner_config(pp, b.simulate, spread_weight), floor_m=b.deploy.floor_m)
         dynamics = LearnedDynamics(models.ddm, pp.uncertainty_samples if req.uncertainty_aware else 1, b.ddm.commit,
-                                   _seed(seed, g, _DDM), sample_steps=pp.sample_steps)
+                                   seeds.serving(seed, g, "ddm"), sample_steps=pp.sample_steps)
         held = req.held_vertex
         keep = keeps_grasp(held, current, goal, pp.regrasp_m)
-        rng = np.random.default_rng(_seed(seed, g, _PLANNER))
+        rng = np.random.default_rng(seeds.serving(seed, g, "planner"))
         plan = Planner(dynamics, config, models.n_vertices).plan(history, goal, rng, grasp=held if keep else None)
         if not (np.isfinite(plan.cost) and np.isfinite(plan.predicted).all()):
             raise RequestError(422, "the DDM's predictions diverged for every candidate: no finite plan for this "
@@ -227,7 +220,7 @@ class Engine:
         uncertainty = None
         if req.uncertainty:
             k = b.deploy.uncertainty_samples
-            sampler = LearnedDynamics(models.ddm, k, b.ddm.commit, _seed(seed, g, _DDM_SPREAD),
+            sampler = LearnedDynamics(models.ddm, k, b.ddm.commit, seeds.serving(seed, g, "ddm_spread"),
                                       sample_steps=pp.sample_steps)
             grasps = np.full((1, len(plan.actions)), plan.grasp, dtype=np.int64)
             s = spread_m(sampler(history[None], grasps, plan.actions[None])[:, 0])

@@ -1,30 +1,28 @@
 """Dynamics episodes and perception states: seeded, checked, rejected and redrawn when bad.
 
-Every random draw of item `index` comes from SeedSequence([seed, crc32(garment), kind,
-index, attempt]), so a worker computes the same bytes wherever and whenever it runs.
+Every random draw of item `index` comes from its simulation stream (seeds.simulation: seed, garment,
+kind, index, attempt), so a worker computes the same bytes wherever and whenever it runs.
 """
 from __future__ import annotations
 
-import zlib
 from dataclasses import dataclass
 
 import numpy as np
 
+from .. import seeds
 from . import strategies
 from .cloth import ClothSolver
 from .intersection import crossings
 from .rigid import ObstacleSpec
 from .scene import ClothScene, cloth_params
 
-KIND_CODE = {"episode": 1, "perception": 2}
 REJECTION_REASONS = ("non-finite", "overstretched", "self-intersecting", "penetrates")
 _SOLVERS: dict[tuple, ClothSolver] = {}
 
 
 def item_rng(seed: int, garment: str, kind: str, index: int, attempt: int) -> np.random.Generator:
     """Generator for one item; independent of worker count and scheduling."""
-    return np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(garment.encode()), KIND_CODE[kind],
-                                                         index, attempt]))
+    return np.random.default_rng(seeds.simulation(seed, garment, kind, index, attempt))
 
 
 def solver_for(template, sim) -> ClothSolver:
