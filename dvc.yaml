@@ -34,6 +34,7 @@ stages:
         - uniclothdiff/assets
         - uniclothdiff/data
         - uniclothdiff/flows.py
+        - uniclothdiff/seeds.py
         - uniclothdiff/sim
         - data/assets/${item}.npz
       params:
@@ -60,6 +61,7 @@ stages:
         - uniclothdiff/data
         - uniclothdiff/flows.py
         - uniclothdiff/perception
+        - uniclothdiff/seeds.py
         - uniclothdiff/sim/__init__.py
         - uniclothdiff/sim/colliders.py
         - uniclothdiff/sim/kernels.py
@@ -99,6 +101,8 @@ stages:
       - uniclothdiff/data
       - uniclothdiff/fitting.py
       - uniclothdiff/models
+      - uniclothdiff/registry.py
+      - uniclothdiff/seeds.py
       - uniclothdiff/training.py
       - data/assets/${item.garment}.npz
       - data/fuse/${item.garment}
@@ -153,6 +157,8 @@ stages:
       - uniclothdiff/data
       - uniclothdiff/fitting.py
       - uniclothdiff/models
+      - uniclothdiff/registry.py
+      - uniclothdiff/seeds.py
       - uniclothdiff/training.py
       - data/assets/${item.garment}.npz
       - data/simulate/${item.garment}
@@ -208,6 +214,8 @@ stages:
         - uniclothdiff/data
         - uniclothdiff/fitting.py
         - uniclothdiff/models
+        - uniclothdiff/registry.py
+        - uniclothdiff/seeds.py
         - uniclothdiff/training.py
         - data/assets/${item}.npz
         - data/simulate/${item}
@@ -247,6 +255,8 @@ stages:
         - uniclothdiff/data
         - uniclothdiff/fitting.py
         - uniclothdiff/models
+        - uniclothdiff/registry.py
+        - uniclothdiff/seeds.py
         - uniclothdiff/training.py
         - data/assets/${item}.npz
         - data/fuse/${item}
@@ -281,9 +291,10 @@ stages:
         - uniclothdiff/data
         - uniclothdiff/evaluation
         - uniclothdiff/metrics.py
-        - uniclothdiff/model_folders.py
         - uniclothdiff/models
+        - uniclothdiff/registry.py
         - uniclothdiff/rollouts.py
+        - uniclothdiff/seeds.py
         - uniclothdiff/sim
         - data/assets/${item}.npz
         - data/simulate/${item}
@@ -334,11 +345,12 @@ stages:
         - uniclothdiff/data
         - uniclothdiff/flows.py
         - uniclothdiff/metrics.py
-        - uniclothdiff/model_folders.py
         - uniclothdiff/models
         - uniclothdiff/perception
         - uniclothdiff/planning
+        - uniclothdiff/registry.py
         - uniclothdiff/rollouts.py
+        - uniclothdiff/seeds.py
         - uniclothdiff/sim
         - data/assets/${item}.npz
         - models/dpm/${item}-diffusion

@@ -8,6 +8,7 @@ from uniclothdiff.config import NetParams, SquareSpec
 from uniclothdiff.data.datasets import DynamicsStats, PerceptionStats
 from uniclothdiff.models.saved import build_net
 from uniclothdiff.models.predictors import DynamicsPredictor, PerceptionPredictor
+from uniclothdiff.registry import KINDS
 
 
 @pytest.fixture(scope="module")
@@ -99,17 +100,21 @@ def test_unknown_size_overrides_are_one_line_errors(template):
         build_net("ddm", NetParams(preset="tiny", overrides={"width": 3}), template)
 
 
-@pytest.mark.parametrize("kind", ["dpm", "ddm", "gnn", "template_fit"])
+def _stats(kind):
+    return (PerceptionStats(0.05) if KINDS[kind].perception else
+            DynamicsStats(np.full(3, 1e-3), np.full(3, 0.01), np.full(3, 0.02), 0.05))
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
 def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path, kind):
     from helpers import tiny_params_dict
 
     from uniclothdiff.config import parse_params
     from uniclothdiff.fitting import net_config
-    from uniclothdiff.models.saved import PERCEPTION, load_predictor, make_net, make_predictor, save_model
+    from uniclothdiff.models.saved import load_predictor, make_net, make_predictor, save_model
 
     params = parse_params(tiny_params_dict())
-    stats = PerceptionStats(0.05) if kind in PERCEPTION else DynamicsStats(np.full(3, 1e-3), np.full(3, 0.01),
-                                                                              np.full(3, 0.02), 0.05)
+    stats = _stats(kind)
     net = make_net(kind, net_config(params, kind), template, stats)
     with torch.no_grad():  # non-zero weights everywhere, so that a lost tensor would show
         for p in net.parameters():
@@ -121,7 +126,7 @@ def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path,
     save_model(tmp_path / "m", net, kind, "cloth", variant, net_config(params, kind), stats, template, diffusion)
     after = load_predictor(tmp_path / "m", template)
     assert after.config["kind"] == kind
-    if kind in PERCEPTION:
+    if KINDS[kind].perception:
         pts = torch.rand(2, 64, 3)
         torch.testing.assert_close(after.predict(pts), before.predict(pts), rtol=0, atol=0)
     else:

@@ -124,19 +124,19 @@ def cmd_ingest(args) -> int:
 
 
 def _train(args, kind: str) -> int:
-    from .fitting import PERCEPTION, fit
+    from .fitting import fit
+    from .registry import ModelRef
 
+    ref = ModelRef(kind, args.garment, getattr(args, "variant", None))
     data = Path(args.data) / args.garment
-    upstream = "fuse" if kind in PERCEPTION else "simulate"
-    params, template, _ = _garment_inputs(args, {str(data / "manifest.json"): f"{upstream}@{args.garment}"})
-    variant = getattr(args, "variant", "regression")
-    name = f"{args.garment}-{variant}" if hasattr(args, "variant") else args.garment
-    m = fit(params, kind, args.garment, variant, template, data,
-            Path(args.out) / name, Path(args.metrics), Path(args.live), Path(".checkpoints") / f"{kind}-{name}")
+    params, template, _ = _garment_inputs(args, {str(data / "manifest.json"): ref.input_stage})
+    # A kind without variants trains a regression objective.
+    m = fit(params, kind, args.garment, ref.variant or "regression", template, data, Path(args.out) / ref.item,
+            Path(args.metrics), Path(args.live), Path(".checkpoints") / ref.checkpoint_name)
     if m:
         args.stage_timings = {"train_samples_per_s": m["train_samples_per_s"]}
         val = "n/a" if m["val_mse_m2"] is None else f"{m['val_mse_m2'] * 1e6:.1f} mm^2"
-        print(f"train_{kind} {name}: {m['steps']} steps on {m['train_items']} items, "
+        print(f"train_{kind} {ref.item}: {m['steps']} steps on {m['train_items']} items, "
               f"{m['parameters'] / 1e6:.2f}M parameters, {m['train_samples_per_s'] or 0:.1f} samples/s, "
               f"validation vertex MSE {val}")
     return 0
@@ -162,26 +162,20 @@ def cmd_train_template_fit(args) -> int:
     return _train(args, "template_fit")
 
 
-def _model_inputs(models: Path, patterns, garment: str) -> dict[str, str]:
-    """Saved-model files a stage needs (folder patterns like 'dpm/{g}-diffusion'), each mapped to the
-    train stage that writes it ('train_dpm@cloth-diffusion')."""
-    out = {}
-    for p in patterns:
-        kind, name = p.format(g=garment).split("/")
-        out[str(models / kind / name / "model.json")] = f"train_{kind}@{name}"
-    return out
+def _model_inputs(models: Path, refs) -> dict[str, str]:
+    """Saved-model files a stage needs (registry.ModelRef), each mapped to the train stage that writes it."""
+    return {str(models / ref.folder / "model.json"): ref.stage for ref in refs}
 
 
 def cmd_evaluate(args) -> int:
     """Evaluate every model and baseline of one garment on its held-out episodes and observations."""
     from .evaluation import evaluate_garment
-
-    from .evaluation.stage import DYNAMICS_MODELS, PERCEPTION_MODELS
+    from .registry import models_of, stage_name
 
     sim_dir, fuse_dir, models = Path(args.simulate) / args.garment, Path(args.fuse) / args.garment, Path(args.models)
     g = args.garment
-    need = {str(sim_dir / "manifest.json"): f"simulate@{g}", str(fuse_dir / "manifest.json"): f"fuse@{g}",
-            **_model_inputs(models, (*PERCEPTION_MODELS.values(), *DYNAMICS_MODELS.values()), g)}
+    need = {str(sim_dir / "manifest.json"): stage_name("simulate", g),
+            str(fuse_dir / "manifest.json"): stage_name("fuse", g), **_model_inputs(models, models_of(g))}  # all six
     if args.captures:
         need[str(Path(args.captures) / "manifest.json")] = "ingest"
     params, template, _ = _garment_inputs(args, need)
@@ -196,10 +190,11 @@ def cmd_evaluate(args) -> int:
 
 def cmd_plan(args) -> int:
     """Closed-loop MPC trials of one garment in the simulator: success tables, EMD curves."""
-    from .planning.stage import DYNAMICS, PERCEPTION, plan_garment
+    from .planning.stage import plan_garment, plan_models
 
     g, models = args.garment, Path(args.models)
-    params, template, path = _garment_inputs(args, _model_inputs(models, (*PERCEPTION.values(), *DYNAMICS.values()), g))
+    perception, dynamics = plan_models(g)
+    params, template, path = _garment_inputs(args, _model_inputs(models, (*perception.values(), *dynamics.values())))
     r = plan_garment(params, g, path, models, Path(args.metrics) / g, Path(args.plots) / g)
     args.stage_timings = {"mean_trial_wall_s": round(r["timings"]["mean_trial_wall_s"], 2)}
     t2 = r["table2_task_occlusion"]
@@ -238,15 +233,15 @@ def cmd_provenance(args) -> int:
 
 def cmd_deploy(args) -> int:
     """Bundle the DPM, DDM, templates and planner params for a robot host (models/bundle), checked afresh."""
-    from .serve.bundle import MODELS
+    from .registry import deployed_models, stage_name
     from .serve.stage import deploy
 
     params = load_params(args.params)
     models, assets, fuse = Path(args.models), Path(args.assets), Path(args.fuse)
     need = {}
     for g in params.garments:
-        need.update({str(assets / f"{g}.npz"): "assets", str(fuse / g / "manifest.json"): f"fuse@{g}",
-                     **_model_inputs(models, MODELS.values(), g)})
+        need.update({str(assets / f"{g}.npz"): "assets", str(fuse / g / "manifest.json"): stage_name("fuse", g),
+                     **_model_inputs(models, deployed_models(g).values())})
     _require(need)
     m, timings = deploy(params, models, assets, fuse, Path(args.out), Path(args.metrics), args.threads,
                         Path(args.provenance))

@@ -16,7 +16,8 @@ import torch
 from .checkpoint import code_fingerprint
 from .data.datasets import dynamics_splits, perception_splits
 from .data.npz import sha256_file, write_json
-from .models.saved import PERCEPTION, make_net, make_predictor, save_model
+from .models.saved import make_net, make_predictor, save_model
+from .registry import KINDS
 from .training import TrainConfig, train
 
 
@@ -48,7 +49,7 @@ def splits(params, kind: str, data_dir: Path, hand_radius_m: float = 0.0):
     from .baselines.gnn import GNNWindows
 
     mp = getattr(params, kind)
-    if kind in PERCEPTION:
+    if KINDS[kind].perception:
         return perception_splits(data_dir, mp.val_fraction)
     if kind == "ddm":
         return dynamics_splits(data_dir, mp.history, mp.future, mp.val_fraction, hand_radius_m)
@@ -73,7 +74,7 @@ def validate(kind: str, predictor, dataset, batch: int = 16, generator_seed: int
     for a in range(0, len(pick), batch):
         chunk = pick[a:a + batch]
         items = [dataset[i] for i in chunk]
-        if kind in PERCEPTION:
+        if KINDS[kind].perception:
             s = dataset.stats.pos_scale
             pts = torch.stack([it["points"] for it in items]) * s
             truth = torch.stack([it["target"] for it in items]) * s
@@ -104,7 +105,7 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
         metrics_path: Path, live_dir: Path, work_dir: Path) -> dict:
     """Train one model; write model_dir/model.{safetensors,json}, the metrics JSON and dvclive logs.
 
-    kind is one of models.saved.KINDS; variant is diffusion or regression for the DPM and DDM, regression
+    kind is one of registry.KINDS; variant is diffusion or regression for the DPM and DDM, regression
     otherwise.
     """
     mp = getattr(params, kind)
@@ -122,7 +123,7 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
                    "data": sha256_file(Path(data_dir) / "manifest.json"), "code": code_fingerprint()}
     if int(os.environ.get("RANK", "0")) == 0:
         _fresh_checkpoints(work_dir, fingerprint)
-    val_kind = "dpm" if kind in PERCEPTION else "ddm"
+    val_kind = "dpm" if KINDS[kind].perception else "ddm"
     result = train(net, train_ds, predictor.loss, train_config(mp, params.seed), work_dir,
                    val_fn=lambda ema: validate(val_kind, make_predictor(kind, ema, variant, train_ds.stats, diffusion,
                                                                         hand, regression), val_ds),

@@ -25,6 +25,8 @@ def row(mse, cd, emd):
 def params(garments=("cloth",)):
     d = tiny_params_dict()
     d["garments"] = list(garments)
+    for g in garments:  # another garment name (e.g. long-sleeve) is a square cloth like `cloth`
+        d["assets"]["specs"].setdefault(g, d["assets"]["specs"]["cloth"])
     return parse_params(d)
 
 

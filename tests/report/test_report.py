@@ -166,3 +166,15 @@ def test_the_commits_of_a_code_hash_are_those_whose_committed_report_names_it(st
     assert main(["provenance", "fedcba9876"]) == 2
     assert "no committed reports/tables.md names it" in capsys.readouterr().err
     assert main(["provenance", "xyz"]) == 2 and "at least 7 hex digits" in capsys.readouterr().err
+
+
+def test_a_garment_whose_name_holds_a_hyphen_is_reported(tmp_path):
+    """The report parses no stage or file name: `long-sleeve` reads and reports like any garment."""
+    params = write_study(tmp_path, garments=("cloth", "long-sleeve"))
+    build_report(params, tmp_path / "reports", tmp_path / "data")
+    md = (tmp_path / "reports" / "tables.md").read_text()
+    assert "| long-sleeve | " in md.split("**Data**")[1] and "| long-sleeve | **DPM** |" in md
+    missing = tmp_path / "reports" / "metrics" / "train_ddm-long-sleeve-regression.json"
+    missing.unlink()
+    with pytest.raises(FileNotFoundError, match=r"run `dvc repro train_ddm@long-sleeve-regression` first"):
+        build_report(params, tmp_path / "reports", tmp_path / "data")

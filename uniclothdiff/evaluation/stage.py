@@ -14,21 +14,17 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import model_folders
 from ..baselines.analytical import AnalyticalDynamics, start_crossings
 from ..data.episodes import read_episodes
 from ..data.npz import write_json, write_npz, write_text
 from ..data.observations import read_observations
 from ..models.saved import load_predictor
+from ..registry import dynamics_models, perception_models
 from ..rollouts import LearnedDynamics, no_motion
 from .dynamics import case_arrays, dynamics_table, make_cases, mse_ratios
 from .examples import dynamics_examples, perception_examples
 from .perception import estimate, perception_table
 from .scoring import METRICS
-
-PERCEPTION_MODELS = model_folders.PERCEPTION  # every perception method of Table 1
-DYNAMICS_MODELS = model_folders.DYNAMICS  # every learned dynamics method of Tables 4 and 5
-
 
 def _pick(items: list, max_items: int) -> list:
     """All items, or max_items of them evenly spaced (deterministic)."""
@@ -73,9 +69,10 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
     """Run the perception and both dynamics evaluations; write metrics and curves; return a summary."""
     ev, seed = params.evaluate, params.seed
     t0 = time.time()
-    load = lambda pattern: load_predictor(Path(models_dir) / pattern.format(g=garment), template)  # noqa: E731
-    perception = {name: load(p) for name, p in PERCEPTION_MODELS.items()}
-    dynamics = {name: load(p) for name, p in DYNAMICS_MODELS.items()}
+    load = lambda ref: load_predictor(Path(models_dir) / ref.folder, template)  # noqa: E731
+    # Every perception method of Table 1 and every learned dynamics method of Tables 4 and 5, by role.
+    perception = {role: load(ref) for role, ref in perception_models(garment).items()}
+    dynamics = {role: load(ref) for role, ref in dynamics_models(garment).items()}
 
     observations = list(read_observations(fuse_dir, split="test"))
     held_out = _pick([o for o in observations if o.source == "perception"], ev.max_items)

@@ -16,11 +16,9 @@ import torch
 from ..checkpoint import load_stats, load_weights, save_weights
 from ..config import ConfigError
 from ..data.datasets import DynamicsStats, PerceptionStats
+from ..registry import KINDS
 from .networks import PRESETS, DynamicsNet, PerceptionNet
 from .predictors import DynamicsPredictor, PerceptionPredictor
-
-KINDS = ("dpm", "ddm", "gnn", "template_fit")
-PERCEPTION = ("dpm", "template_fit")  # fused cloud -> mesh; the others: history + actions -> future meshes
 
 NETS = {"dpm": PerceptionNet, "ddm": DynamicsNet}
 
@@ -96,11 +94,11 @@ def load_predictor(model_dir: Path, template):
     cfg = load_weights(None, Path(model_dir) / "model", config_only=True)[0]
     kind = cfg["kind"]
     if kind not in KINDS:
-        raise ValueError(f"{model_dir}: model kind {kind!r} is not one of {KINDS}")
+        raise ValueError(f"{model_dir}: model kind {kind!r} is not one of {tuple(KINDS)}")
     if cfg["n_vertices"] != template.n_vertices:
         raise ValueError(f"{model_dir}: trained for {cfg['n_vertices']} vertices, the template has "
                          f"{template.n_vertices}")
-    stats_cls = PerceptionStats if kind in PERCEPTION else DynamicsStats
+    stats_cls = PerceptionStats if KINDS[kind].perception else DynamicsStats
     # The GNN's length scales depend on the stats: read them before building the network.
     tensors = load_stats(Path(model_dir) / "model")
     stats = stats_cls.from_tensors(tensors)

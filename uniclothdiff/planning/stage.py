@@ -17,13 +17,14 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .. import flows, model_folders
+from .. import flows
 from ..data.npz import write_json, write_npz, write_text
+from ..registry import DYNAMICS_ROLES, dynamics_models, perception_models
 from .planner import planner_config
 from .trials import TrialSpec, run_trial
 
-PERCEPTION = {k: model_folders.PERCEPTION[k] for k in ("dpm", "transformer")}  # the paper's Table 3 variants
-DYNAMICS = model_folders.DYNAMICS
+PERCEPTION = ("dpm", "transformer")  # roles (registry.py): the paper's Table 3 variants
+DYNAMICS = DYNAMICS_ROLES
 MAIN = ("ddm", "dpm", "gripper", 0.0)  # the paper's system: DDM + DPM on a gripper
 
 
@@ -62,15 +63,20 @@ class PlanJob:
     example: TrialSpec | None = None  # the trial whose states are recorded
 
 
+def plan_models(garment: str) -> tuple[dict, dict]:
+    """The perception and dynamics models the trials use (registry.ModelRef), by role."""
+    return perception_models(garment, PERCEPTION), dynamics_models(garment, DYNAMICS)
+
+
 _MODELS: dict = {}
 
 
-def _model(models_dir: str, pattern: str, garment: str, template):
+def _model(models_dir: str, ref, template):
     from ..models.saved import load_predictor
 
-    key = (models_dir, pattern.format(g=garment))
+    key = (models_dir, ref.folder)
     if key not in _MODELS:
-        _MODELS[key] = load_predictor(Path(models_dir) / key[1], template)
+        _MODELS[key] = load_predictor(Path(models_dir) / ref.folder, template)
     return _MODELS[key]
 
 
@@ -82,10 +88,11 @@ def run_plan_job(job: PlanJob) -> list[dict]:
     torch.set_num_threads(1)
     params, g = job.params, job.garment
     template = load_template(job.template_path)
+    per, dyn = plan_models(g)
     out = []
     for spec in job.specs:
-        perception = _model(job.models_dir, PERCEPTION[spec.perception], g, template)
-        predictor = _model(job.models_dir, DYNAMICS[spec.dynamics], g, template)
+        perception = _model(job.models_dir, per[spec.perception], template)
+        predictor = _model(job.models_dir, dyn[spec.dynamics], template)
         samples = params.plan.uncertainty_samples if spec.spread_weight > 0 else 1
         dynamics = LearnedDynamics(predictor, samples, params.ddm.commit, params.seed,
                                    sample_steps=params.plan.sample_steps)

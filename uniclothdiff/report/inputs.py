@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from .. import model_folders
 from ..data.npz import read_npz
+from ..registry import ModelRef, models_of, stage_name
 
 
 def require(path: Path, stage: str) -> Path:
@@ -46,12 +46,12 @@ class GarmentResults:
     plan_example: dict
     simulate_manifest: dict
     fuse_manifest: dict
-    training: dict  # model folder name (e.g. train_dpm-cloth-diffusion) -> its metrics
+    training: dict[ModelRef, dict]  # every trained model of the garment -> its train stage's metrics
 
 
-# Each train stage's metrics file is named after its model folder: dpm/{g}-diffusion -> train_dpm-{g}-diffusion.
-TRAINED = tuple(f"train_{folder.replace('/', '-')}" for folder in (*model_folders.PERCEPTION.values(),
-                                                                    *model_folders.DYNAMICS.values()))
+def read_training(g: str, reports: Path) -> dict[ModelRef, dict]:
+    """The metrics of every train stage of garment g (a missing file names its stage)."""
+    return {ref: read_json(ref.metrics_path(reports), ref.stage) for ref in models_of(g)}
 
 
 def load_garment(g: str, reports: Path, data: Path) -> GarmentResults:
@@ -59,11 +59,8 @@ def load_garment(g: str, reports: Path, data: Path) -> GarmentResults:
     from ..assets import load_template
 
     m, p = Path(reports) / "metrics" / g, Path(reports) / "plots" / g
-    ev, pl = f"evaluate@{g}", f"plan@{g}"
-    training = {}
-    for pattern in TRAINED:
-        name = pattern.format(g=g)
-        training[name] = read_json(Path(reports) / "metrics" / f"{name}.json", name.replace("-", "@", 1))
+    ev, pl = stage_name("evaluate", g), stage_name("plan", g)
+    training = read_training(g, reports)
     return GarmentResults(
         name=g,
         template=load_template(require(Path(data) / "assets" / f"{g}.npz", "assets")),
@@ -76,8 +73,8 @@ def load_garment(g: str, reports: Path, data: Path) -> GarmentResults:
         plan_emd_mean=read_csv(p / "plan_emd_mean.csv", pl),
         plan_threshold=read_csv(p / "plan_threshold.csv", pl),
         plan_example=read_npz(require(p / "plan_example.npz", pl)),
-        simulate_manifest=read_json(Path(data) / "simulate" / g / "manifest.json", f"simulate@{g}"),
-        fuse_manifest=read_json(Path(data) / "fuse" / g / "manifest.json", f"fuse@{g}"),
+        simulate_manifest=read_json(Path(data) / "simulate" / g / "manifest.json", stage_name("simulate", g)),
+        fuse_manifest=read_json(Path(data) / "fuse" / g / "manifest.json", stage_name("fuse", g)),
         training=training,
     )
 

@@ -13,6 +13,8 @@ import re
 import subprocess
 from pathlib import Path
 
+from ..registry import ModelRef
+
 REPORT = "reports/tables.md"
 DIGITS = 12  # hex digits of a hash in the header
 _CODE_LINE = re.compile(r"^- \*\*Code:\*\* source hash `([0-9a-f]+)`", re.MULTILINE)
@@ -83,8 +85,8 @@ def data_rows(results: dict, data: Path) -> list[list[str]]:
     rows = []
     for g, r in results.items():
         sc, fc = r.simulate_manifest["counts"], r.fuse_manifest["counts"]
-        dpm = r.training.get(f"train_dpm-{g}-diffusion", {})
-        ddm = r.training.get(f"train_ddm-{g}-diffusion", {})
+        dpm = r.training.get(ModelRef("dpm", g, "diffusion"), {})
+        ddm = r.training.get(ModelRef("ddm", g, "diffusion"), {})
         rows.append([g, str(r.template.n_vertices), f"{sc['episodes']} ({sc['test_episodes']} held out)",
                      str(sc["transitions"]), str(sc["perception_states"]), str(fc["observations"]),
                      f"{dpm.get('train_items', '?')} / {ddm.get('train_items', '?')}",

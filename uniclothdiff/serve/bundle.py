@@ -29,10 +29,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..data.npz import sha256_file, write_json
-from ..model_folders import DYNAMICS, PERCEPTION
+from ..registry import DEPLOYED, deployed_models
 
 FORMAT = "uniclothdiff-bundle/1"
-MODELS = {"dpm": PERCEPTION["dpm"], "ddm": DYNAMICS["ddm"]}  # kind -> train stage output folder
 MODEL_FILES = ("model.json", "model.safetensors")
 PARAM_SECTIONS = ("seed", "garments", "simulate", "fuse", "plan", "ddm", "deploy")
 MANIFEST = "manifest.json"
@@ -100,7 +99,8 @@ def build_bundle(params, models_dir: Path, assets_dir: Path, out: Path) -> dict:
     check_budget_caps(params.plan, params.deploy)
     models_dir, assets_dir, out = Path(models_dir), Path(assets_dir), Path(out)
     missing = [str(p) for g in params.garments for p in
-               [assets_dir / f"{g}.npz"] + [models_dir / MODELS[k].format(g=g) / f for k in MODELS for f in MODEL_FILES]
+               [assets_dir / f"{g}.npz"] + [models_dir / ref.folder / f for ref in deployed_models(g).values()
+                                            for f in MODEL_FILES]
                if not p.is_file()]
     if missing:
         raise BundleError(f"{missing[0]}: missing (run `dvc repro` for the garment's assets and train stages)")
@@ -111,10 +111,10 @@ def build_bundle(params, models_dir: Path, assets_dir: Path, out: Path) -> dict:
         (out / g).mkdir()
         shutil.copyfile(assets_dir / f"{g}.npz", out / g / "template.npz")
         sources[f"{g}/template.npz"] = str(assets_dir / f"{g}.npz")
-        for kind, pattern in MODELS.items():
+        for kind, ref in deployed_models(g).items():
             (out / g / kind).mkdir()
             for name in MODEL_FILES:
-                src = models_dir / pattern.format(g=g) / name
+                src = models_dir / ref.folder / name
                 shutil.copyfile(src, out / g / kind / name)
                 sources[f"{g}/{kind}/{name}"] = str(src)
     write_json(out / "params.json", bundle_params(params))
@@ -241,7 +241,7 @@ def load_bundle(folder: Path) -> Bundle:
     for g in s["garments"]:
         try:
             template = load_template(folder / g / "template.npz")
-            models = {k: load_predictor(folder / g / k, template) for k in MODELS}
+            models = {k: load_predictor(folder / g / k, template) for k in DEPLOYED}
         except (CheckpointError, ValueError, KeyError) as err:
             raise BundleError(f"{folder / g}: {str(err).splitlines()[0] if str(err) else type(err).__name__}") from None
         for kind, want in (("dpm", "dpm"), ("ddm", "ddm")):
