@@ -18,12 +18,14 @@ def template():
 
 
 def _ddm(template, variant="diffusion"):
+    torch.manual_seed(0)  # build_net draws from the global RNG
     net = build_net("ddm", NetParams(preset="tiny"), template, {"n_history": 3, "n_future": 5})
     stats = DynamicsStats(np.zeros(3), np.full(3, 0.01), np.full(3, 0.02), 0.05)
     return DynamicsPredictor(net, variant, stats, diffusion_steps=20, sample_steps=4)
 
 
 def _dpm(template, variant="diffusion"):
+    torch.manual_seed(0)
     net = build_net("dpm", NetParams(preset="tiny"), template)
     return PerceptionPredictor(net, variant, PerceptionStats(0.05), diffusion_steps=20, sample_steps=4)
 
@@ -106,6 +108,30 @@ def _stats(kind):
 
 
 @pytest.mark.parametrize("kind", list(KINDS))
+def test_the_study_seed_draws_every_models_initial_weights(template, kind):
+    from helpers import tiny_params_dict
+
+    from uniclothdiff.config import parse_params
+    from uniclothdiff.fitting import initial_net
+
+    def weights(seed, garment="cloth", variant="regression", before=123):
+        params = parse_params({**tiny_params_dict(), "seed": seed})
+        torch.manual_seed(before)
+        return [p.detach().clone() for p in initial_net(params, kind, garment, variant, template, _stats(kind))
+                .parameters()]
+
+    def same(a, b):
+        return all(torch.equal(x, y) for x, y in zip(a, b))
+
+    a = weights(1)
+    assert same(a, weights(1, before=7))  # the same seed: the same initial weights, whatever came before
+    assert not same(a, weights(2))  # another study seed: other initial weights
+    assert not same(a, weights(1, garment="tshirt"))  # each model its own draw
+    if KINDS[kind].variants:
+        assert not same(a, weights(1, variant="diffusion"))
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
 def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path, kind):
     from helpers import tiny_params_dict
 
@@ -115,7 +141,7 @@ def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path,
 
     params = parse_params(tiny_params_dict())
     stats = _stats(kind)
-    net = make_net(kind, net_config(params, kind), template, stats)
+    net = make_net(kind, net_config(params, kind), template, stats, init_seed=0)
     with torch.no_grad():  # non-zero weights everywhere, so that a lost tensor would show
         for p in net.parameters():
             p.add_(0.01 * torch.randn_like(p))

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from . import seeds
 from .checkpoint import code_fingerprint
 from .data.datasets import dynamics_splits, perception_splits
 from .data.npz import sha256_file, write_json
@@ -42,6 +43,11 @@ def net_config(params, kind: str) -> dict:
         return {k: getattr(mp, k) for k in ("particles", "radius_m", "topk", "hidden", "message_steps", "history",
                                             "rollout_steps")}
     return {k: getattr(mp, k) for k in ("hidden", "layers", "groups", "group_size")}
+
+
+def initial_net(params, kind: str, garment: str, variant: str, template, stats):
+    """The untrained network of a model: its sizes from params, its weights drawn from the study seed."""
+    return make_net(kind, net_config(params, kind), template, stats, seeds.init(params.seed, kind, garment, variant))
 
 
 def splits(params, kind: str, data_dir: Path, hand_radius_m: float = 0.0):
@@ -106,13 +112,13 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     """Train one model; write model_dir/model.{safetensors,json}, the metrics JSON and dvclive logs.
 
     kind is one of registry.KINDS; variant is diffusion or regression for the DPM and DDM, regression
-    otherwise.
+    otherwise. The initial weights come from the study seed (seeds.init of the kind, garment and variant).
     """
     mp = getattr(params, kind)
     hand = params.simulate.hand_radius_m if params.simulate.embodiment == "hand" else 0.0
     train_ds, val_ds, test_ds = splits(params, kind, data_dir, hand)
     cfg = net_config(params, kind)
-    net = make_net(kind, cfg, template, train_ds.stats)
+    net = initial_net(params, kind, garment, variant, template, train_ds.stats)
     # Each variant reads its own recipe only (dvc.yaml lists dpm/ddm.<variant> for it), and no inference knob.
     diffusion = getattr(mp, "diffusion", None) if variant == "diffusion" else None
     regression = getattr(mp, "regression", None) if variant == "regression" else None

@@ -4,16 +4,21 @@ Each stream is a pure function of the seed and the item it draws for, so a worke
 bytes wherever, whenever and in whatever order it runs. The numbers below are part of the data:
 changing a code or a rule changes every item of that stream (simulate's episodes, fuse's clouds, ...).
 
-| stream       | used by                    | derivation                                                              |
-|--------------|----------------------------|-------------------------------------------------------------------------|
-| simulation   | sim/episodes.py            | SeedSequence([seed, crc32(garment), 1 episode / 2 perception, index, attempt]) |
-| perception   | perception/dataset.py      | SeedSequence([seed, crc32(garment), 3, 1 perception / 2 episode, index, frame + 1, attempt]) |
-| planning     | planning/trials.py         | SeedSequence([seed, crc32(garment), 4, crc32(task), trial index, 0 initial state / 1 loop]) |
-| capture      | perception/ingest.py       | SeedSequence([seed, capture index])                                     |
-| init         | models/saved.py (fitting)  | derive_seed("init", seed, kind, garment, variant): a model's initial weights |
-| training     | training.py                | derive_seed("order", seed, epoch), ("torch", seed, step, rank), ("noise", seed, step, micro-batch) |
-| rollout      | rollouts.py                | seed + n for a LearnedDynamics' n-th call (evaluate, plan, serving)     |
-| serving      | serve/engine.py            | SeedSequence([seed, crc32(garment), stream, index]), stream: resample 0, dpm 1, dpm spread 2, planner 3, ddm 4, ddm spread 5 |
+stream      used by                 derivation
+simulation  sim/episodes.py         SeedSequence([seed, crc32(garment), kind (1 episode, 2 perception),
+                                    index, attempt])
+perception  perception/dataset.py   SeedSequence([seed, crc32(garment), 3, source (1 perception state,
+                                    2 episode frame), index, frame + 1, attempt])
+planning    planning/trials.py      SeedSequence([seed, crc32(garment), 4, crc32(task), trial index,
+                                    0 initial state | 1 loop])
+capture     perception/ingest.py    SeedSequence([seed, capture index])
+init        fitting.py              derive_seed("init", seed, kind, garment, variant): a model's initial
+                                    weights (models/saved.make_net seeds torch with it)
+training    training.py             derive_seed("order", seed, epoch), ("torch", seed, step, rank),
+                                    ("noise", seed, step, rank x accumulation + micro-batch)
+rollout     rollouts.py             seed + n: a LearnedDynamics' n-th call (evaluate, plan, serving)
+serving     serve/engine.py         int(SeedSequence([seed, crc32(garment), stream, index]).generate_state(1)[0]);
+                                    stream: resample 0, dpm 1, dpm_spread 2, planner 3, ddm 4, ddm_spread 5
 
 The study seed itself (no derivation) seeds the template patches (assets/patches.py) and, in evaluate, the
 torch generator of the perception estimates and the numpy generator of the EMD subsets (metrics.py,

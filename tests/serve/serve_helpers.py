@@ -46,7 +46,7 @@ def cloud_of(vertices, rng, n=512):
 
 def _save(kind, params, template, stats, out, variant="diffusion", hand=0.0):
     cfg = net_config(params, kind)
-    net = make_net(kind, cfg, template, stats)
+    net = make_net(kind, cfg, template, stats, init_seed=0)
     g = torch.Generator().manual_seed(1)
     with torch.no_grad():  # small non-zero weights everywhere: outputs depend on every input
         for p in net.parameters():

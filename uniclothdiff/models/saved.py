@@ -21,26 +21,30 @@ from .networks import PRESETS, DynamicsNet, PerceptionNet
 from .predictors import DynamicsPredictor, PerceptionPredictor
 
 NETS = {"dpm": PerceptionNet, "ddm": DynamicsNet}
+# The initial weights of a model that is loaded next: any fixed seed (they are overwritten), so that loading
+# leaves the global torch RNG as it always did.
+LOAD_INIT_SEED = 0
 
 
 def build_net(kind: str, net_params, template, extra: dict | None = None):
-    """The network of a model kind at the preset's sizes with the params' overrides."""
+    """The network of a model kind at the preset's sizes with the params' overrides (initialised from torch's
+    global RNG: make_net seeds it)."""
     cls = NETS[kind]
     allowed = sorted(set(inspect.signature(cls.__init__).parameters) & set(PRESETS[net_params.preset]))
     for key in net_params.overrides:
         if key not in allowed:
             raise ConfigError(f"params.yaml: {kind}.net.overrides.{key}: unknown size (allowed: {', '.join(allowed)})")
     sizes = {**net_params.overrides, **(extra or {})}
-    torch.manual_seed(0)  # the same initial weights for a given seed of the study (set again by train)
     return cls.from_preset(net_params.preset, template.vertices, template.patch_of_vertex, template.patch_centres,
                            **sizes)
 
 
-def make_net(kind: str, cfg: dict, template, stats):
-    """The network of a model kind from its saved sizes (the GNN's length scales come from the stats)."""
+def make_net(kind: str, cfg: dict, template, stats, init_seed: int):
+    """The network of a model kind from its saved sizes (the GNN's length scales come from the stats), its
+    initial weights drawn from init_seed (seeds.init for a model to train)."""
     from ..config import NetParams
 
-    torch.manual_seed(0)  # the same initial weights for a given seed of the study (set again by train)
+    torch.manual_seed(init_seed)
     if kind in ("dpm", "ddm"):
         extra = {} if kind == "dpm" else {"n_history": cfg["n_history"], "n_future": cfg["n_future"]}
         return build_net(kind, NetParams(preset=cfg["preset"], overrides=cfg["overrides"]), template, extra)
@@ -102,7 +106,7 @@ def load_predictor(model_dir: Path, template):
     # The GNN's length scales depend on the stats: read them before building the network.
     tensors = load_stats(Path(model_dir) / "model")
     stats = stats_cls.from_tensors(tensors)
-    net = make_net(kind, cfg["net"], template, stats)
+    net = make_net(kind, cfg["net"], template, stats, LOAD_INIT_SEED)
     load_weights(net, Path(model_dir) / "model")
     d = DiffusionParams(**cfg["diffusion"]) if cfg["diffusion"] else None
     r = RegressionParams(**cfg["regression"]) if cfg.get("regression") else None
