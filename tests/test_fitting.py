@@ -8,6 +8,7 @@ from uniclothdiff.config import NetParams, SquareSpec
 from uniclothdiff.data.datasets import DynamicsStats, PerceptionStats
 from uniclothdiff.models.saved import build_net
 from uniclothdiff.models.predictors import DynamicsPredictor, PerceptionPredictor
+from uniclothdiff.registry import KINDS
 
 
 @pytest.fixture(scope="module")
@@ -17,12 +18,14 @@ def template():
 
 
 def _ddm(template, variant="diffusion", **recipe):
+    torch.manual_seed(0)  # build_net draws from the global RNG
     net = build_net("ddm", NetParams(preset="tiny"), template, {"n_history": 3, "n_future": 5})
     stats = DynamicsStats(np.zeros(3), np.full(3, 0.01), np.full(3, 0.02), 0.05)
     return DynamicsPredictor(net, variant, stats, diffusion_steps=20, sample_steps=4, **recipe)
 
 
 def _dpm(template, variant="diffusion"):
+    torch.manual_seed(0)
     net = build_net("dpm", NetParams(preset="tiny"), template)
     return PerceptionPredictor(net, variant, PerceptionStats(0.05), diffusion_steps=20, sample_steps=4)
 
@@ -163,18 +166,46 @@ def test_unknown_size_overrides_are_one_line_errors(template):
         build_net("ddm", NetParams(preset="tiny", overrides={"width": 3}), template)
 
 
-@pytest.mark.parametrize("kind", ["dpm", "ddm", "gnn", "template_fit"])
+def _stats(kind):
+    return (PerceptionStats(0.05) if KINDS[kind].perception else
+            DynamicsStats(np.full(3, 1e-3), np.full(3, 0.01), np.full(3, 0.02), 0.05))
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_the_study_seed_draws_every_models_initial_weights(template, kind):
+    from helpers import tiny_params_dict
+
+    from uniclothdiff.config import parse_params
+    from uniclothdiff.fitting import initial_net
+
+    def weights(seed, garment="cloth", variant="regression", before=123):
+        params = parse_params({**tiny_params_dict(), "seed": seed})
+        torch.manual_seed(before)
+        return [p.detach().clone() for p in initial_net(params, kind, garment, variant, template, _stats(kind))
+                .parameters()]
+
+    def same(a, b):
+        return all(torch.equal(x, y) for x, y in zip(a, b))
+
+    a = weights(1)
+    assert same(a, weights(1, before=7))  # the same seed: the same initial weights, whatever came before
+    assert not same(a, weights(2))  # another study seed: other initial weights
+    assert not same(a, weights(1, garment="tshirt"))  # each model its own draw
+    if KINDS[kind].variants:
+        assert not same(a, weights(1, variant="diffusion"))
+
+
+@pytest.mark.parametrize("kind", list(KINDS))
 def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path, kind):
     from helpers import tiny_params_dict
 
     from uniclothdiff.config import parse_params
     from uniclothdiff.fitting import net_config
-    from uniclothdiff.models.saved import PERCEPTION, load_predictor, make_net, make_predictor, model_prior, save_model
+    from uniclothdiff.models.saved import load_predictor, make_net, make_predictor, model_prior, save_model
 
     params = parse_params(tiny_params_dict())
-    stats = PerceptionStats(0.05) if kind in PERCEPTION else DynamicsStats(np.full(3, 1e-3), np.full(3, 0.01),
-                                                                              np.full(3, 0.02), 0.05)
-    net = make_net(kind, net_config(params, kind), template, stats)
+    stats = _stats(kind)
+    net = make_net(kind, net_config(params, kind), template, stats, init_seed=0)
     with torch.no_grad():  # non-zero weights everywhere, so that a lost tensor would show
         for p in net.parameters():
             p.add_(0.01 * torch.randn_like(p))
@@ -185,7 +216,7 @@ def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path,
     save_model(tmp_path / "m", net, kind, "cloth", variant, net_config(params, kind), stats, template, diffusion)
     after = load_predictor(tmp_path / "m", template)
     assert after.config["kind"] == kind
-    if kind in PERCEPTION:
+    if KINDS[kind].perception:
         pts = torch.rand(2, 64, 3)
         torch.testing.assert_close(after.predict(pts), before.predict(pts), rtol=0, atol=0)
     else:

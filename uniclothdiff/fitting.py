@@ -13,12 +13,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from . import seeds
 from .checkpoint import code_fingerprint
 from .data.datasets import DynamicsPrior, dynamics_splits, perception_splits
 from .data.npz import sha256_file, write_json
-from .models.saved import PERCEPTION, make_net, make_predictor, save_model
-
-DYNAMICS = ("ddm", "gnn")
+from .models.saved import make_net, make_predictor, save_model
+from .registry import KINDS
 from .training import TrainConfig, train
 
 
@@ -46,12 +46,17 @@ def net_config(params, kind: str) -> dict:
     return {k: getattr(mp, k) for k in ("hidden", "layers", "groups", "group_size")}
 
 
+def initial_net(params, kind: str, garment: str, variant: str, template, stats):
+    """The untrained network of a model: its sizes from params, its weights drawn from the study seed."""
+    return make_net(kind, net_config(params, kind), template, stats, seeds.init(params.seed, kind, garment, variant))
+
+
 def splits(params, kind: str, data_dir: Path, hand_radius_m: float = 0.0):
     """Train / validation / test datasets of a model kind (statistics from the training split)."""
     from .baselines.gnn import GNNWindows
 
     mp = getattr(params, kind)
-    if kind in PERCEPTION:
+    if KINDS[kind].perception:
         return perception_splits(data_dir, mp.val_fraction)
     prior = DynamicsPrior(**params.dynamics_prior.model_dump())
     if kind == "ddm":
@@ -79,7 +84,7 @@ def validate(kind: str, predictor, dataset, batch: int = 16, generator_seed: int
     for a in range(0, len(pick), batch):
         chunk = pick[a:a + batch]
         items = [dataset[i] for i in chunk]
-        if kind in PERCEPTION:
+        if KINDS[kind].perception:
             s = dataset.stats.pos_scale
             pts = torch.stack([it["points"] for it in items]) * s
             truth = torch.stack([it["target"] for it in items]) * s
@@ -110,29 +115,29 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
         metrics_path: Path, live_dir: Path, work_dir: Path) -> dict:
     """Train one model; write model_dir/model.{safetensors,json}, the metrics JSON and dvclive logs.
 
-    kind is one of models.saved.KINDS; variant is diffusion or regression for the DPM and DDM, regression
-    otherwise.
+    kind is one of registry.KINDS; variant is diffusion or regression for the DPM and DDM, regression
+    otherwise. The initial weights come from the study seed (seeds.init of the kind, garment and variant).
     """
     mp = getattr(params, kind)
     hand = params.simulate.hand_radius_m if params.simulate.embodiment == "hand" else 0.0
     train_ds, val_ds, test_ds = splits(params, kind, data_dir, hand)
     cfg = net_config(params, kind)
-    net = make_net(kind, cfg, template, train_ds.stats)
+    net = initial_net(params, kind, garment, variant, template, train_ds.stats)
     # Each variant reads its own recipe only (dvc.yaml lists dpm/ddm.<variant> for it), and no inference knob.
     diffusion = getattr(mp, "diffusion", None) if variant == "diffusion" else None
     regression = getattr(mp, "regression", None) if variant == "regression" else None
     unread = {"commit", "regression" if variant == "diffusion" else "diffusion"}
-    prior = DynamicsPrior(**params.dynamics_prior.model_dump()) if kind in DYNAMICS else None
+    prior = DynamicsPrior(**params.dynamics_prior.model_dump()) if not KINDS[kind].perception else None
     noise = mp.history_noise_m if kind == "ddm" else 0.0
     wrap = lambda n: make_predictor(kind, n, variant, train_ds.stats, diffusion, hand, regression,  # noqa: E731
                                     *((prior, noise) if prior else ()))
     predictor = wrap(net)
     fingerprint = {"kind": kind, "params": mp.model_dump(mode="json", exclude=unread), "seed": params.seed,
-                   "variant": variant,
+                   "variant": variant, "net": cfg,
                    "data": sha256_file(Path(data_dir) / "manifest.json"), "code": code_fingerprint()}
     if int(os.environ.get("RANK", "0")) == 0:
         _fresh_checkpoints(work_dir, fingerprint)
-    val_kind = "dpm" if kind in PERCEPTION else "ddm"
+    val_kind = "dpm" if KINDS[kind].perception else "ddm"
     result = train(net, train_ds, predictor.loss, train_config(mp, params.seed), work_dir,
                    val_fn=lambda ema: validate(val_kind, wrap(ema), val_ds),
                    live_dir=live_dir)
