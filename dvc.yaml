@@ -16,8 +16,6 @@ stages:
       - assets
     outs:
       - data/assets
-      - reports/timings/assets.json:
-          cache: false
 
   simulate:
     foreach: ${garments}
@@ -41,8 +39,6 @@ stages:
         - simulate
       outs:
         - data/simulate/${item}
-        - reports/timings/simulate-${item}.json:
-            cache: false
 
   fuse:
     foreach: ${garments}
@@ -71,8 +67,6 @@ stages:
       outs:
         - data/fuse/${item}
         - reports/figures/fuse_${item}.png:
-            cache: false
-        - reports/timings/fuse-${item}.json:
             cache: false
 
   train_dpm:
@@ -121,8 +115,6 @@ stages:
       - dpm.${item.variant}
     outs:
       - models/dpm/${item.garment}-${item.variant}
-      - reports/timings/train_dpm-${item.garment}-${item.variant}.json:
-          cache: false
       - reports/live/train_dpm-${item.garment}-${item.variant}/plots:
           cache: false
 
@@ -179,8 +171,6 @@ stages:
       - simulate.hand_radius_m
     outs:
       - models/ddm/${item.garment}-${item.variant}
-      - reports/timings/train_ddm-${item.garment}-${item.variant}.json:
-          cache: false
       - reports/live/train_ddm-${item.garment}-${item.variant}/plots:
           cache: false
 
@@ -218,8 +208,6 @@ stages:
         - simulate.hand_radius_m
       outs:
         - models/gnn/${item}
-        - reports/timings/train_gnn-${item}.json:
-            cache: false
         - reports/live/train_gnn-${item}/plots:
             cache: false
 
@@ -255,8 +243,6 @@ stages:
         - template_fit
       outs:
         - models/template_fit/${item}
-        - reports/timings/train_template_fit-${item}.json:
-            cache: false
         - reports/live/train_template_fit-${item}/plots:
             cache: false
 
@@ -313,9 +299,6 @@ stages:
             cache: false
         - reports/plots/${item}/examples.npz:  # a few predictions for the report's figures
             cache: false
-
-        - reports/timings/evaluate-${item}.json:
-            cache: false
   plan:
     foreach: ${garments}
     do:
@@ -366,9 +349,6 @@ stages:
             cache: false
         - reports/plots/${item}/plan_example.npz:  # one trial's states, for the report's image strip
             cache: false
-
-        - reports/timings/plan-${item}.json:
-            cache: false
   deploy:  # the robot-host bundle (DPM, DDM, templates, planner params, manifest) checked in a fresh process
     cmd: >-
       python stages/deploy.py --params params.yaml --models models --assets data/assets --fuse data/fuse
@@ -394,14 +374,14 @@ stages:
       - models/bundle
       - reports/bundle.json:  # the bundle id, code and params hashes (provenance, not a metric)
           cache: false
-      - reports/timings/deploy.json:
-          cache: false
 
     metrics:
       - reports/deploy.json:
           cache: false
   report:  # the paper's tables and figures from the stages' outputs (no model runs); see reports/README.md
-    cmd: python stages/report.py --params params.yaml --reports reports --data data
+    cmd: >-
+      python stages/report.py --params params.yaml --reports reports --data data
+      --timing reports/timings/report.json
     deps:
       - stages/report.py
       - stages/_run.py
@@ -411,7 +391,6 @@ stages:
       - data/fuse
       - reports/metrics
       - reports/plots
-      - reports/timings
     params:
       - params.yaml:
     outs:

@@ -1,5 +1,7 @@
 """dvc.yaml names exactly the code each stage runs: the deps cover every package module its verb
 imports (from the import graph, tests/stage_imports.py) and list no code it does not import."""
+import re
+import shlex
 import shutil
 from pathlib import Path
 
@@ -30,6 +32,40 @@ def test_import_graph_follows_the_verb_only():
     gnn = package_modules(ROOT, "train_gnn")
     assert Path("uniclothdiff/baselines/gnn.py") in gnn
     assert not any(p.parts[1] == "sim" for p in gnn)  # training a model never loads the simulator
+
+
+def test_timing_files_are_side_outputs_of_no_stage():
+    """Every stage writes its wall time to reports/timings/, but no stage declares it (not an out, metric or plot,
+    and not a dependency of the report), so a rerun that only took another time leaves dvc.lock as it was."""
+    with Repo(str(ROOT)) as repo:
+        stages = list(repo.index.stages)
+    declared = {s.name: [str(Path(o.def_path)) for o in s.outs] + [str(Path(d.def_path)) for d in s.deps]
+                for s in stages}
+    assert not {n: [p for p in paths if p.startswith("reports/timings")] for n, paths in declared.items()
+                if any(p.startswith("reports/timings") for p in paths)}
+    report = next(s for s in stages if s.name == "report")
+    assert {"reports/metrics", "reports/plots"} <= {str(Path(d.def_path)) for d in report.deps}
+
+
+def test_each_stage_records_its_time_under_its_own_dvc_stage_name():
+    """The name a timing file carries is the DVC stage's (verb, verb@garment or verb@garment-variant), made
+    from the parsed arguments, so a garment with a hyphen (long-sleeve) keeps its name."""
+    from uniclothdiff.cli import _stage_name, build_parser
+
+    with Repo(str(ROOT)) as repo:
+        stages = list(repo.index.stages)
+    files = set()
+    for s in stages:
+        argv = shlex.split(s.cmd)
+        verb = re.search(r'run\("([\w\-]+)"\)', (ROOT / argv[1]).read_text()).group(1)
+        args = build_parser().parse_args([verb, *argv[2:]])
+        assert args.timing and Path(args.timing).parent == Path("reports/timings"), s.name
+        assert _stage_name(args) == s.name
+        files.add(args.timing)
+    assert len(files) == len(stages)  # one file per stage
+    args = build_parser().parse_args(["train_dpm", "--garment", "long-sleeve", "--variant", "regression",
+                                      "--metrics", "m.json", "--live", "live"])
+    assert _stage_name(args) == "train_dpm@long-sleeve-regression"
 
 
 def _edited_copy(tmp_path: Path, edit) -> dict:

@@ -105,9 +105,12 @@ def test_report_writes_every_table_and_figure_from_therun(project):
     md = (project / "reports" / "tables.md").read_text()
     for heading in ("## Table 1", "## Table 2", "## Table 3", "## Table 4", "## Table 5", "## Ratios"):
         assert heading in md
-    timings = (project / "reports" / "timings.md").read_text()  # the stages' wall times, apart from the results
-    assert "| simulate@cloth |" in timings and "| plan@cloth |" in timings and "wall_s" not in md
-    assert "| simulate@cloth |" not in md and "(timings.md)" in md
+    # The stages' wall times: side outputs in no dvc.lock entry, tabled apart from the results by `timings`.
+    assert "reports/timings" not in (project / "dvc.lock").read_text()
+    run(["python", "-m", "uniclothdiff.cli", "timings", "--reports", "reports"], project)
+    timings = (project / "reports" / "timings.md").read_text()
+    assert "| simulate@cloth |" in timings and "| train_dpm@cloth-diffusion |" in timings and "| report |" in timings
+    assert "| simulate@cloth |" not in md and "(timings.md)" in md and "wall_s" not in md
     t4 = md.split("## Table 4")[1].split("## Table 5")[0]
     assert "| cloth | **DDM** | " in t4 and "n/a" not in t4
     figures = project / "reports" / "figures" / "results"

@@ -39,8 +39,8 @@ def _lock(study) -> dict:
 
 
 def _outs(study, stage: str) -> dict[str, str]:
-    """md5 of every output DVC recorded for the stage but its wall-time file (weights, metrics, curves)."""
-    return {o["path"]: o["md5"] for o in _lock(study)[stage]["outs"] if "/timings/" not in o["path"]}
+    """md5 of every output DVC recorded for the stage (weights, metrics, curves; the wall-time file is none)."""
+    return {o["path"]: o["md5"] for o in _lock(study)[stage]["outs"]}
 
 
 def test_forced_repro_of_every_train_stage_twice_gives_the_same_outputs(study):
@@ -72,7 +72,7 @@ def test_a_stage_killed_mid_training_resumes_to_the_same_outputs(study):
     out = run(["dvc", "repro", "-f", "-s", stage], study)
     assert f"Running stage '{stage}'" in out
     # Weights, curves and metrics (DVC's hashes) as uninterrupted: the same dvc.lock entry. The measured
-    # throughput lives in the stage's timing file, which is not compared.
+    # throughput lives in the stage's timing file, which is no output of the stage.
     after = _outs(study, stage)
     assert after == before
     assert json.loads(metrics_path.read_text()) == metrics

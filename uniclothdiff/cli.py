@@ -221,6 +221,16 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_timings(args) -> int:
+    """The wall time per stage (reports/timings.md) from the timing files the stages wrote (reports/timings/)."""
+    from .report.timings import TABLE, write_timings
+
+    t = write_timings(Path(args.reports))
+    print(f"timings: {len(t)} stage runs, {sum(r['wall_s'] for r in t.values()) / 60:.1f} min in all -> "
+          f"{Path(args.reports) / TABLE}")
+    return 0
+
+
 def cmd_provenance(args) -> int:
     """The code hash of this checkout, or (given CODE_HASH) the commits whose committed report names it."""
     from .report.provenance import REPORT, code_hash, commits_with_code
@@ -314,14 +324,23 @@ def cmd_plan_once(args) -> int:
     return 0
 
 
+def _stage_name(args) -> str:
+    """The DVC stage this run is: the verb, `verb@garment` (foreach) or `verb@garment-variant` (matrix)."""
+    garment, variant = getattr(args, "garment", None), getattr(args, "variant", None)
+    if garment is None:
+        return args.verb
+    return f"{args.verb}@{garment}" + (f"-{variant}" if variant else "")
+
+
 def _write_timing(args, wall_s: float) -> None:
-    """The stage's wall time and the machine it ran on, for the report's header (a DVC metric), with any
-    finer timings the verb left in args.stage_timings (wall times stay out of the result metrics)."""
+    """The run's stage name, wall time and the machine's core count, with any finer timings the verb left
+    in args.stage_timings: a side output for reports/timings.md (`uniclothdiff timings`), declared in no
+    DVC stage, so wall times stay out of the results and out of dvc.lock."""
     from .data.npz import write_json
 
     path = Path(args.timing)
     path.parent.mkdir(parents=True, exist_ok=True)
-    write_json(path, {"verb": args.verb, "garment": getattr(args, "garment", None),
+    write_json(path, {"stage": _stage_name(args), "verb": args.verb, "garment": getattr(args, "garment", None),
                       "variant": getattr(args, "variant", None), "wall_s": round(wall_s, 1),
                       "cpu_count": os.cpu_count(), **getattr(args, "stage_timings", {})})
 
@@ -405,8 +424,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--out", default="data/captures", help="writes <out>/<garment>/")
     s = _verb(sub, "report", cmd_report)
     s.add_argument("--params", default="params.yaml", help="params file")
-    s.add_argument("--reports", default="reports", help="reads metrics/, plots/, timings/; writes tables.md, figures/")
+    s.add_argument("--reports", default="reports", help="reads metrics/, plots/; writes tables.md, figures/")
     s.add_argument("--data", default="data", help="reads assets/ and the simulate and fuse manifests")
+    s = _verb(sub, "timings", cmd_timings)
+    s.add_argument("--reports", default="reports", help="reads timings/*.json; writes timings.md")
     s = _verb(sub, "provenance", cmd_provenance)
     s.add_argument("code_hash", nargs="?", metavar="CODE_HASH", help="a report's or a bundle's code hash")
     s = _verb(sub, "deploy", cmd_deploy)

@@ -115,13 +115,10 @@ def write_garment(root: Path, p, g: str, rng: np.random.Generator):
     return t
 
 
-def write_study(root: Path, garments=("cloth",), timings=True):
+def write_study(root: Path, garments=("cloth",)):
     """A whole synthetic study; returns its params."""
     p = params(garments)
     rng = np.random.default_rng(0)
     for g in garments:
         write_garment(root, p, g, rng)
-    if timings:
-        for name, s in (("simulate-cloth", 60.0), ("plan-cloth", 540.0)):
-            _json(root / "reports" / "timings" / f"{name}.json", {"wall_s": s, "cpu_count": 2})
     return p

@@ -84,9 +84,10 @@ def test_header_and_figure_links(study):
     root, params, summary, md = study
     assert f"- **Code:** source hash `{code_fingerprint()[:12]}`" in md and "commit `" not in md
     assert f"hash `{params_hash(params)}`" in md and len(params_hash(params)) == 12
-    timings = (root / "reports" / "timings.md").read_text()  # wall times apart: a rerun leaves tables.md as it was
-    assert "| simulate@cloth | 1.0 |" in timings and "| **total** | **10.0** |" in timings
-    assert "simulate@cloth" not in md and "(timings.md)" in md
+    # Wall times are apart (`uniclothdiff timings`): the report neither reads nor writes them, so a rerun that
+    # only took another time leaves tables.md as it was.
+    assert "(timings.md)" in md and "minutes" not in md
+    assert not (root / "reports" / "timings.md").exists()
     assert "| cloth | " in md.split("**Data**")[1] and "12 (3 held out)" in md
     figs = sorted((root / "reports" / "figures" / "results").glob("*.png"))
     assert summary["figures"] == len(figs) == 6
@@ -128,12 +129,15 @@ def test_a_missing_input_names_the_stage_to_run(tmp_path, missing, stage):
     assert not (tmp_path / "reports" / "tables.md").exists()
 
 
-def test_the_report_is_deterministic(tmp_path):
+def test_the_report_is_deterministic_and_reads_no_timing_file(tmp_path):
     params = write_study(tmp_path)
     build_report(params, tmp_path / "reports", tmp_path / "data")
     first = (tmp_path / "reports" / "tables.md").read_text()
+    (tmp_path / "reports" / "timings").mkdir()
+    (tmp_path / "reports" / "timings" / "plan-cloth.json").write_text('{"stage": "plan@cloth", "wall_s": 540.0}')
     build_report(params, tmp_path / "reports", tmp_path / "data")
     assert (tmp_path / "reports" / "tables.md").read_text() == first
+    assert not (tmp_path / "reports" / "timings.md").exists()
 
 
 def test_the_commits_of_a_code_hash_are_those_whose_committed_report_names_it(study, tmp_path, monkeypatch, capsys):

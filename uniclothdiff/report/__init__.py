@@ -5,6 +5,7 @@
     tables.py      markdown tables; figures.py matplotlib figures
     provenance.py  the header's code and params hashes; the commits naming a code hash
     stage.py       the report stage (build_report, build_figures, render_tables)
+    timings.py     reports/timings.md from the stages' timing files (`uniclothdiff timings`, not a stage)
 
 Import from the modules: the package imports none of them, so `uniclothdiff provenance` (provenance.py)
 runs on the base install, without matplotlib.

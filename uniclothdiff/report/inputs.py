@@ -80,11 +80,3 @@ def load_garment(g: str, reports: Path, data: Path) -> GarmentResults:
         fuse_manifest=read_json(Path(data) / "fuse" / g / "manifest.json", f"fuse@{g}"),
         training=training,
     )
-
-
-def read_timings(folder: Path) -> dict[str, dict]:
-    """Every stage's recorded wall time: {file stem: record}, e.g. {"simulate-cloth": {...}}."""
-    folder = Path(folder)
-    if not folder.is_dir():
-        return {}
-    return {f.stem: json.loads(f.read_text()) for f in sorted(folder.glob("*.json"))}

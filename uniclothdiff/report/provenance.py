@@ -1,4 +1,4 @@
-"""The report's header: which code, which params, how much data, how long each stage took.
+"""The report's header: which code, which params, how much data.
 
 Provenance is content, not git state: the header names the hash of the package source (the fingerprint
 the training checkpoints carry) and of the params, so the same inputs and code give the same header on
@@ -94,11 +94,3 @@ def data_rows(results: dict, data: Path) -> list[list[str]]:
 
 DATA_HEADER = ["garment", "vertices", "episodes", "transitions", "perception states", "fused observations",
                "train items DPM / DDM", "simulate + fuse on disk"]
-
-
-def time_rows(timings: dict[str, dict]) -> list[list[str]]:
-    """One row per recorded stage run, then the total."""
-    rows = [[name.replace("-", "@", 1), f"{t['wall_s'] / 60:.1f}"] for name, t in timings.items()]
-    if timings:
-        rows.append(["**total**", f"**{sum(t['wall_s'] for t in timings.values()) / 60:.1f}**"])
-    return rows

@@ -1,0 +1,61 @@
+"""The CLI: timing files name their DVC stage and `uniclothdiff timings` tables them."""
+import json
+
+import yaml
+from helpers import tiny_params_dict
+
+from uniclothdiff.cli import main
+
+
+def _timing(path, stage, wall_s):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"stage": stage, "wall_s": wall_s, "cpu_count": 2}))
+
+
+def test_the_timings_verb_tables_the_stage_names_the_files_carry(tmp_path, capsys):
+    reports = tmp_path / "reports"
+    # File names that are not stage names: the table takes each file's `stage`, not its name.
+    _timing(reports / "timings" / "one.json", "train_dpm@long-sleeve-diffusion", 90.0)
+    _timing(reports / "timings" / "two.json", "simulate@cloth", 30.0)
+    assert main(["timings", "--reports", str(reports)]) == 0
+    assert "timings: 2 stage runs, 2.0 min in all" in capsys.readouterr().out
+    md = (reports / "timings.md").read_text()
+    assert "Minutes on 2 CPU cores:" in md
+    rows = [line for line in md.splitlines() if line.startswith("| ") and not line.startswith("| stage ")]
+    assert rows == ["| train_dpm@long-sleeve-diffusion | 1.5 |", "| simulate@cloth | 0.5 |", "| **total** | **2.0** |"]
+    assert sorted(p.name for p in reports.iterdir()) == ["timings", "timings.md"]  # nothing else written
+
+
+def test_the_timings_verb_refuses_a_file_without_its_stage_in_one_line(tmp_path, capsys):
+    reports = tmp_path / "reports"
+    _timing(reports / "timings" / "simulate-cloth.json", "simulate@cloth", 30.0)
+    (reports / "timings" / "train_dpm-cloth-diffusion.json").write_text(json.dumps({"verb": "train_dpm", "wall_s": 1}))
+    assert main(["timings", "--reports", str(reports)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "train_dpm-cloth-diffusion.json: not a timing file with `stage`" in err
+    assert "\n" not in err and not (reports / "timings.md").exists()
+    assert main(["timings", "--reports", str(tmp_path / "none")]) == 2
+    assert "none: no such folder" in capsys.readouterr().err
+    (tmp_path / "none").mkdir()
+    assert main(["timings", "--reports", str(tmp_path / "none")]) == 0  # no timing files: says so
+    assert "No stage timings recorded." in (tmp_path / "none" / "timings.md").read_text()
+
+
+def _tiny_params(tmp_path):
+    d = tiny_params_dict()
+    d["garments"] = ["cloth"]
+    path = tmp_path / "params.yaml"
+    path.write_text(yaml.safe_dump(d))
+    return path
+
+
+def test_a_stage_verb_writes_its_timing_file_named_after_its_stage(tmp_path, capsys):
+    params = _tiny_params(tmp_path)
+    reports = tmp_path / "reports"
+    assert main(["assets", "--params", str(params), "--out", str(tmp_path / "assets"),
+                 "--timing", str(reports / "timings" / "assets.json")]) == 0
+    assert "assets: 1 templates (cloth " in capsys.readouterr().out
+    record = json.loads((reports / "timings" / "assets.json").read_text())
+    assert record["stage"] == "assets" and record["wall_s"] >= 0 and record["cpu_count"] >= 1
+    assert main(["timings", "--reports", str(reports)]) == 0
+    assert "| assets |" in (reports / "timings.md").read_text()
