@@ -1,5 +1,7 @@
-"""The CLI: timing files name their DVC stage and `uniclothdiff timings` tables them."""
+"""The CLI: timing files name their DVC stage and `uniclothdiff timings` tables them; a corrupt model
+file is one line on stderr and exit code 2."""
 import json
+import shutil
 
 import yaml
 from helpers import tiny_params_dict
@@ -59,3 +61,40 @@ def test_a_stage_verb_writes_its_timing_file_named_after_its_stage(tmp_path, cap
     assert record["stage"] == "assets" and record["wall_s"] >= 0 and record["cpu_count"] >= 1
     assert main(["timings", "--reports", str(reports)]) == 0
     assert "| assets |" in (reports / "timings.md").read_text()
+
+
+def test_a_truncated_model_file_fails_evaluate_in_one_line_with_exit_code_2(tmp_path, capsys, monkeypatch):
+    from uniclothdiff.assets import load_template
+    from uniclothdiff.config import load_params
+    from uniclothdiff.data.datasets import PerceptionStats
+    from uniclothdiff.evaluation.stage import DYNAMICS_MODELS, PERCEPTION_MODELS
+    from uniclothdiff.fitting import net_config
+    from uniclothdiff.models.saved import make_net, save_model
+
+    monkeypatch.delenv("UNICLOTHDIFF_TRACEBACK", raising=False)
+    params_path = _tiny_params(tmp_path)
+    assert main(["assets", "--params", str(params_path), "--out", str(tmp_path / "assets")]) == 0
+    params, template = load_params(params_path), load_template(tmp_path / "assets" / "cloth.npz")
+    cfg, stats = net_config(params, "dpm"), PerceptionStats(0.05)
+    saved = tmp_path / "saved"
+    save_model(saved, make_net("dpm", cfg, template, stats), "dpm", "cloth", "diffusion", cfg, stats, template,
+               params.dpm.diffusion)
+    # Every model folder evaluate needs holds a saved model whose weights file lost its second half.
+    for pattern in (*PERCEPTION_MODELS.values(), *DYNAMICS_MODELS.values()):
+        folder = tmp_path / "models" / pattern.format(g="cloth")
+        shutil.copytree(saved, folder)
+        weights = folder / "model.safetensors"
+        weights.write_bytes(weights.read_bytes()[: weights.stat().st_size // 2])
+    # The upstream data is never read: evaluate loads its models first.
+    for stage in ("sim", "fuse"):
+        (tmp_path / stage / "cloth").mkdir(parents=True)
+        (tmp_path / stage / "cloth" / "manifest.json").write_text("{}")
+    capsys.readouterr()
+    rc = main(["evaluate", "--garment", "cloth", "--params", str(params_path), "--assets", str(tmp_path / "assets"),
+               "--simulate", str(tmp_path / "sim"), "--fuse", str(tmp_path / "fuse"), "--models",
+               str(tmp_path / "models"), "--metrics", str(tmp_path / "metrics"), "--plots", str(tmp_path / "plots")])
+    err = capsys.readouterr().err.strip()
+    assert rc == 2, err
+    assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err
+    assert "model.safetensors does not match" in err and "truncated" in err
+    assert not (tmp_path / "metrics").exists() and not (tmp_path / "plots").exists()

@@ -480,10 +480,13 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _expected_errors() -> tuple:
-    """The errors reported as one line: bad params or inputs, and a fanned-out item that failed (a
-    MapItemError can only come from uniclothdiff.flows, which the serving verbs never import)."""
-    flows = sys.modules.get(f"{__package__}.flows")
-    return (ConfigError, ValueError, FileNotFoundError) + ((flows.MapItemError,) if flows else ())
+    """The errors reported as one line: bad params or inputs, a missing, corrupt or mismatched model file
+    (CheckpointError) and a fanned-out item that failed. Each is looked up only if its module is loaded (a
+    CheckpointError can only come from uniclothdiff.checkpoint, a MapItemError from uniclothdiff.flows), so
+    that the verbs that never import them (assets, simulate, fuse) do not load them either."""
+    found = [getattr(sys.modules.get(f"{__package__}.{module}"), name, None)
+             for module, name in (("checkpoint", "CheckpointError"), ("flows", "MapItemError"))]
+    return (ConfigError, ValueError, FileNotFoundError, *(e for e in found if e is not None))
 
 
 def main(argv=None) -> int:

@@ -114,3 +114,29 @@ def test_the_token_rules():
     assert not any(is_loopback(h) for h in ("0.0.0.0", "::", "192.168.0.3", "robot.local"))
     assert resolve_token("127.0.0.1", environ={}) is None
     assert resolve_token("0.0.0.0", environ={"UNICLOTHDIFF_TOKEN": "x" * 20}) == "x" * 20
+
+
+def test_a_truncated_weights_file_under_a_consistent_manifest_is_one_line_and_exit_2(bundle_dir, study, tmp_path,
+                                                                                      capsys, monkeypatch):
+    """The manifest was rebuilt over the damaged file, so only the model's own hash check (CheckpointError)
+    catches it: serve and plan-once refuse in one line, before anything is served."""
+    import shutil
+
+    from uniclothdiff.serve.bundle import write_manifest
+
+    monkeypatch.delenv("UNICLOTHDIFF_TRACEBACK", raising=False)
+    b = tmp_path / "bundle"
+    shutil.copytree(bundle_dir, b)
+    weights = b / "cloth" / "dpm" / "model.safetensors"
+    weights.write_bytes(weights.read_bytes()[: weights.stat().st_size // 2])
+    m = json.loads((b / "manifest.json").read_text())
+    write_manifest(b, {k: m[k] for k in ("garments", "sources", "code_sha256")})
+    write_npz(tmp_path / "capture.npz", {"points": study.cloud})
+    write_npz(tmp_path / "goal.npz", {"mesh": study.goal})
+    for argv in (["serve", "--bundle", str(b), "--port", "0"],
+                 ["plan-once", str(tmp_path / "capture.npz"), "--goal", str(tmp_path / "goal.npz"), "--garment",
+                  "cloth", "--bundle", str(b)]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err
+        assert "cloth/dpm/model.safetensors does not match" in err and "truncated" in err
