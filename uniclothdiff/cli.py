@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import shutil
 import sys
 import time
 from pathlib import Path
@@ -22,36 +21,9 @@ def _fail(msg: str) -> int:
 
 def cmd_assets(args) -> int:
     """Build the garment templates named in params into data/assets/."""
-    from .assets import build_template, save_template
-    from .data.npz import sha256_file, write_json
+    from .assets.stage import build_assets, summary
 
-    params = load_params(args.params)
-    a = params.assets
-    for g in params.garments:
-        spec = a.specs[g]
-        if spec.kind == "mesh" and not Path(spec.path).exists():
-            raise ConfigError(f"{args.params}: assets.specs.{g}.path = {spec.path!r}: file not found")
-    t0 = time.time()
-    templates = {g: build_template(g, a.specs[g], a.n_patches, a.density_kg_m3, a.thickness_m, params.seed)
-                 for g in params.garments}
-    out = Path(args.out)
-    tmp = out.with_name(out.name + ".partial")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    manifest = {"garments": {}, "sha256": {}}
-    for g, t in templates.items():
-        save_template(t, tmp / f"{g}.npz")
-        manifest["sha256"][f"{g}.npz"] = sha256_file(tmp / f"{g}.npz")
-        manifest["garments"][g] = {"kind": t.kind, "vertices": t.n_vertices, "faces": int(len(t.faces)),
-                                   "patches": t.n_patches, "report": list(t.report)}
-    write_json(tmp / "manifest.json", manifest)
-    shutil.rmtree(out, ignore_errors=True)
-    tmp.rename(out)
-    for g, t in templates.items():
-        for line in t.report:
-            print(f"assets {g}: {line}")
-    sizes = ", ".join(f"{g} {t.n_vertices} vertices" for g, t in templates.items())
-    print(f"assets: {len(templates)} templates ({sizes}) in {time.time() - t0:.1f} s -> {out}")
+    print(summary(build_assets(load_params(args.params), Path(args.out), args.params), Path(args.out)))
     return 0
 
 
@@ -83,20 +55,16 @@ def _garment_inputs(args, upstream: dict[str, str]):
 
 def cmd_simulate(args) -> int:
     """Simulate dynamics episodes and perception states for one garment."""
-    from .sim.dataset import simulate_garment
+    from .sim.dataset import simulate_garment, summary
 
     params, template, path = _garment_inputs(args, {})
-    m = simulate_garment(params, args.garment, template, path, Path(args.out) / args.garment)
-    c = m["counts"]
-    print(f"simulate {args.garment}: {c['episodes']} episodes ({c['transitions']} transitions, "
-          f"{c['test_episodes']} held out), {c['perception_states']} perception states, "
-          f"{c['rejected_attempts']} rejected attempts, {len(m['failed'])} given up, {m['wall_s']:.1f} s")
+    print(summary(args.garment, simulate_garment(params, args.garment, template, path, Path(args.out) / args.garment)))
     return 0
 
 
 def cmd_fuse(args) -> int:
     """Render, fuse and augment point clouds of one garment's simulated states."""
-    from .perception.dataset import fuse_garment
+    from .perception.dataset import fuse_garment, summary
     from .perception.figure import example_figure
 
     sim_dir = Path(args.simulate) / args.garment
@@ -105,10 +73,7 @@ def cmd_fuse(args) -> int:
     m = fuse_garment(params, args.garment, template, sim_dir, out)
     if args.figure:
         example_figure(out, template, Path(args.figure))
-    c = m["counts"]
-    print(f"fuse {args.garment}: {c['observations']} observations ({c['perception']} perception states, "
-          f"{c['episode']} episode frames; self {c['self']}, external {c['external']}, combined {c['combined']}), "
-          f"mean visible fraction {m['mean_visible_fraction']:.2f}, {len(m['failed'])} given up, {m['wall_s']:.1f} s")
+    print(summary(args.garment, m))
     return 0
 
 
@@ -196,17 +161,13 @@ def cmd_evaluate(args) -> int:
 
 def cmd_plan(args) -> int:
     """Closed-loop MPC trials of one garment in the simulator: success tables, EMD curves."""
-    from .planning.stage import DYNAMICS, PERCEPTION, plan_garment
+    from .planning.stage import DYNAMICS, PERCEPTION, plan_garment, summary
 
     g, models = args.garment, Path(args.models)
     params, template, path = _garment_inputs(args, _model_inputs(models, (*PERCEPTION.values(), *DYNAMICS.values()), g))
     r = plan_garment(params, g, path, models, Path(args.metrics) / g, Path(args.plots) / g)
     args.stage_timings = {"mean_trial_wall_s": round(r["timings"]["mean_trial_wall_s"], 2)}
-    t2 = r["table2_task_occlusion"]
-    cells = ", ".join(f"{t} {v['all']['success']}/{v['all']['trials']}" for t, v in t2.items())
-    var = "; variants " + ", ".join(f"{k} {v['success']}/{v['trials']}" for k, v in r.get("table3_variants", {}).items())
-    print(f"plan {g}: {r['trials']} trials; DDM+DPM success ({cells}){var if 'table3_variants' in r else ''}; "
-          f"{r['timings']['wall_s']:.1f} s")
+    print(summary(g, r))
     return 0
 
 
@@ -249,7 +210,7 @@ def cmd_provenance(args) -> int:
 def cmd_deploy(args) -> int:
     """Bundle the DPM, DDM, templates and planner params for a robot host (models/bundle), checked afresh."""
     from .serve.bundle import MODELS
-    from .serve.stage import deploy
+    from .serve.stage import deploy, summary
 
     params = load_params(args.params)
     models, assets, fuse = Path(args.models), Path(args.assets), Path(args.fuse)
@@ -261,10 +222,7 @@ def cmd_deploy(args) -> int:
     m, timings = deploy(params, models, assets, fuse, Path(args.out), Path(args.metrics), args.threads,
                         Path(args.provenance))
     args.stage_timings = {"garments": timings}
-    checks = ", ".join(f"{g} grasp {r['grasp_vertex']} (plan {timings[g]['plan_s']:.2f} s)"
-                       for g, r in m["garments"].items())
-    print(f"deploy: bundle {m['bundle_id']} ({m['files']} files, {m['bytes'] / 1e6:.1f} MB) -> {args.out}; "
-          f"a fresh process reproduced every plan ({checks})")
+    print(summary(m, timings, Path(args.out)))
     return 0
 
 

@@ -162,3 +162,11 @@ def fuse_garment(params, garment: str, template, sim_dir: Path, out_dir: Path) -
     tmp.rename(out_dir)
     manifest["wall_s"] = time.time() - t0
     return manifest
+
+
+def summary(garment: str, m: dict) -> str:
+    """The fuse stage's one-line report of a manifest."""
+    c = m["counts"]
+    return (f"fuse {garment}: {c['observations']} observations ({c['perception']} perception states, {c['episode']} "
+            f"episode frames; self {c['self']}, external {c['external']}, combined {c['combined']}), mean visible "
+            f"fraction {m['mean_visible_fraction']:.2f}, {len(m['failed'])} given up, {m['wall_s']:.1f} s")

@@ -199,3 +199,11 @@ def plan_garment(params, garment: str, template_path: Path, models_dir: Path, me
                    "final_emd_mm": np.float64(r["final_emd_mm"]), "success": np.bool_(r["success"]),
                    "success_emd_mm": np.float64(pp.success_emd_mm)})
     return {**out, "timings": {"wall_s": time.time() - t0, "mean_trial_wall_s": float(np.mean(trial_s))}}
+
+
+def summary(garment: str, r: dict) -> str:
+    """The plan stage's one-line report of plan_garment's result."""
+    cells = ", ".join(f"{t} {v['all']['success']}/{v['all']['trials']}" for t, v in r["table2_task_occlusion"].items())
+    var = ("; variants " + ", ".join(f"{k} {v['success']}/{v['trials']}" for k, v in r["table3_variants"].items())
+           if "table3_variants" in r else "")
+    return f"plan {garment}: {r['trials']} trials; DDM+DPM success ({cells}){var}; {r['timings']['wall_s']:.1f} s"

@@ -165,3 +165,11 @@ def deploy(params, models_dir: Path, assets_dir: Path, fuse_dir: Path, out: Path
     if provenance_path is not None:
         write_json(provenance_path, ids)
     return {**metrics, **ids}, timings
+
+
+def summary(m: dict, timings: dict, out: Path) -> str:
+    """The deploy stage's one-line report of deploy's result."""
+    checks = ", ".join(f"{g} grasp {r['grasp_vertex']} (plan {timings[g]['plan_s']:.2f} s)"
+                       for g, r in m["garments"].items())
+    return (f"deploy: bundle {m['bundle_id']} ({m['files']} files, {m['bytes'] / 1e6:.1f} MB) -> {out}; "
+            f"a fresh process reproduced every plan ({checks})")

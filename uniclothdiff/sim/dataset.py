@@ -101,3 +101,11 @@ def simulate_garment(params, garment: str, template, template_path: Path, out_di
     tmp.rename(out_dir)
     manifest["wall_s"] = time.time() - t0
     return manifest
+
+
+def summary(garment: str, m: dict) -> str:
+    """The simulate stage's one-line report of a manifest."""
+    c = m["counts"]
+    return (f"simulate {garment}: {c['episodes']} episodes ({c['transitions']} transitions, {c['test_episodes']} held "
+            f"out), {c['perception_states']} perception states, {c['rejected_attempts']} rejected attempts, "
+            f"{len(m['failed'])} given up, {m['wall_s']:.1f} s")
