@@ -49,9 +49,9 @@ class GarmentResults:
     training: dict  # model folder name (e.g. train_dpm-cloth-diffusion) -> its metrics
 
 
-# Each train stage's metrics file is named after its model folder: dpm/{g}-diffusion -> train_dpm-{g}-diffusion.
-TRAINED = tuple(f"train_{folder.replace('/', '-')}" for folder in (*model_folders.PERCEPTION.values(),
-                                                                    *model_folders.DYNAMICS.values()))
+# Each train stage's metrics file is named after its model folder KIND/NAME: train_KIND-NAME, written by the
+# stage train_KIND@NAME (dpm/{g}-diffusion -> train_dpm-{g}-diffusion, by train_dpm@{g}-diffusion).
+TRAINED = tuple(folder.split("/") for folder in (*model_folders.PERCEPTION.values(), *model_folders.DYNAMICS.values()))
 
 
 def load_garment(g: str, reports: Path, data: Path) -> GarmentResults:
@@ -61,9 +61,10 @@ def load_garment(g: str, reports: Path, data: Path) -> GarmentResults:
     m, p = Path(reports) / "metrics" / g, Path(reports) / "plots" / g
     ev, pl = f"evaluate@{g}", f"plan@{g}"
     training = {}
-    for pattern in TRAINED:
-        name = pattern.format(g=g)
-        training[name] = read_json(Path(reports) / "metrics" / f"{name}.json", name.replace("-", "@", 1))
+    for kind, folder in TRAINED:
+        name = folder.format(g=g)
+        training[f"train_{kind}-{name}"] = read_json(Path(reports) / "metrics" / f"train_{kind}-{name}.json",
+                                                     f"train_{kind}@{name}")
     return GarmentResults(
         name=g,
         template=load_template(require(Path(data) / "assets" / f"{g}.npz", "assets")),
