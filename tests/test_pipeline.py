@@ -106,7 +106,9 @@ def test_report_writes_every_table_and_figure_from_therun(project):
     for heading in ("## Table 1", "## Table 2", "## Table 3", "## Table 4", "## Table 5", "## Ratios"):
         assert heading in md
     # The stages' wall times: side outputs in no dvc.lock entry, tabled apart from the results by `timings`.
-    assert "reports/timings" not in (project / "dvc.lock").read_text()
+    lock = yaml.safe_load((project / "dvc.lock").read_text())["stages"]
+    paths = [e["path"] for s in lock.values() for key in ("deps", "outs") for e in s.get(key, [])]
+    assert "reports/tables.md" in paths and not any(p.startswith("reports/timings") for p in paths)
     run(["python", "-m", "uniclothdiff.cli", "timings", "--reports", "reports"], project)
     timings = (project / "reports" / "timings.md").read_text()
     assert "| simulate@cloth |" in timings and "| train_dpm@cloth-diffusion |" in timings and "| report |" in timings
