@@ -16,8 +16,6 @@ stages:
       - assets
     outs:
       - data/assets
-      - reports/timings/assets.json:
-          cache: false
 
   simulate:
     foreach: ${garments}
@@ -42,8 +40,6 @@ stages:
         - simulate
       outs:
         - data/simulate/${item}
-        - reports/timings/simulate-${item}.json:
-            cache: false
 
   fuse:
     foreach: ${garments}
@@ -73,8 +69,6 @@ stages:
       outs:
         - data/fuse/${item}
         - reports/figures/fuse_${item}.png:
-            cache: false
-        - reports/timings/fuse-${item}.json:
             cache: false
 
   train_dpm:
@@ -125,8 +119,6 @@ stages:
       - dpm.${item.variant}
     outs:
       - models/dpm/${item.garment}-${item.variant}
-      - reports/timings/train_dpm-${item.garment}-${item.variant}.json:
-          cache: false
       - reports/live/train_dpm-${item.garment}-${item.variant}/plots:
           cache: false
 
@@ -187,8 +179,6 @@ stages:
       - simulate.hand_radius_m
     outs:
       - models/ddm/${item.garment}-${item.variant}
-      - reports/timings/train_ddm-${item.garment}-${item.variant}.json:
-          cache: false
       - reports/live/train_ddm-${item.garment}-${item.variant}/plots:
           cache: false
 
@@ -230,8 +220,6 @@ stages:
         - simulate.hand_radius_m
       outs:
         - models/gnn/${item}
-        - reports/timings/train_gnn-${item}.json:
-            cache: false
         - reports/live/train_gnn-${item}/plots:
             cache: false
 
@@ -269,8 +257,6 @@ stages:
         - template_fit
       outs:
         - models/template_fit/${item}
-        - reports/timings/train_template_fit-${item}.json:
-            cache: false
         - reports/live/train_template_fit-${item}/plots:
             cache: false
 
@@ -328,9 +314,6 @@ stages:
             cache: false
         - reports/plots/${item}/examples.npz:  # a few predictions for the report's figures
             cache: false
-
-        - reports/timings/evaluate-${item}.json:
-            cache: false
   plan:
     foreach: ${garments}
     do:
@@ -382,9 +365,6 @@ stages:
             cache: false
         - reports/plots/${item}/plan_example.npz:  # one trial's states, for the report's image strip
             cache: false
-
-        - reports/timings/plan-${item}.json:
-            cache: false
   deploy:  # the robot-host bundle (DPM, DDM, templates, planner params, manifest) checked in a fresh process
     cmd: >-
       python stages/deploy.py --params params.yaml --models models --assets data/assets --fuse data/fuse
@@ -410,14 +390,14 @@ stages:
       - models/bundle
       - reports/bundle.json:  # the bundle id, code and params hashes (provenance, not a metric)
           cache: false
-      - reports/timings/deploy.json:
-          cache: false
 
     metrics:
       - reports/deploy.json:
           cache: false
   report:  # the paper's tables and figures from the stages' outputs (no model runs); see reports/README.md
-    cmd: python stages/report.py --params params.yaml --reports reports --data data
+    cmd: >-
+      python stages/report.py --params params.yaml --reports reports --data data
+      --timing reports/timings/report.json
     deps:
       - stages/report.py
       - stages/_run.py
@@ -427,7 +407,6 @@ stages:
       - data/fuse
       - reports/metrics
       - reports/plots
-      - reports/timings
     params:
       - params.yaml:
     outs:
