@@ -120,6 +120,7 @@ dynamics_prior:           # what every dynamics model (DDM, Transformer, GNN) is
   vertex_action: true     # the action on the grasped vertices of each future frame
   height: true            # absolute height above the table (positions centred in x-y only)
   pin_grasp: true         # grasped vertices follow the action exactly (the simulator's grasp is hard)
+  residual_velocity: false  # predict the change from the last per-step displacement (0 = constant velocity)
 gnn:                      # particle-GNN dynamics baseline (AdaptiGraph-style); same data and budget as the DDM
   particles: 100
   radius_m: 0.08

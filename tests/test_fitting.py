@@ -106,6 +106,18 @@ def test_grasped_vertices_follow_the_action_and_a_release_frees_them(template):
     assert not torch.allclose(steps[3:], acts[0, 3:])
 
 
+def test_a_residual_model_starts_from_constant_velocity(template):
+    from uniclothdiff.data.datasets import DynamicsPrior
+
+    pred = _ddm(template, "regression")  # zero output at initialisation
+    pred.prior = DynamicsPrior(residual_velocity=True)
+    hist = torch.rand(1, 3, template.n_vertices, 3)
+    step = hist[:, -1] - hist[:, -2]
+    out = pred.predict(hist, [-1], torch.zeros(1, 5, 3))[0, 0]
+    expect = hist[0, -1] + torch.arange(1, 6)[:, None, None] * step
+    torch.testing.assert_close(out, expect, atol=1e-5, rtol=0)
+
+
 def test_a_window_carries_the_grasp_of_every_future_step(template):
     from uniclothdiff.data.datasets import DynamicsWindows
     from uniclothdiff.data.episodes import Episode

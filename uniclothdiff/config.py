@@ -287,6 +287,7 @@ class DynamicsPriorParams(_Section):
     vertex_action: bool = Field(True, description="the action on the grasped vertices of each future frame")
     height: bool = Field(True, description="absolute height above the table (positions centred in x-y only)")
     pin_grasp: bool = Field(True, description="grasped vertices follow the action exactly")
+    residual_velocity: bool = Field(False, description="predict the change from the last per-step displacement")
 
 
 class GNNParams(_TrainParams):

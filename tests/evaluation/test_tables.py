@@ -7,7 +7,7 @@ from uniclothdiff.data.episodes import Episode
 from uniclothdiff.data.observations import Observation
 from uniclothdiff.evaluation import dynamics_table, make_cases, mse_ratios, perception_table
 from uniclothdiff.evaluation.stage import _curves_csv, perceived_histories
-from uniclothdiff.rollouts import no_motion
+from uniclothdiff.rollouts import constant_velocity, no_motion
 
 V = 12
 
@@ -53,11 +53,24 @@ def test_perfect_rollouts_score_zero_and_no_motion_matches_a_hand_computation():
     assert len(curves["no_motion"]["mse_mm2"]) == h
     u = table["uncertainty"]["sampled"]
     assert u["samples"] == 3 and u["sample_mean_mse_mm2"] == pytest.approx(0.0, abs=1e-9)
+    # A sampled method's row scores its first sample; its _mean row scores the mean of its samples.
+    assert table["methods"]["sampled"]["mse_mm2"]["mean"] == pytest.approx(3.0, rel=1e-5)  # 1 mm on 3 axes
+    assert table["methods"]["sampled_mean"]["mse_mm2"]["mean"] == pytest.approx(0.0, abs=1e-6)
+    assert "oracle_mean" not in table["methods"]
     assert "oracle" not in table["uncertainty"]
     ratios = mse_ratios(table, "no_motion")
     assert ratios["oracle_over_no_motion"] == pytest.approx(0.0, abs=1e-9)
     csv = _curves_csv(curves).splitlines()
     assert csv[0].split(",")[:3] == ["step", "oracle_mse_mm2", "oracle_mse_mm2_ci95"] and len(csv) == 1 + h
+
+
+def test_constant_velocity_continues_the_last_displacement():
+    hist = np.zeros((1, 3, 2, 3))
+    hist[0, 1, :, 0], hist[0, 2, :, 0] = 0.01, 0.03  # the last step moved 2 cm in x
+    out = constant_velocity(hist, None, np.zeros((1, 4, 3)))
+    assert out.shape == (1, 1, 4, 2, 3)
+    np.testing.assert_allclose(out[0, 0, :, 0, 0], [0.05, 0.07, 0.09, 0.11])
+    np.testing.assert_allclose(out[..., 1:], 0.0)
 
 
 class _Shifted:

@@ -163,6 +163,8 @@ class GNNPredictor:
             flags = self._grasp_flags(verts[-1], g)
             out = net(parts, flags, active, actions[:, t])[:, :-1]
             disp = out * std + mean
+            if self.prior.residual_velocity:  # the change from each particle's last displacement
+                disp = disp + (parts[:, -1, :-1] - parts[:, -2, :-1])
             step = actions[:, t] * a_std
             if self.prior.pin_grasp:  # grasped particles, and the grasped vertex, follow the action
                 driven = (flags[:, :-1] * active[:, None].to(dt))[..., None]

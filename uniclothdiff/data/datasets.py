@@ -108,14 +108,15 @@ class DynamicsPrior:
     velocity: each vertex's last per-step displacement; vertex_action: the action written on the
     grasped vertices of each future frame; height: positions keep their height above the table
     (centred in x-y only; off: centred in 3-D); pin_grasp: grasped vertices follow the action exactly
-    (the simulator's grasp is a hard constraint).
+    (the simulator's grasp is a hard constraint); residual_velocity: the model predicts each step's
+    displacement as the last observed one plus a learned change (zero output = constant velocity).
     """
 
     velocity: bool = True
     vertex_action: bool = True
     height: bool = True
     pin_grasp: bool = True
-
+    residual_velocity: bool = False
 
 
 def history_centre(last_frame, height: bool):

@@ -132,13 +132,25 @@ class DynamicsPredictor:
         return self.net.n_future
 
     def _clip(self):
-        """x0 bounds of the sampler: the training targets' per-axis range with 10% margin (else +-CLIP_X0)."""
+        """x0 bounds of the sampler: the training targets' per-axis range with 10% margin (else +-CLIP_X0);
+        for a residual model, the widest change between two targets."""
         s = self.stats
         if s.target_lo is None:
             return CLIP_X0
         lo, hi = np.asarray(s.target_lo, np.float32), np.asarray(s.target_hi, np.float32)
+        if self.prior.residual_velocity:
+            lo, hi = lo - hi, hi - lo
         pad = 0.1 * (hi - lo)
         return torch.from_numpy(lo - pad), torch.from_numpy(hi + pad)
+
+    def _reference(self, hist: torch.Tensor) -> torch.Tensor | float:
+        """What the network's output is added to, in target units (B, 1, V, 3): the last observed
+        displacement for a residual model (prior.residual_velocity), else 0."""
+        if not self.prior.residual_velocity:
+            return 0.0
+        s = self.stats
+        last = (hist[:, -1:] - hist[:, -2:-1]) * s.pos_scale
+        return (last - torch.as_tensor(s.disp_mean, dtype=hist.dtype)) / torch.as_tensor(s.disp_std, dtype=hist.dtype)
 
     def loss(self, net, batch, generator=None) -> torch.Tensor:
         """Training loss of one batch of windows."""
@@ -146,6 +158,7 @@ class DynamicsPredictor:
         if self.history_noise_m > 0:
             noise = torch.randn(hist.shape, generator=generator, device=hist.device, dtype=hist.dtype)
             hist = hist + noise * (self.history_noise_m / self.stats.pos_scale)
+        target = target - self._reference(hist)
         cond = (hist, batch["grasp_mask"], batch["actions"])
         if self.variant == "regression":
             return self.regression_loss(net(torch.zeros_like(target), target.new_zeros(len(target)), *cond), target)
@@ -178,7 +191,7 @@ class DynamicsPredictor:
                                          eta, generator, hist.device, self._clip()).unflatten(0, (samples, b))
         mean = torch.as_tensor(self.stats.disp_mean, dtype=disp.dtype, device=disp.device)
         std = torch.as_tensor(self.stats.disp_std, dtype=disp.dtype, device=disp.device)
-        disp = disp * std + mean
+        disp = (disp + self._reference(hist)) * std + mean
         if self.prior.pin_grasp:  # grasped vertices move with the end effector
             pinned = mask[None, ..., None] > 0
             disp = torch.where(pinned, actions_world[None, :, :, None, :].to(disp), disp)
