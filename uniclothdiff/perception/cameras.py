@@ -12,6 +12,8 @@ from functools import lru_cache
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from . import exact
+
 # Approximate depth-stream intrinsics of the two sensors on the paper's real robots.
 _PRESETS = {
     "d435": (640, 480, 615.0, 615.0, 320.0, 240.0),
@@ -77,16 +79,16 @@ def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
     """world_from_camera (4, 4) of a camera at eye looking at target, OpenCV axes (+y down)."""
     eye, target = np.asarray(eye, dtype=np.float64), np.asarray(target, dtype=np.float64)
     f = target - eye
-    dist = np.linalg.norm(f)
+    dist = exact.norm(f)
     if dist < 1e-12:
         raise ValueError("eye and target coincide")
     f /= dist
     up = np.asarray(up, dtype=np.float64)
     right = np.cross(f, up)
-    if np.linalg.norm(right) < 1e-6 * max(np.linalg.norm(up), 1e-12):
+    if exact.norm(right) < 1e-6 * max(exact.norm(up), 1e-12):
         # Looking along up: any perpendicular works; the world axis least aligned with f keeps it stable.
         right = np.cross(f, np.eye(3)[np.argmin(np.abs(f))])
-    right /= np.linalg.norm(right)
+    right /= exact.norm(right)
     down = np.cross(f, right)
     T = np.eye(4)
     T[:3, 0], T[:3, 1], T[:3, 2], T[:3, 3] = right, down, f, eye
@@ -116,10 +118,10 @@ def perturb_extrinsics(rng: np.random.Generator, world_from_camera, rotation_deg
     """A calibration error: the pose rotated about its centre and shifted by bounded random amounts."""
     T = np.array(world_from_camera, dtype=np.float64)
     axis = rng.standard_normal(3)
-    axis /= max(np.linalg.norm(axis), 1e-12)
+    axis /= max(exact.norm(axis), 1e-12)
     angle = np.radians(rng.uniform(-rotation_deg, rotation_deg))
     # Left-multiplying only the rotation keeps the camera centre in place; its error is the translation term.
-    T[:3, :3] = Rotation.from_rotvec(axis * angle).as_matrix() @ T[:3, :3]
+    T[:3, :3] = exact.matmul(Rotation.from_rotvec(axis * angle).as_matrix(), T[:3, :3])
     T[:3, 3] += rng.uniform(-translation_m, translation_m, size=3)
     return T
 

@@ -11,6 +11,7 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial import cKDTree
 
+from . import exact
 from .cameras import Intrinsics
 
 
@@ -21,7 +22,7 @@ def backproject(depth, mask, intrinsics: Intrinsics, world_from_camera) -> np.nd
     z = depth[v, u].astype(np.float64)
     p = np.stack([(u - intrinsics.cx) / intrinsics.fx * z, (v - intrinsics.cy) / intrinsics.fy * z, z], axis=1)
     T = np.asarray(world_from_camera, dtype=np.float64)
-    return p @ T[:3, :3].T + T[:3, 3]
+    return exact.matmul(p, T[:3, :3].T) + T[:3, 3]
 
 
 def fuse_views(rng: np.random.Generator, frames_depth_list: Sequence, masks: Sequence, intrinsics,

@@ -8,17 +8,19 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from . import exact
+
 _FOREARM_SIZE_M = np.array([0.30, 0.07, 0.07])
 _HAND_SIZE_M = np.array([0.10, 0.09, 0.04])
 
 
 def _frame_along(direction: np.ndarray) -> np.ndarray:
     """Rotation whose local x is direction and local y is horizontal."""
-    x = direction / np.linalg.norm(direction)
+    x = direction / exact.norm(direction)
     y = np.cross([0.0, 0.0, 1.0], x)
-    if np.linalg.norm(y) < 1e-9:
+    if exact.norm(y) < 1e-9:
         y = np.array([0.0, 1.0, 0.0])
-    y /= np.linalg.norm(y)
+    y /= exact.norm(y)
     return np.stack([x, y, np.cross(x, y)], axis=1)
 
 
@@ -37,13 +39,13 @@ def arm_occluder(rng: np.random.Generator, camera_position, cloth_centre, table_
     cam = np.asarray(camera_position, dtype=np.float64)
     centre = np.asarray(cloth_centre, dtype=np.float64)
     sight = cam - centre
-    dist = np.linalg.norm(sight)
+    dist = exact.norm(sight)
     if dist < 1e-9:
         raise ValueError("camera and cloth centre coincide")
     sight /= dist
     # Offset the hand in the plane across the line of sight so it covers a different patch each time.
-    side = np.linalg.svd(sight[None, :])[2][1:]
-    offset = (rng.uniform(-lateral_m, lateral_m, size=2) @ side) if lateral_m > 0 else np.zeros(3)
+    side = exact.perpendicular_basis(sight)  # not an SVD: LAPACK's basis depends on the host's kernels
+    offset = exact.matmul(rng.uniform(-lateral_m, lateral_m, size=(1, 2)), side)[0] if lateral_m > 0 else np.zeros(3)
     hand = centre + rng.uniform(*fraction) * dist * sight + offset
 
     # The arm reaches in from the nearest table edge; pick that edge and the point on it closest to the hand.
@@ -54,9 +56,9 @@ def arm_occluder(rng: np.random.Generator, camera_position, cloth_centre, table_
     edge = np.clip(xy, -half, half)
     edge[k % 2] = half[k % 2] * (1.0 if k < 2 else -1.0)
     horiz = edge - xy
-    if np.linalg.norm(horiz) < 1e-6:
+    if exact.norm(horiz) < 1e-6:
         horiz = np.array([np.cos(a := rng.uniform(0, 2 * np.pi)), np.sin(a)])
-    horiz /= np.linalg.norm(horiz)
+    horiz /= exact.norm(horiz)
     pitch = np.radians(rng.uniform(*pitch_deg))
     along = np.r_[horiz * np.cos(pitch), np.sin(pitch)]  # rising from hand to elbow
 

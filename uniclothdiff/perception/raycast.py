@@ -13,7 +13,7 @@ from typing import Sequence
 import numpy as np
 import open3d as o3d
 
-from ..sim.colliders import quat_to_matrix
+from . import exact
 from .cameras import Intrinsics, pixel_directions
 
 _SPHERE_RESOLUTION = 16
@@ -54,7 +54,7 @@ def shape_triangles(rows) -> tuple[np.ndarray, np.ndarray]:
             v = v * r[8]
         else:
             raise ValueError(f"unknown shape kind {r[0]} (0 box, 1 sphere)")
-        verts.append(v @ quat_to_matrix(r[4:8]).T + r[1:4])
+        verts.append(exact.matmul(v, exact.quat_to_matrix(r[4:8]).T) + r[1:4])
         tris.append(t + offset)
         offset += len(v)
     if not verts:
@@ -98,7 +98,7 @@ class SceneGeometry:
     def cloth_window(self, intrinsics: Intrinsics, world_from_camera, margin_px: int = 2):
         """Pixel rows and columns (v0, v1, u0, u1) bounding the cloth's projection plus a margin."""
         T = np.asarray(world_from_camera, dtype=np.float64)
-        p = (self.cloth_vertices - T[:3, 3]) @ T[:3, :3]
+        p = exact.matmul(self.cloth_vertices - T[:3, 3], T[:3, :3])
         if np.any(p[:, 2] <= 1e-6):  # a vertex behind the camera: its projection is unbounded
             return 0, intrinsics.height, 0, intrinsics.width
         # The image of a triangle in front of the camera is the triangle of its projected vertices.
@@ -128,14 +128,15 @@ class SceneGeometry:
         d_cam = pixel_directions(intrinsics, "float32")[v0:v1, u0:u1]
         rays = np.empty(d_cam.shape[:2] + (6,), dtype=np.float32)  # filled in place: the per-view hot path
         rays[..., :3] = T[:3, 3]
-        np.matmul(d_cam, T[:3, :3].T.astype(np.float32), out=rays[..., 3:])
+        rays[..., 3:] = exact.matmul(d_cam, T[:3, :3].T.astype(np.float32))
         out = self.scene.cast_rays(o3d.core.Tensor(rays))
         t = out["t_hit"].numpy()
         found = np.isfinite(t)
         depth[v0:v1, u0:u1] = np.where(found, t, np.float32(0.0))
         # |n . d| / |d| with d in world axes equals |(R^T n) . d_cam| / |d_cam|; the norms are per-pixel constants.
-        n_cam = out["primitive_normals"].numpy() @ T[:3, :3].astype(np.float32)
-        c = np.abs(np.einsum("hwk,hwk->hw", n_cam, d_cam)) * _inverse_norms(intrinsics)[v0:v1, u0:u1]
+        n_cam = exact.matmul(out["primitive_normals"].numpy(), T[:3, :3].astype(np.float32))
+        dot = n_cam[..., 0] * d_cam[..., 0] + n_cam[..., 1] * d_cam[..., 1] + n_cam[..., 2] * d_cam[..., 2]
+        c = np.abs(dot) * _inverse_norms(intrinsics)[v0:v1, u0:u1]
         c[~found] = 0.0
         cos[v0:v1, u0:u1] = c
         is_cloth[v0:v1, u0:u1] = found & (out["geometry_ids"].numpy() == self.cloth_id)
@@ -147,7 +148,7 @@ class SceneGeometry:
         x = self.cloth_vertices
         seen = np.zeros(len(x), dtype=bool)
         for T, K in zip(poses, _as_list(intrinsics, len(poses))):  # one iteration per camera
-            p = (x - T[:3, 3]) @ T[:3, :3]  # camera-frame coordinates
+            p = exact.matmul(x - T[:3, 3], T[:3, :3])  # camera-frame coordinates
             z = p[:, 2]
             front = z > 1e-9
             zs = np.where(front, z, 1.0)
@@ -156,7 +157,7 @@ class SceneGeometry:
             inside = front & (u >= -0.5) & (u < K.width - 0.5) & (v >= -0.5) & (v < K.height - 0.5)
             # Rays aimed straight at the vertices: t_hit = 1 means the first hit is the vertex itself.
             dirs = x - T[:3, 3]
-            dist = np.linalg.norm(dirs, axis=1)
+            dist = exact.norm(dirs)
             t = self.cast(T[:3, 3], dirs)["t_hit"].astype(np.float64)
             seen |= inside & (t * dist >= dist - tol_m)
         return seen
