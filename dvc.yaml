@@ -58,9 +58,6 @@ stages:
         - uniclothdiff/flows.py
         - uniclothdiff/perception
         - uniclothdiff/seeds.py
-        - uniclothdiff/sim/__init__.py
-        - uniclothdiff/sim/colliders.py
-        - uniclothdiff/sim/kernels.py
         - data/assets/${item}.npz
         - data/simulate/${item}
       params:
