@@ -96,7 +96,7 @@ dpm:                      # Diffusion Perception Model (and its regression ablat
 ddm:                      # Diffusion Dynamics Model (and its regression ablation)
   net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
   diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
-              prediction: eps, weighting: uniform}   # eps | x0 | v; uniform | min_snr
+              prediction: x0, weighting: uniform}   # eps | x0 | v; uniform | min_snr (measured: docs/architecture.md)
   regression: {loss: mse}   # the regression variant's (mse or l1)
   history: 3
   history_noise_m: 0.0      # training noise on the history positions (against rollout drift)
@@ -120,7 +120,7 @@ dynamics_prior:           # what every dynamics model (DDM, Transformer, GNN) is
   vertex_action: true     # the action on the grasped vertices of each future frame
   height: true            # absolute height above the table (positions centred in x-y only)
   pin_grasp: true         # grasped vertices follow the action exactly (the simulator's grasp is hard)
-  residual_velocity: false  # predict the change from the last per-step displacement (0 = constant velocity)
+  residual_velocity: true # predict the change from the last per-step displacement (0 = constant velocity)
 gnn:                      # particle-GNN dynamics baseline (AdaptiGraph-style); same data and budget as the DDM
   particles: 100
   radius_m: 0.08
