@@ -72,7 +72,13 @@ class TransformerBlock(nn.Module):
 
 
 class TemporalAttention(nn.Module):
-    """AdaLN-zero gated self-attention across frames of each patch: x (B, T, P, dim), c (B, dim) -> same shape."""
+    """AdaLN-zero gated self-attention across frames of each patch: x (B, T, P, dim), c (B, dim) or per frame
+    (B, T, dim) -> same shape.
+
+    past (B, Tp, P, dim): keys/values of Tp earlier frames, as keys_of made them, that the T frames of x
+    attend besides themselves (the mask is then (T, Tp + T)); a causal network encodes its history once
+    this way and runs the future frames alone.
+    """
 
     def __init__(self, dim: int, heads: int, dropout: float = 0.0, eps: float = 1e-5):
         super().__init__()
@@ -80,11 +86,23 @@ class TemporalAttention(nn.Module):
         self.attn = Attention(dim, heads, dropout=dropout)
         self.ada = adaln(dim, 3)
 
-    def forward(self, x: torch.Tensor, c: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
-        """mask: bool (T, T), True where frame i may attend frame j (None: every frame)."""
+    def _modulation(self, c: torch.Tensor):
+        c = c[:, None] if c.dim() == 2 else c
+        return (m[:, :, None] for m in self.ada(c).chunk(3, dim=-1))  # each (B, T or 1, 1, dim)
+
+    def keys_of(self, x: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
+        """The modulated tokens (B, T, P, dim) that attention reads keys and values from."""
+        shift, scale, _ = self._modulation(c)
+        return self.norm(x) * (1 + scale) + shift
+
+    def forward(self, x: torch.Tensor, c: torch.Tensor, mask: torch.Tensor | None = None,
+                past: torch.Tensor | None = None) -> torch.Tensor:
+        """mask: bool (T, T) (or (T, Tp + T) with past), True where frame i may attend frame j (None: every frame)."""
         b, t, p, d = x.shape
-        shift, scale, gate = (m[:, None, None] for m in self.ada(c).chunk(3, dim=-1))
+        shift, scale, gate = self._modulation(c)
         h = self.norm(x) * (1 + scale) + shift
-        # Patches become the batch so attention runs over the T frames of each patch.
-        h = self.attn(h.transpose(1, 2).reshape(b * p, t, d), mask=mask).reshape(b, p, t, d).transpose(1, 2)
+        # Patches become the batch so attention runs over the frames of each patch.
+        q = h.transpose(1, 2).reshape(b * p, t, d)
+        kv = None if past is None else torch.cat([past.transpose(1, 2).reshape(b * p, -1, d), q], dim=1)
+        h = self.attn(q, kv, mask=mask).reshape(b, p, t, d).transpose(1, 2)
         return x + gate * h

@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import torch
 import torch.nn as nn
+import torch.nn.functional as F
 
 from .embeddings import mlp
 from .tokenizer import as_tensor
@@ -42,3 +43,10 @@ class VertexDecoder(nn.Module):
 
     def forward(self, tokens: torch.Tensor, vertex_feats: torch.Tensor) -> torch.Tensor:
         return self.mlp(torch.cat([self.interpolate(tokens), vertex_feats], dim=-1))
+
+    def forward_blend_last(self, tokens: torch.Tensor, vertex_feats: torch.Tensor) -> torch.Tensor:
+        """forward with the first layer's token part applied to the P tokens before the blend (blend
+        weights sum to 1, so the same function), instead of to the V interpolated vertices."""
+        first, d = self.mlp[0], tokens.shape[-1]
+        h = self.interpolate(tokens @ first.weight[:, :d].T) + F.linear(vertex_feats, first.weight[:, d:], first.bias)
+        return self.mlp[1:](h)

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import inspect
+from dataclasses import dataclass
 
 import torch
 import torch.nn as nn
@@ -66,6 +67,15 @@ class PerceptionNet(_FromPreset, nn.Module):
         return self.decoder(self.norm(tokens), skip)
 
 
+@dataclass
+class DynamicsCache:
+    """What a causal DynamicsNet computes once per model call and reuses at every denoising step."""
+
+    keys: list[torch.Tensor]  # per layer, the history tokens the future frames attend (B, H, P, dim)
+    fixed: torch.Tensor  # the tokenizer's first layer on the future frames' inputs but x (B*F, V, hidden)
+    cond: torch.Tensor  # action tokens, the null token first (B, 1 + F, cond_dim)
+
+
 class DynamicsNet(_FromPreset, nn.Module):
     """DDM denoiser: noisy future displacements x (B, F, V, 3), t (B,), history (B, H, V, 3), the grasp
     mask of each future step (B, F, V) (or (B, V) for all of them) and actions (B, F, 3) -> (B, F, V, 3).
@@ -77,11 +87,17 @@ class DynamicsNet(_FromPreset, nn.Module):
     future frames up to itself only, and the actions up to its own: physics is causal, and a window of
     F' < F frames then predicts exactly the first F' frames of a longer one. The regression ablation is
     the same network fed x = 0 and t = 0.
+
+    History frames are a function of the history alone: they are modulated by a learned vector instead
+    of t, carry no grasp, and cross-attend only a learned null token (which every frame may attend). A
+    causal network therefore encodes a history once (encode_history) and denoises the future frames
+    alone against it (prepare, then forward_cached), exactly as forward does with all frames.
     """
 
     # [position (3), velocity (3), grasp (1), action on the vertex (3), future x (3), future flag (1)];
     # future frames carry the last observed position and velocity.
     IN_DIM = 14
+    X_COLUMNS = slice(10, 13)
 
     def __init__(self, vertices, patch_of_vertex, patch_centres, dim: int, heads: int, layers: int,
                  cond_dim: int, tokenizer_hidden: int, decoder_hidden: tuple[int, ...], mlp_ratio: float = 4.0,
@@ -95,10 +111,12 @@ class DynamicsNet(_FromPreset, nn.Module):
         self.register_buffer("vel_gain", torch.as_tensor(vel_gain, dtype=torch.float32).reshape(3))
         self.register_buffer("act_gain", torch.as_tensor(act_gain, dtype=torch.float32).reshape(3))
         self.t_embed = TimestepEmbedder(dim)
+        self.history_c = nn.Parameter(torch.randn(dim) * 0.02)  # the history frames' c, in place of t's
         self.tokenizer = MeshTokenizer(self.IN_DIM, tokenizer_hidden, dim, vertices, patch_of_vertex, patch_centres)
         self.actions = FourierActionEmbedding(action_freqs, tuple(action_hidden), cond_dim)
         # Fourier features carry an action's value, not its step; this tells frame f which action is its own.
         self.action_step = nn.Parameter(torch.randn(n_future, cond_dim) * 0.02)
+        self.null_action = nn.Parameter(torch.randn(1, cond_dim) * 0.02)  # the one cond token of history frames
         self.frame_embed = nn.Parameter(torch.randn(n_history + n_future, 1, dim) * 0.02)
         self.spatial = nn.ModuleList(TransformerBlock(dim, heads, cond_dim, mlp_ratio, dropout) for _ in range(layers))
         self.temporal = nn.ModuleList(TemporalAttention(dim, heads, dropout) for _ in range(layers))
@@ -106,57 +124,134 @@ class DynamicsNet(_FromPreset, nn.Module):
         self.final_ada = adaln(dim, 2)  # the decoder sees t too (DiT's final layer)
         self.decoder = VertexDecoder(dim, tokenizer_hidden, tuple(decoder_hidden), 3, vertices, patch_centres)
 
-    def frame_features(self, x: torch.Tensor, history: torch.Tensor, grasp_mask: torch.Tensor,
-                       actions: torch.Tensor) -> torch.Tensor:
-        """Per-frame per-vertex inputs (B, H+F, V, IN_DIM), history frames first."""
-        b, f, v, _ = x.shape
-        h = history.shape[1]
-        grasp = grasp_mask.to(x.dtype)[..., None]  # (B, F, V, 1)
+    def _velocity(self, history: torch.Tensor) -> torch.Tensor:
         vel = torch.diff(history, dim=1, prepend=history[:, :1]) * self.vel_gain
-        if not self.velocity:
-            vel = torch.zeros_like(vel)
+        return vel if self.velocity else torch.zeros_like(vel)
+
+    def history_features(self, history: torch.Tensor) -> torch.Tensor:
+        """History frames' inputs (B, H, V, IN_DIM): position and velocity, the rest zero."""
+        return torch.cat([history, self._velocity(history), history.new_zeros(*history.shape[:3], 8)], dim=-1)
+
+    def future_static(self, history: torch.Tensor, grasp_mask: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        """Future frames' inputs before x and the flag (B, F, V, 10): last position and velocity, grasp, vertex action."""
+        b, f, v = grasp_mask.shape
+        grasp = grasp_mask.to(history.dtype)[..., None]  # (B, F, V, 1)
         act = actions[:, :, None, :] * self.act_gain * grasp
         if not self.vertex_action:
             act = torch.zeros_like(act)
-        past = torch.cat([history, vel, grasp[:, :1].expand(b, h, v, 1), x.new_zeros(b, h, v, 7)], dim=-1)
-        future = torch.cat([history[:, -1:].expand(b, f, v, 3), vel[:, -1:].expand(b, f, v, 3), grasp, act, x,
-                            x.new_ones(b, f, v, 1)], dim=-1)
-        return torch.cat([past, future], dim=1)
+        return torch.cat([history[:, -1:].expand(b, f, v, 3), self._velocity(history)[:, -1:].expand(b, f, v, 3),
+                          grasp, act], dim=-1)
+
+    @staticmethod
+    def _future_features(static: torch.Tensor, x: torch.Tensor) -> torch.Tensor:
+        return torch.cat([static, x, x.new_ones(*x.shape[:3], 1)], dim=-1)
+
+    def frame_features(self, x: torch.Tensor, history: torch.Tensor, grasp_mask: torch.Tensor,
+                       actions: torch.Tensor) -> torch.Tensor:
+        """Per-frame per-vertex inputs (B, H+F, V, IN_DIM), history frames first."""
+        future = self._future_features(self.future_static(history, grasp_mask, actions), x)
+        return torch.cat([self.history_features(history), future], dim=1)
+
+    def action_tokens(self, actions: torch.Tensor) -> torch.Tensor:
+        """Cross-attention tokens (B, 1 + F, cond_dim): the null token, then each step's action."""
+        b, f, _ = actions.shape
+        return torch.cat([self.null_action.expand(b, 1, -1), self.actions(actions) + self.action_step[:f]], dim=1)
 
     def masks(self, f: int, device) -> tuple[torch.Tensor | None, torch.Tensor | None]:
-        """Causal masks: frames (T, T) for the temporal attention, actions (T, F) for the cross-attention
-        (a history frame attends the first action only). None, None when not causal."""
+        """Causal masks: frames (T, T) for the temporal attention, cond tokens (T, 1 + F) for the
+        cross-attention (the null token for every frame, a future frame's actions up to its own, no
+        action for a history frame). None, None when not causal."""
         if not self.causal:
             return None, None
         h = self.n_history
         i = torch.arange(h + f, device=device)
         frames = (i[None] < h) | ((i[:, None] >= h) & (i[None] <= i[:, None]))
-        acts = torch.arange(f, device=device)[None] <= (i[:, None] - h).clamp_min(0)
-        return frames, acts
+        acts = (i[:, None] >= h) & (torch.arange(f, device=device)[None] <= i[:, None] - h)
+        return frames, torch.cat([torch.ones_like(acts[:, :1]), acts], dim=1)
+
+    def _check(self, history: torch.Tensor, f: int) -> None:
+        if history.shape[1] != self.n_history or f > self.n_future:
+            raise ValueError(f"DynamicsNet: built for {self.n_history} history / <= {self.n_future} future frames, "
+                             f"got {history.shape[1]} / {f}")
+
+    def _frame_tokens(self, features: torch.Tensor, first: int):
+        """Patch tokens (B, T, P, dim) with frame embeddings from frame `first` on, and skip features (B*T, V, hidden)."""
+        b, t = features.shape[:2]
+        tokens, skip = self.tokenizer(features.flatten(0, 1))
+        return tokens.unflatten(0, (b, t)) + self.frame_embed[first:first + t], skip
+
+    def _decode(self, tokens: torch.Tensor, skip: torch.Tensor, c: torch.Tensor, blend_last: bool = False):
+        """Future tokens (B, F, P, dim), their skip features (B*F, V, hidden) and c (B, dim) -> (B, F, V, 3)."""
+        b, f = tokens.shape[:2]
+        shift, scale = self.final_ada(c).repeat_interleave(f, dim=0).chunk(2, dim=-1)
+        decode = self.decoder.forward_blend_last if blend_last else self.decoder
+        return decode(modulate(self.norm(tokens.flatten(0, 1)), shift, scale), skip).unflatten(0, (b, f))
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, history: torch.Tensor, grasp_mask: torch.Tensor,
                 actions: torch.Tensor) -> torch.Tensor:
         b, f, v, _ = x.shape
-        if history.shape[1] != self.n_history or f > self.n_future:
-            raise ValueError(f"DynamicsNet: built for {self.n_history} history / <= {self.n_future} future frames, "
-                             f"got {history.shape[1]} / {f}")
+        self._check(history, f)
         if grasp_mask.dim() == 2:  # one mask for the whole window
             grasp_mask = grasp_mask[:, None].expand(b, f, v)
-        frames = self.n_history + f
-        c = self.t_embed(t)
-        cond = self.actions(actions) + self.action_step[:f]
-        tokens, skip = self.tokenizer(self.frame_features(x, history, grasp_mask, actions).flatten(0, 1))
-        tokens = tokens.unflatten(0, (b, frames)) + self.frame_embed[:frames]  # (B, T, P, dim)
+        h, frames = self.n_history, self.n_history + f
+        c_future = self.t_embed(t)
+        c = torch.cat([self.history_c.expand(b, h, -1), c_future[:, None].expand(b, f, -1)], dim=1)  # (B, T, dim)
+        tokens, skip = self._frame_tokens(self.frame_features(x, history, grasp_mask, actions), 0)
         frame_mask, act_mask = self.masks(f, x.device)
         if act_mask is not None:
-            act_mask = act_mask.repeat(b, 1)[:, None, None]  # (B*T, 1, 1, F)
-        # Spatial blocks see every frame as its own batch item, sharing c and the action tokens.
-        c_frames = c.repeat_interleave(frames, dim=0)
-        cond_frames = cond.repeat_interleave(frames, dim=0)
+            act_mask = act_mask.repeat(b, 1)[:, None, None]  # (B*T, 1, 1, 1 + F)
+        # Spatial blocks see every frame as its own batch item, with the frame's c and the action tokens.
+        c_frames = c.flatten(0, 1)
+        cond_frames = self.action_tokens(actions).repeat_interleave(frames, dim=0)
         for spatial, temporal in zip(self.spatial, self.temporal):
             tokens = spatial(tokens.flatten(0, 1), c_frames, cond_frames, act_mask).unflatten(0, (b, frames))
             tokens = temporal(tokens, c, frame_mask)
-        shift, scale = self.final_ada(c).repeat_interleave(f, dim=0).chunk(2, dim=-1)
-        future = modulate(self.norm(tokens[:, self.n_history:].flatten(0, 1)), shift, scale)
-        skip = skip.unflatten(0, (b, frames))[:, self.n_history:].flatten(0, 1)
-        return self.decoder(future, skip).unflatten(0, (b, f))
+        skip = skip.unflatten(0, (b, frames))[:, h:].flatten(0, 1)
+        return self._decode(tokens[:, h:], skip, c_future)
+
+    def encode_history(self, history: torch.Tensor) -> list[torch.Tensor]:
+        """Per layer, the history tokens (B, H, P, dim) that the future frames' temporal attention reads:
+        a function of the history alone (a causal network's history frames never see t, x, grasp or actions)."""
+        if not self.causal:
+            raise ValueError("DynamicsNet.encode_history: a non-causal network's history frames see the future")
+        b, h = history.shape[:2]
+        self._check(history, 0)
+        tokens, _ = self._frame_tokens(self.history_features(history), 0)
+        c = self.history_c.expand(b, h, -1)
+        null = self.null_action.expand(b * h, 1, -1)  # a history frame's only cond token
+        keys = []
+        for spatial, temporal in zip(self.spatial, self.temporal):
+            tokens = spatial(tokens.flatten(0, 1), c.flatten(0, 1), null).unflatten(0, (b, h))
+            keys.append(temporal.keys_of(tokens, c))
+            tokens = temporal(tokens, c)  # history frames attend every history frame
+        return keys
+
+    def prepare(self, history: torch.Tensor, grasp_mask: torch.Tensor, actions: torch.Tensor,
+                rows: torch.Tensor | None = None) -> DynamicsCache:
+        """The per-call cache of forward_cached: U histories (U, H, V, 3), each encoded once, and for the
+        B batch items their history's row rows (B,) (None: U = B, one each), grasp masks and actions."""
+        b, f = actions.shape[:2]
+        if grasp_mask.dim() == 2:
+            grasp_mask = grasp_mask[:, None].expand(b, f, grasp_mask.shape[-1])
+        keys = self.encode_history(history)
+        if rows is not None:
+            history, keys = history[rows], [k[rows] for k in keys]
+        zeros = actions.new_zeros(*grasp_mask.shape, 3)
+        future = self._future_features(self.future_static(history, grasp_mask, actions), zeros).flatten(0, 1)
+        return DynamicsCache(keys, self.tokenizer.first_layer_fixed(future, self.X_COLUMNS), self.action_tokens(actions))
+
+    def forward_cached(self, x: torch.Tensor, t: torch.Tensor, cache: DynamicsCache) -> torch.Tensor:
+        """forward on the future frames alone, against the history encoded in cache (prepare)."""
+        b, f = x.shape[:2]
+        h = self.n_history
+        c = self.t_embed(t)
+        frame_mask, act_mask = self.masks(f, x.device)
+        frame_mask, act_mask = frame_mask[h:], act_mask[h:].repeat(b, 1)[:, None, None]  # future rows
+        tokens, skip = self.tokenizer.forward_varying(cache.fixed, x.flatten(0, 1), self.X_COLUMNS)
+        tokens = tokens.unflatten(0, (b, f)) + self.frame_embed[h:h + f]
+        c_frames = c.repeat_interleave(f, dim=0)
+        cond_frames = cache.cond.repeat_interleave(f, dim=0)
+        for spatial, temporal, past in zip(self.spatial, self.temporal, cache.keys):
+            tokens = spatial(tokens.flatten(0, 1), c_frames, cond_frames, act_mask).unflatten(0, (b, f))
+            tokens = temporal(tokens, c, frame_mask, past=past)
+        return self._decode(tokens, skip, c, blend_last=True)

@@ -111,7 +111,12 @@ class DynamicsPredictor:
     are pinned to the action; the velocity and vertex-action inputs are the network's (DynamicsNet).
     history_noise_m: Gaussian noise (m) added to the history positions in training, against the drift
     of the model's own rollouts.
+    cache_history: predict encodes each distinct history once per call and denoises the future frames
+    alone against it (DynamicsNet.prepare / forward_cached); False runs every frame at every step, as
+    training does (same samples for the same noise; benchmarks/plan_speed.py times both).
     """
+
+    cache_history: bool = True
 
     def __init__(self, net, variant: str, stats: DynamicsStats, diffusion_steps: int = 100,
                  schedule: str = "cosine", sample_steps: int = 10, eta: float = 0.0, hand_radius_m: float = 0.0,
@@ -162,6 +167,19 @@ class DynamicsPredictor:
         acts = actions_world / torch.as_tensor(s.action_std, dtype=hist.dtype, device=hist.device)
         return hist, mask.expand(-1, acts.shape[1], -1), acts
 
+    def _denoiser(self, hist, mask, acts, copies: int):
+        """The network as a function of (x, t) for `copies` copies of the batch. With cache_history (and a
+        causal network) each distinct history is encoded once, and the action tokens made once, for all
+        the calls of a sampler; otherwise every call runs every frame."""
+        cond = (mask.repeat(copies, 1, 1), acts.repeat(copies, 1, 1))
+        if not (self.cache_history and self.net.causal):
+            rep = hist.repeat(copies, 1, 1, 1)
+            return lambda x, t: self.net(x, t, rep, *cond)
+        # CEM candidates share one history: encode each distinct one once.
+        unique, rows = torch.unique(hist.flatten(1), dim=0, return_inverse=True)
+        cache = self.net.prepare(unique.unflatten(1, hist.shape[1:]), *cond, rows.repeat(copies))
+        return lambda x, t: self.net.forward_cached(x, t, cache)
+
     @torch.no_grad()
     def predict(self, history_world, grasp, actions_world, samples: int = 1, generator=None, sample_steps=None,
                 eta=None) -> torch.Tensor:
@@ -171,11 +189,11 @@ class DynamicsPredictor:
         hist, mask, acts = self._inputs(history_world, grasp, actions_world)
         b, f, v = hist.shape[0], acts.shape[1], hist.shape[2]
         if self.variant == "regression":
-            disp = self.net(hist.new_zeros(b, f, v, 3), hist.new_zeros(b), hist, mask, acts)[None]
+            disp = self._denoiser(hist, mask, acts, 1)(hist.new_zeros(b, f, v, 3), hist.new_zeros(b))[None]
         else:
-            cond = (hist.repeat(samples, 1, 1, 1), mask.repeat(samples, 1, 1), acts.repeat(samples, 1, 1))
-            disp = self.diffusion.sample(lambda x, t: self.net(x, t, *cond), (samples * b, f, v, 3), sample_steps,
-                                         eta, generator, hist.device, self._clip()).unflatten(0, (samples, b))
+            disp = self.diffusion.sample(self._denoiser(hist, mask, acts, samples), (samples * b, f, v, 3),
+                                         sample_steps, eta, generator, hist.device,
+                                         self._clip()).unflatten(0, (samples, b))
         mean = torch.as_tensor(self.stats.disp_mean, dtype=disp.dtype, device=disp.device)
         std = torch.as_tensor(self.stats.disp_std, dtype=disp.dtype, device=disp.device)
         disp = disp * std + mean

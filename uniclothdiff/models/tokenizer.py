@@ -40,7 +40,24 @@ class MeshTokenizer(nn.Module):
     def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         b, v, _ = features.shape
         offset = self.offset.to(features.dtype).expand(b, v, 3)
-        h = self.point_mlp(torch.cat([features, offset], dim=-1))  # (B, V, hidden)
+        return self._pool(self.point_mlp(torch.cat([features, offset], dim=-1)))  # (B, V, hidden)
+
+    def first_layer_fixed(self, features: torch.Tensor, varying: slice) -> torch.Tensor:
+        """The point MLP's first linear layer (B, V, hidden) on features whose `varying` columns are set
+        to zero, with the offsets: made once, then forward_varying adds what the varying columns give."""
+        features = features.clone()
+        features[..., varying] = 0
+        b, v, _ = features.shape
+        return self.point_mlp[0][0](torch.cat([features, self.offset.to(features.dtype).expand(b, v, 3)], dim=-1))
+
+    def forward_varying(self, fixed: torch.Tensor, values: torch.Tensor, varying: slice):
+        """forward of the features that first_layer_fixed made `fixed` of, with `values` in the varying columns."""
+        first = self.point_mlp[0][0]
+        h = torch.addmm(fixed.flatten(0, 1), values.flatten(0, 1), first.weight[:, varying].T).view_as(fixed)
+        return self._pool(self.point_mlp[1](self.point_mlp[0][2](self.point_mlp[0][1](h))))
+
+    def _pool(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        b = h.shape[0]
         index = self.patch_of_vertex[None, :, None].expand_as(h)
         # include_self=False makes the max depend only on the patch's vertices, in any order.
         pooled = h.new_zeros(b, self.n_patches, h.shape[-1]).scatter_reduce(1, index, h, "amax", include_self=False)
