@@ -1,9 +1,11 @@
 """Latency of one MPC replan with the trained DDM on this CPU: at the paper's planner (CEM, 5 iterations
 x 16 samples, horizon 5, DDIM with the model's own step count), at the default study's planner, and
-how it grows with the number of samples and the horizon.
+how it grows with the number of samples and the horizon. The paper's planner runs twice in one process:
+with the DDM's history encoded once per model call (DynamicsPredictor.cache_history, the default) and
+with every frame run at every denoising step (the path before the cache), and the ratio is printed.
 
 Run after `dvc repro train_ddm` (models/ddm/<garment>-diffusion):
-    python benchmarks/plan_speed.py [--params params.yaml] [--garment cloth] [--threads 2]
+    python benchmarks/plan_speed.py [--params params.yaml] [--garment cloth] [--threads 2] [--model DIR]
 """
 from __future__ import annotations
 
@@ -22,17 +24,34 @@ from uniclothdiff.planning.planner import Planner, PlannerConfig
 from uniclothdiff.rollouts import LearnedDynamics
 
 
+def timed_plan(planner: Planner, history, goal, seed: int) -> float:
+    t0 = time.perf_counter()
+    planner.plan(history, goal, np.random.default_rng(seed))
+    return time.perf_counter() - t0
+
+
 def replan_seconds(predictor, config: PlannerConfig, history, goal, sample_steps, repeats: int = 2) -> float:
     """Best-of wall time of one replan (after a warm-up)."""
     dyn = LearnedDynamics(predictor, 1, predictor.future, 0, sample_steps=sample_steps)
     planner = Planner(dyn, config, goal.shape[0])
     planner.plan(history, goal, np.random.default_rng(0))
-    best = np.inf
-    for k in range(repeats):
-        t0 = time.perf_counter()
-        planner.plan(history, goal, np.random.default_rng(k))
-        best = min(best, time.perf_counter() - t0)
-    return best
+    return min(timed_plan(planner, history, goal, k) for k in range(repeats))
+
+
+def cache_seconds(predictor, config: PlannerConfig, history, goal, sample_steps, repeats: int = 3):
+    """Best-of replan times (every frame at every step, history encoded once per call) after a warm-up,
+    the two paths taking turns so that a change in the machine's load reaches both."""
+    planner = Planner(LearnedDynamics(predictor, 1, predictor.future, 0, sample_steps=sample_steps), config,
+                      goal.shape[0])
+    times = {False: [], True: []}
+    for k in range(-1, repeats):  # k = -1: warm-up
+        for cached in times:
+            predictor.cache_history = cached
+            t = timed_plan(planner, history, goal, max(k, 0))
+            if k >= 0:
+                times[cached].append(t)
+    predictor.cache_history = True
+    return min(times[False]), min(times[True])
 
 
 def main() -> None:
@@ -40,16 +59,19 @@ def main() -> None:
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--garment", default=None)
     ap.add_argument("--threads", type=int, default=torch.get_num_threads())
+    ap.add_argument("--model", default=None, help="a trained DDM's folder (default: models/ddm/<garment>-diffusion)")
+    ap.add_argument("--data", default="data", help="the folder holding assets/ and simulate/")
+    ap.add_argument("--paper-only", action="store_true", help="time the paper planner only (no sweeps)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     params = load_params(args.params)
     g = args.garment or params.garments[0]
-    template = load_template(Path("data/assets") / f"{g}.npz")
-    model_dir = Path("models/ddm") / f"{g}-diffusion"
+    template = load_template(Path(args.data) / "assets" / f"{g}.npz")
+    model_dir = Path(args.model or Path("models/ddm") / f"{g}-diffusion")
     if not (model_dir / "model.safetensors").exists():
         raise SystemExit(f"{model_dir} is not trained: run `dvc repro train_ddm@{g}-diffusion` first")
     ddm = load_predictor(model_dir, template)
-    ep = next(read_episodes(Path("data/simulate") / g, split="test"))
+    ep = next(read_episodes(Path(args.data) / "simulate" / g, split="test"))
     history, goal = ep.positions[:ddm.history], ep.positions[-1].astype(np.float64)
     pp = params.plan
     paper = PlannerConfig(iterations=5, samples=16, horizon=5, elites=4, action_max_m=params.simulate.action_max_m)
@@ -57,9 +79,11 @@ def main() -> None:
                             action_max_m=params.simulate.action_max_m)
     print(f"{g}: DDM {sum(p.numel() for p in ddm.net.parameters()) / 1e6:.2f}M parameters, "
           f"{template.n_vertices} vertices, {args.threads} threads")
-    t = replan_seconds(ddm, paper, history, goal, ddm.sample_steps)
+    before, t = cache_seconds(ddm, paper, history, goal, ddm.sample_steps)
     print(f"paper planner (5 it x 16 samples, horizon 5, DDIM-{ddm.sample_steps}): {t:.2f} s per replan "
-          f"(target <= 2 s)")
+          f"(target <= 2 s); {before:.2f} s with every frame at every step: {before / t:.2f}x")
+    if args.paper_only:
+        return
     t = replan_seconds(ddm, paper, history, goal, 5)
     print(f"paper planner with DDIM-5 (model_speed: DDIM-5 held-out MSE within 10% of DDPM-full): {t:.2f} s "
           f"per replan")
