@@ -247,13 +247,14 @@ def test_the_regression_variant_reads_its_own_loss_and_saves_no_diffusion_recipe
 
     from uniclothdiff.config import RegressionParams, parse_params
     from uniclothdiff.fitting import net_config
-    from uniclothdiff.models.saved import load_predictor, make_predictor, save_model
+    from uniclothdiff.models.saved import load_predictor, make_predictor, model_prior, save_model
 
     params = parse_params(tiny_params_dict())
     pred = (_dpm if kind == "dpm" else _ddm)(template, "regression")
+    pred.prior = model_prior(net_config(params, kind))  # the prior the saved model will carry
     batch = (_dpm_batch if kind == "dpm" else _ddm_batch)(template)
     mse, l1 = (make_predictor(kind, pred.net, "regression", pred.stats, getattr(params, kind).diffusion, 0.0,
-                              RegressionParams(loss=name)) for name in ("mse", "l1"))
+                              RegressionParams(loss=name), pred.prior) for name in ("mse", "l1"))
     out = pred.loss(pred.net, batch)  # the regression output for zero input noise, against the target
     assert torch.isclose(mse.loss(pred.net, batch), out)
     assert not torch.isclose(l1.loss(pred.net, batch), out)
