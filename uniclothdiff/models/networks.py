@@ -20,8 +20,9 @@ PRESETS: dict[str, dict] = {
     "small": dict(dim=128, heads=4, layers=2, cond_dim=128, tokenizer_hidden=64, pc_groups=64, pc_group_size=16,
                   pc_hidden=(64, 128), pc_pos_dim=64, decoder_hidden=(128, 64), mlp_ratio=4.0,
                   n_history=3, n_future=5, action_freqs=8, action_hidden=(128, 128), causal=True),
-    # The default study on a 2-core CPU: a quarter of "small"'s DDM cost.
-    "cpu": dict(dim=64, heads=4, layers=2, cond_dim=64, tokenizer_hidden=32, pc_groups=32, pc_group_size=16,
+    # The default study on a 2-core CPU: a quarter of "small"'s DDM cost. The DPM's groups cover a
+    # 2048-point cloud (64 x 32, as the template fit's), and every point also reaches its Voronoi group.
+    "cpu": dict(dim=64, heads=4, layers=2, cond_dim=64, tokenizer_hidden=32, pc_groups=64, pc_group_size=32,
                 pc_hidden=(32, 64), pc_pos_dim=32, decoder_hidden=(64, 32), mlp_ratio=4.0,
                 n_history=3, n_future=5, action_freqs=8, action_hidden=(64, 64), causal=True),
     "paper": dict(dim=16 * 88, heads=16, layers=4, cond_dim=1024, tokenizer_hidden=128, pc_groups=256,
@@ -52,7 +53,8 @@ class PerceptionNet(_FromPreset, nn.Module):
         super().__init__()
         self.t_embed = TimestepEmbedder(dim)
         self.tokenizer = MeshTokenizer(3, tokenizer_hidden, dim, vertices, patch_of_vertex, patch_centres)
-        self.points = PointCloudEncoder(pc_groups, pc_group_size, tuple(pc_hidden), cond_dim, pc_pos_dim)
+        self.points = PointCloudEncoder(pc_groups, pc_group_size, tuple(pc_hidden), cond_dim, pc_pos_dim,
+                                        cover=True)
         self.blocks = nn.ModuleList(TransformerBlock(dim, heads, cond_dim, mlp_ratio, dropout) for _ in range(layers))
         self.norm = nn.LayerNorm(dim)
         self.decoder = VertexDecoder(dim, tokenizer_hidden, tuple(decoder_hidden), 3, vertices, patch_centres)

@@ -38,20 +38,42 @@ def gather_points(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     return out.reshape(*idx.shape, points.shape[-1])
 
 
+def nearest_centre(points: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
+    """Index (B, N) of the centre (B, G, 3) nearest each point (B, N, 3): its Voronoi cell."""
+    return torch.cdist(points, centres).argmin(dim=-1)
+
+
 class PointCloudEncoder(nn.Module):
-    """Points (B, N, 3) -> group tokens (B, n_groups, dim): PointNet of each KNN group plus a learned centre code."""
+    """Points (B, N, 3) -> group tokens (B, n_groups, dim): PointNet of each KNN group plus a learned centre code.
+
+    cover: a group also pools its Voronoi cell (the points nearer its centre than any other), so that
+    every point of the cloud reaches a token whatever the sizes (KNN groups alone may miss points
+    between centres).
+    """
 
     def __init__(self, n_groups: int = 256, group_size: int = 64, hidden: tuple[int, ...] = (128, 512),
-                 dim: int = 1024, pos_dim: int = 128):
+                 dim: int = 1024, pos_dim: int = 128, cover: bool = False):
         super().__init__()
-        self.n_groups, self.group_size = n_groups, group_size
+        self.n_groups, self.group_size, self.cover = n_groups, group_size, bool(cover)
         self.point_mlp = nn.Sequential(mlp([3, *hidden]), nn.GELU())
         self.proj = nn.Linear(hidden[-1], dim)
         self.pos = mlp([3, pos_dim, dim])
 
+    def group(self, points: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor | None]:
+        """The grouping of points (B, N, 3): centre indices (B, G), KNN members (B, G, K) and, with
+        cover, each point's group (B, N) (None without)."""
+        centre_idx = farthest_point_sample(points, self.n_groups)
+        centres = gather_points(points, centre_idx)
+        cell = nearest_centre(points, centres) if self.cover else None
+        return centre_idx, knn(centres, points, self.group_size), cell
+
     def forward(self, points: torch.Tensor) -> torch.Tensor:
-        centres = gather_points(points, farthest_point_sample(points, self.n_groups))  # (B, G, 3)
-        groups = gather_points(points, knn(centres, points, self.group_size))  # (B, G, K, 3)
+        centre_idx, members, cell = self.group(points)
+        centres = gather_points(points, centre_idx)  # (B, G, 3)
+        groups = gather_points(points, members)  # (B, G, K, 3)
         # Local coordinates make the group shape code translation invariant; the centre code adds position.
         h = self.point_mlp(groups - centres[:, :, None]).amax(dim=2)
+        if cell is not None:
+            f = self.point_mlp(points - gather_points(centres, cell))  # (B, N, C)
+            h = h.scatter_reduce(1, cell[..., None].expand_as(f), f, reduce="amax", include_self=True)
         return self.proj(h) + self.pos(centres)
