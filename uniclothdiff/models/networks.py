@@ -8,7 +8,7 @@ import torch.nn as nn
 
 from .blocks import TemporalAttention, TransformerBlock, adaln, modulate
 from .decoder import VertexDecoder
-from .embeddings import FourierActionEmbedding, TimestepEmbedder
+from .embeddings import FourierActionEmbedding, TimestepEmbedder, mlp
 from .point_encoder import PointCloudEncoder
 from .tokenizer import MeshTokenizer
 
@@ -43,7 +43,9 @@ class _FromPreset:
 class PerceptionNet(_FromPreset, nn.Module):
     """DPM denoiser: noisy template-ordered vertices x (B, V, 3), step t (B,), points (B, N, 3) -> (B, V, 3).
 
-    The regression ablation is the same network fed x = 0 and t = 0.
+    The adaLN conditioning is c = t_embed(t) + a code of the whole cloud (its group tokens max-pooled,
+    projected), so every block's modulation sees the cloud's global shape, not only its cross-attention.
+    The regression ablation is the same network fed x = 0 and t = 0 (its c is then the cloud code alone).
     """
 
     def __init__(self, vertices, patch_of_vertex, patch_centres, dim: int, heads: int, layers: int,
@@ -55,13 +57,14 @@ class PerceptionNet(_FromPreset, nn.Module):
         self.tokenizer = MeshTokenizer(3, tokenizer_hidden, dim, vertices, patch_of_vertex, patch_centres)
         self.points = PointCloudEncoder(pc_groups, pc_group_size, tuple(pc_hidden), cond_dim, pc_pos_dim,
                                         cover=True)
+        self.cloud_code = mlp([cond_dim, dim, dim])
         self.blocks = nn.ModuleList(TransformerBlock(dim, heads, cond_dim, mlp_ratio, dropout) for _ in range(layers))
         self.norm = nn.LayerNorm(dim)
         self.decoder = VertexDecoder(dim, tokenizer_hidden, tuple(decoder_hidden), 3, vertices, patch_centres)
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
-        c = self.t_embed(t)
         cond = self.points(points)
+        c = self.t_embed(t) + self.cloud_code(cond.amax(dim=1))
         tokens, skip = self.tokenizer(x)
         for block in self.blocks:
             tokens = block(tokens, c, cond)
