@@ -116,6 +116,8 @@ stages:
       - dpm.checkpoint_every
       - dpm.log_every
       - dpm.val_fraction
+      - dpm.augment
+      - simulate.yaw_range_deg
       - dpm.${item.variant}
     outs:
       - models/dpm/${item.garment}-${item.variant}

@@ -80,6 +80,8 @@ dpm:                      # Diffusion Perception Model (and its regression ablat
   diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
               prediction: eps, weighting: uniform}   # eps | x0 | v; uniform | min_snr
   regression: {loss: mse}   # the regression variant's (mse or l1)
+  augment: {rotate_z: false, jitter_m: 0.0, resample: false}   # training split only; rotate_z turns within
+                            # +-min(yaw_range_deg, 180/k - yaw_range_deg) for a k-fold symmetric template
   steps: 600
   batch_size: 16
   grad_accum: 1

@@ -263,8 +263,17 @@ class _ModelTrainParams(_TrainParams):
     regression: RegressionParams = RegressionParams()  # read by the regression variant only
 
 
+class AugmentParams(_Section):
+    """The DPM's training-time augmentation (data.datasets.PerceptionAugment; the training split only)."""
+
+    rotate_z: bool = Field(False, description="turn cloud and mesh about z, within the range the template's "
+                                              "symmetry and simulate.yaw_range_deg allow")
+    jitter_m: float = Field(0.0, ge=0.0, le=0.05, description="Gaussian noise on the points")
+    resample: bool = Field(False, description="draw the points with replacement from the stored cloud")
+
+
 class DPMParams(_ModelTrainParams):
-    pass
+    augment: AugmentParams = AugmentParams()
 
 
 class DDMParams(_ModelTrainParams):

@@ -15,7 +15,8 @@ import torch
 
 from . import seeds
 from .checkpoint import code_fingerprint
-from .data.datasets import DynamicsPrior, dynamics_splits, perception_splits
+from .data.datasets import (DynamicsPrior, PerceptionAugment, augment_rotation_deg, dynamics_splits,
+                            perception_splits)
 from .data.npz import sha256_file, write_json
 from .models.saved import make_net, make_predictor, save_model
 from .registry import KINDS
@@ -51,13 +52,22 @@ def initial_net(params, kind: str, garment: str, variant: str, template, stats):
     return make_net(kind, net_config(params, kind), template, stats, seeds.init(params.seed, kind, garment, variant))
 
 
-def splits(params, kind: str, data_dir: Path, hand_radius_m: float = 0.0):
-    """Train / validation / test datasets of a model kind (statistics from the training split)."""
+def perception_augment(params, template) -> PerceptionAugment:
+    """The DPM's training augmentation from params (the rotation range from the template's symmetry)."""
+    a = params.dpm.augment
+    rotate = augment_rotation_deg(template.vertices, params.simulate.yaw_range_deg) if a.rotate_z else 0.0
+    return PerceptionAugment(rotate, a.jitter_m, a.resample)
+
+
+def splits(params, kind: str, data_dir: Path, hand_radius_m: float = 0.0, template=None):
+    """Train / validation / test datasets of a model kind (statistics from the training split; the DPM's
+    training split augments, which needs the template)."""
     from .baselines.gnn import GNNWindows
 
     mp = getattr(params, kind)
     if KINDS[kind].perception:
-        return perception_splits(data_dir, mp.val_fraction)
+        augment = perception_augment(params, template) if kind == "dpm" else PerceptionAugment()
+        return perception_splits(data_dir, mp.val_fraction, augment)
     prior = DynamicsPrior(**params.dynamics_prior.model_dump())
     if kind == "ddm":
         return dynamics_splits(data_dir, mp.history, mp.future, mp.val_fraction, hand_radius_m, prior=prior)
@@ -120,7 +130,7 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     """
     mp = getattr(params, kind)
     hand = params.simulate.hand_radius_m if params.simulate.embodiment == "hand" else 0.0
-    train_ds, val_ds, test_ds = splits(params, kind, data_dir, hand)
+    train_ds, val_ds, test_ds = splits(params, kind, data_dir, hand, template)
     cfg = net_config(params, kind)
     net = initial_net(params, kind, garment, variant, template, train_ds.stats)
     # Each variant reads its own recipe only (dvc.yaml lists dpm/ddm.<variant> for it), and no inference knob.
@@ -138,7 +148,10 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     if int(os.environ.get("RANK", "0")) == 0:
         _fresh_checkpoints(work_dir, fingerprint)
     val_kind = "dpm" if KINDS[kind].perception else "ddm"
-    result = train(net, train_ds, predictor.loss, train_config(mp, params.seed), work_dir,
+    loss = predictor.loss
+    if getattr(train_ds, "augment", None):  # the DPM's augmentation draws from the step's generator
+        loss = lambda n, batch, gen: predictor.loss(n, train_ds.augment_batch(batch, gen), gen)  # noqa: E731
+    result = train(net, train_ds, loss, train_config(mp, params.seed), work_dir,
                    val_fn=lambda ema: validate(val_kind, wrap(ema), val_ds),
                    live_dir=live_dir)
     if int(os.environ.get("RANK", "0")) != 0:

@@ -37,10 +37,83 @@ class PerceptionStats:
         return PerceptionStats(float(t["pos_scale"][0]))
 
 
-class PerceptionPairs(torch.utils.data.Dataset):
-    """(normalised fused cloud, normalised template-ordered ground-truth mesh) pairs."""
+def z_symmetry_order(vertices: np.ndarray, tol: float = 1e-4) -> int:
+    """The largest k in (4, 3, 2) such that a turn by 360/k degrees about z (about the centroid) maps
+    the rest vertices onto themselves (a square: 4); 1 if none does (a T-shirt)."""
+    v = np.asarray(vertices, np.float64)
+    v = v - v.mean(axis=0)
+    scale = np.abs(v).max() or 1.0
+    for k in (4, 3, 2):
+        turned = v @ rotation_z(2 * np.pi / k).T
+        nearest = np.sqrt(((turned[:, None] - v[None]) ** 2).sum(-1)).min(axis=1)
+        if nearest.max() < tol * scale:
+            return k
+    return 1
 
-    def __init__(self, observations, stats: PerceptionStats | None = None):
+
+def rotation_z(angle) -> np.ndarray:
+    """(3, 3) rotation about z by angle (rad)."""
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def augment_rotation_deg(vertices: np.ndarray, yaw_range_deg: float) -> float:
+    """Half-range of the training rotation about z for a template and the simulator's yaw range.
+
+    The target is template-ordered: a cloth with k-fold symmetry (a square: 4) turned by 360/k looks
+    the same but numbers its vertices differently, so a cloud pins its vertex order only while the
+    yaw stays inside +-180/k. Held-out yaws lie in +-yaw_range_deg; a turn of up to
+    180/k - yaw_range_deg keeps every augmented pair unambiguous, and no turn beyond yaw_range_deg is
+    drawn (held-out clouds never show more than twice the range). Square at +-30: 15; T-shirt: 30.
+    """
+    return float(np.clip(180.0 / z_symmetry_order(vertices) - yaw_range_deg, 0.0, yaw_range_deg))
+
+
+@dataclass(frozen=True)
+class PerceptionAugment:
+    """Training-time changes of DPM pairs (params: dpm.augment), drawn from the step's generator.
+
+    rotate_deg: cloud and mesh turn together about z through the cloud centroid by an angle uniform
+    in +-rotate_deg (a consistent pair: the mapping is equivariant); jitter_m: Gaussian noise (m) on
+    the points; resample: the N points are drawn with replacement from the stored cloud. Both pairs
+    are then re-centred on the new cloud's centroid, as inference centres them.
+    """
+
+    rotate_deg: float = 0.0
+    jitter_m: float = 0.0
+    resample: bool = False
+
+    def __bool__(self):
+        return bool(self.rotate_deg or self.jitter_m or self.resample)
+
+    def __call__(self, batch: dict, pos_scale: float, generator=None) -> dict:
+        """A batch of normalised pairs {points (B, N, 3), target (B, V, 3)} -> an augmented copy."""
+        points, target = batch["points"], batch["target"]
+        b, n, _ = points.shape
+        kw = dict(generator=generator, device=points.device)
+        if self.resample:
+            idx = torch.randint(n, (b, n), **kw)
+            points = points.gather(1, idx[..., None].expand(b, n, 3))
+        if self.jitter_m:
+            points = points + torch.randn(points.shape, **kw, dtype=points.dtype) * (self.jitter_m / pos_scale)
+        centre = points.mean(dim=1, keepdim=True)
+        points, target = points - centre, target - centre
+        if self.rotate_deg:
+            angle = (torch.rand(b, **kw, dtype=points.dtype) * 2 - 1) * np.deg2rad(self.rotate_deg)
+            c, s, zero, one = angle.cos(), angle.sin(), torch.zeros_like(angle), torch.ones_like(angle)
+            rot = torch.stack([c, -s, zero, s, c, zero, zero, zero, one], dim=-1).reshape(b, 3, 3)
+            points, target = points @ rot.transpose(1, 2), target @ rot.transpose(1, 2)
+        return {**batch, "points": points, "target": target}
+
+
+class PerceptionPairs(torch.utils.data.Dataset):
+    """(normalised fused cloud, normalised template-ordered ground-truth mesh) pairs.
+
+    augment: what the training loss applies to each batch (augment_batch); the train split's only.
+    """
+
+    def __init__(self, observations, stats: PerceptionStats | None = None,
+                 augment: PerceptionAugment = PerceptionAugment()):
         obs = [o for o in observations if o.positions is not None]
         if not obs:
             raise ValueError("no observations with ground truth for the DPM")
@@ -48,6 +121,7 @@ class PerceptionPairs(torch.utils.data.Dataset):
         self.positions = np.stack([o.positions for o in obs]).astype(np.float32)
         self.centre = self.points.mean(axis=1, keepdims=True)
         self.stats = stats or PerceptionStats(float(np.std(self.positions - self.centre)) or 1.0)
+        self.augment = augment
 
     def __len__(self):
         return len(self.points)
@@ -57,12 +131,17 @@ class PerceptionPairs(torch.utils.data.Dataset):
         return {"points": torch.from_numpy((self.points[i] - self.centre[i]) / s),
                 "target": torch.from_numpy((self.positions[i] - self.centre[i]) / s)}
 
+    def augment_batch(self, batch: dict, generator=None) -> dict:
+        """A collated batch of this dataset's items, augmented (unchanged without augmentation)."""
+        return self.augment(batch, self.stats.pos_scale, generator) if self.augment else batch
 
-def perception_splits(fuse_dir, val_fraction: float):
-    """Train / validation / test DPM datasets of a fuse output (stats from train only)."""
+
+def perception_splits(fuse_dir, val_fraction: float, augment: PerceptionAugment = PerceptionAugment()):
+    """Train / validation / test DPM datasets of a fuse output (stats from train only; the training
+    split alone augments)."""
     obs = [o for o in read_observations(fuse_dir) if o.source == "perception"]
     train_idx, val_idx = split_train_val([o.index for o in obs if o.split == "train"], val_fraction)
-    train = PerceptionPairs([o for o in obs if o.split == "train" and o.index in train_idx])
+    train = PerceptionPairs([o for o in obs if o.split == "train" and o.index in train_idx], augment=augment)
     pick = lambda keep: PerceptionPairs(keep, train.stats) if keep else None  # noqa: E731
     return (train, pick([o for o in obs if o.split == "train" and o.index in val_idx]),
             pick([o for o in obs if o.split == "test"]))
