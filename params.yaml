@@ -78,9 +78,9 @@ fuse:
 dpm:                      # Diffusion Perception Model (and its regression ablation)
   net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
   diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
-              prediction: eps, weighting: uniform}   # eps | x0 | v; uniform | min_snr
+              prediction: x0, weighting: uniform}   # eps | x0 | v; uniform | min_snr (x0: val MSE 2325 vs eps 5465 mm2)
   regression: {loss: mse}   # the regression variant's (mse or l1)
-  augment: {rotate_z: false, jitter_m: 0.0, resample: false}   # training split only; rotate_z turns within
+  augment: {rotate_z: true, jitter_m: 0.002, resample: true}   # training split only; rotate_z turns within
                             # +-min(yaw_range_deg, 180/k - yaw_range_deg) for a k-fold symmetric template
   steps: 600
   batch_size: 16
