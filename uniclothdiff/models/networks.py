@@ -9,7 +9,7 @@ import torch.nn as nn
 
 from .blocks import TemporalAttention, TransformerBlock, adaln, modulate
 from .decoder import VertexDecoder
-from .embeddings import FourierActionEmbedding, TimestepEmbedder
+from .embeddings import FourierActionEmbedding, TimestepEmbedder, mlp
 from .point_encoder import PointCloudEncoder
 from .tokenizer import MeshTokenizer
 
@@ -21,8 +21,9 @@ PRESETS: dict[str, dict] = {
     "small": dict(dim=128, heads=4, layers=2, cond_dim=128, tokenizer_hidden=64, pc_groups=64, pc_group_size=16,
                   pc_hidden=(64, 128), pc_pos_dim=64, decoder_hidden=(128, 64), mlp_ratio=4.0,
                   n_history=3, n_future=5, action_freqs=8, action_hidden=(128, 128), causal=True),
-    # The default study on a 2-core CPU: a quarter of "small"'s DDM cost.
-    "cpu": dict(dim=64, heads=4, layers=2, cond_dim=64, tokenizer_hidden=32, pc_groups=32, pc_group_size=16,
+    # The default study on a 2-core CPU: a quarter of "small"'s DDM cost. The DPM's groups cover a
+    # 2048-point cloud (64 x 32, as the template fit's), and every point also reaches its Voronoi group.
+    "cpu": dict(dim=64, heads=4, layers=2, cond_dim=64, tokenizer_hidden=32, pc_groups=64, pc_group_size=32,
                 pc_hidden=(32, 64), pc_pos_dim=32, decoder_hidden=(64, 32), mlp_ratio=4.0,
                 n_history=3, n_future=5, action_freqs=8, action_hidden=(64, 64), causal=True),
     "paper": dict(dim=16 * 88, heads=16, layers=4, cond_dim=1024, tokenizer_hidden=128, pc_groups=256,
@@ -43,7 +44,9 @@ class _FromPreset:
 class PerceptionNet(_FromPreset, nn.Module):
     """DPM denoiser: noisy template-ordered vertices x (B, V, 3), step t (B,), points (B, N, 3) -> (B, V, 3).
 
-    The regression ablation is the same network fed x = 0 and t = 0.
+    The adaLN conditioning is c = t_embed(t) + a code of the whole cloud (its group tokens max-pooled,
+    projected), so every block's modulation sees the cloud's global shape, not only its cross-attention.
+    The regression ablation is the same network fed x = 0 and t = 0 (its c is then the cloud code alone).
     """
 
     def __init__(self, vertices, patch_of_vertex, patch_centres, dim: int, heads: int, layers: int,
@@ -53,14 +56,16 @@ class PerceptionNet(_FromPreset, nn.Module):
         super().__init__()
         self.t_embed = TimestepEmbedder(dim)
         self.tokenizer = MeshTokenizer(3, tokenizer_hidden, dim, vertices, patch_of_vertex, patch_centres)
-        self.points = PointCloudEncoder(pc_groups, pc_group_size, tuple(pc_hidden), cond_dim, pc_pos_dim)
+        self.points = PointCloudEncoder(pc_groups, pc_group_size, tuple(pc_hidden), cond_dim, pc_pos_dim,
+                                        cover=True)
+        self.cloud_code = mlp([cond_dim, dim, dim])
         self.blocks = nn.ModuleList(TransformerBlock(dim, heads, cond_dim, mlp_ratio, dropout) for _ in range(layers))
         self.norm = nn.LayerNorm(dim)
         self.decoder = VertexDecoder(dim, tokenizer_hidden, tuple(decoder_hidden), 3, vertices, patch_centres)
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
-        c = self.t_embed(t)
         cond = self.points(points)
+        c = self.t_embed(t) + self.cloud_code(cond.amax(dim=1))
         tokens, skip = self.tokenizer(x)
         for block in self.blocks:
             tokens = block(tokens, c, cond)
