@@ -64,10 +64,12 @@ def test_baselines_are_trained_and_evaluate_writes_every_table(project):
         assert (project / "models" / kind / "cloth" / "model.safetensors").exists()
     metrics = project / "reports" / "metrics" / "cloth"
     perception = json.loads((metrics / "perception.json").read_text())
-    assert set(perception["methods"]) == {"dpm", "transformer", "template_fit"}
+    # A diffusion model's row scores its first sample; <name>_mean scores the mean of its samples.
+    assert set(perception["methods"]) == {"dpm", "dpm_mean", "transformer", "template_fit"}
     assert "real_world" not in perception  # no captures ingested
-    for key, methods in (("dynamics_gt", {"ddm", "transformer", "gnn", "no_motion"}),
-                         ("dynamics_perceived", {"ddm", "transformer", "gnn", "analytical", "no_motion"})):
+    references = {"no_motion", "constant_velocity"}
+    for key, methods in (("dynamics_gt", {"ddm", "ddm_mean", "transformer", "gnn", *references}),
+                         ("dynamics_perceived", {"ddm", "ddm_mean", "transformer", "gnn", "analytical", *references})):
         table = json.loads((metrics / f"{key}.json").read_text())
         assert set(table["methods"]) == methods
         assert table["horizon"] >= 1 and table["episodes"] == 1
