@@ -5,7 +5,6 @@ time from the CPU; before perception/exact.py this changed camera poses (and so 
 one host to another. OPENBLAS_CORETYPE makes a second process use another CPU's kernels here.
 """
 import os
-import pickle
 import subprocess
 import sys
 from pathlib import Path
@@ -18,11 +17,13 @@ import uniclothdiff
 from uniclothdiff.config import parse_params
 from uniclothdiff.perception.dataset import FuseJob, State, run_fuse_job
 
+# The second process builds the same job itself and writes its rows as plain arrays (no pickle).
 _CHILD = """
-import pickle, sys
+import sys
+import numpy as np
+from test_fuse_determinism import _job, _arrays
 from uniclothdiff.perception.dataset import run_fuse_job
-job = pickle.load(open(sys.argv[1], "rb"))
-pickle.dump(run_fuse_job(job), open(sys.argv[2], "wb"))
+np.savez(sys.argv[1], **_arrays(run_fuse_job(_job())))
 """
 
 
@@ -39,24 +40,29 @@ def _job() -> FuseJob:
     return FuseJob(f, p.fuse, p.seed, "cloth", tuple(states))
 
 
-def _assert_identical(a, b):
-    assert len(a) == len(b)
-    for (ra, _), (rb, _) in zip(a, b):
-        assert ra is not None and rb is not None and ra.keys() == rb.keys()
-        for k in ra:
-            x, y = np.asarray(ra[k]), np.asarray(rb[k])
-            assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), k
+def _arrays(result) -> dict[str, np.ndarray]:
+    """A fuse job's rows as {"<row>.<key>": array}."""
+    assert all(r is not None for r, _ in result)
+    return {f"{i}.{k}": np.asarray(v) for i, (r, _) in enumerate(result) for k, v in r.items()}
+
+
+def _assert_identical(a: dict, b: dict):
+    assert a.keys() == b.keys()
+    for k in a:
+        x, y = a[k], b[k]
+        assert x.dtype == y.dtype and x.shape == y.shape and x.tobytes() == y.tobytes(), k
 
 
 def test_a_fuse_job_gives_the_same_bits_again_in_process_and_with_other_blas_kernels_and_threads(tmp_path):
     job = _job()
     here = run_fuse_job(job)
     assert {r["occlusion"] for r, _ in here} >= {"self"} and len({r["occlusion"] for r, _ in here}) >= 2
-    _assert_identical(here, run_fuse_job(job))
+    _assert_identical(_arrays(here), _arrays(run_fuse_job(job)))
 
-    (tmp_path / "job.pkl").write_bytes(pickle.dumps(job))
+    tests = Path(__file__).resolve().parent
+    path = os.pathsep.join(map(str, (Path(uniclothdiff.__file__).parents[1], tests, tests.parent)))
     env = dict(os.environ, OMP_NUM_THREADS="2", OPENBLAS_NUM_THREADS="2", OPENBLAS_CORETYPE="Sandybridge",
-               PYTHONPATH=str(Path(uniclothdiff.__file__).parents[1]))
-    subprocess.run([sys.executable, "-c", _CHILD, str(tmp_path / "job.pkl"), str(tmp_path / "out.pkl")],
-                   env=env, check=True, timeout=120)
-    _assert_identical(here, pickle.loads((tmp_path / "out.pkl").read_bytes()))
+               PYTHONPATH=path)
+    subprocess.run([sys.executable, "-c", _CHILD, str(tmp_path / "out.npz")], env=env, check=True, timeout=120)
+    with np.load(tmp_path / "out.npz", allow_pickle=False) as other:
+        _assert_identical(_arrays(here), dict(other))
