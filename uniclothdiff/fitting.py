@@ -59,6 +59,11 @@ def perception_augment(params, template) -> PerceptionAugment:
     return PerceptionAugment(rotate, a.jitter_m, a.resample)
 
 
+def dynamics_prior(params) -> DynamicsPrior:
+    """The dynamics prior of the params (every dynamics model's; perception models ignore it)."""
+    return DynamicsPrior(**params.dynamics_prior.model_dump())
+
+
 def splits(params, kind: str, data_dir: Path, hand_radius_m: float = 0.0, template=None):
     """Train / validation / test datasets of a model kind (statistics from the training split; the DPM's
     training split augments, which needs the template)."""
@@ -68,7 +73,7 @@ def splits(params, kind: str, data_dir: Path, hand_radius_m: float = 0.0, templa
     if KINDS[kind].perception:
         augment = perception_augment(params, template) if kind == "dpm" else PerceptionAugment()
         return perception_splits(data_dir, mp.val_fraction, augment)
-    prior = DynamicsPrior(**params.dynamics_prior.model_dump())
+    prior = dynamics_prior(params)
     if kind == "ddm":
         return dynamics_splits(data_dir, mp.history, mp.future, mp.val_fraction, hand_radius_m, prior=prior)
     return dynamics_splits(data_dir, mp.history, mp.rollout_steps, mp.val_fraction, hand_radius_m, GNNWindows,
@@ -137,10 +142,9 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     diffusion = getattr(mp, "diffusion", None) if variant == "diffusion" else None
     regression = getattr(mp, "regression", None) if variant == "regression" else None
     unread = {"commit", "regression" if variant == "diffusion" else "diffusion"}
-    prior = DynamicsPrior(**params.dynamics_prior.model_dump()) if not KINDS[kind].perception else None
     noise = mp.history_noise_m if kind == "ddm" else 0.0
     wrap = lambda n: make_predictor(kind, n, variant, train_ds.stats, diffusion, hand, regression,  # noqa: E731
-                                    *((prior, noise) if prior else ()))
+                                    dynamics_prior(params), noise)
     predictor = wrap(net)
     fingerprint = {"kind": kind, "params": mp.model_dump(mode="json", exclude=unread), "seed": params.seed,
                    "variant": variant, "net": cfg,

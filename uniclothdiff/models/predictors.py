@@ -10,8 +10,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from ..data.datasets import DynamicsPrior, DynamicsStats, PerceptionStats, grasp_mask, history_centre
-from .diffusion import NoiseSchedule, as_eps_fn, ddim_sample, ddpm_sample, diffusion_loss
+from ..data.datasets import DynamicsPrior, DynamicsStats, PerceptionStats, grasp_masks, history_centre
+from .diffusion import PREDICTIONS, NoiseSchedule, as_eps_fn, ddim_sample, ddpm_sample, diffusion_loss
 
 VARIANTS = ("diffusion", "regression")
 REGRESSION_LOSSES = {"mse": F.mse_loss, "l1": F.l1_loss}  # params: dpm/ddm.regression.loss
@@ -48,7 +48,8 @@ class _Diffusion:
                  weighting: str = "uniform"):
         self.schedule = NoiseSchedule(steps, schedule)
         self.sample_steps, self.eta, self.prediction, self.weighting = sample_steps, eta, prediction, weighting
-        as_eps_fn(None, self.schedule, prediction)  # checks the name
+        if prediction not in PREDICTIONS:
+            raise ValueError(f"prediction = {prediction!r}: must be one of {PREDICTIONS}")
 
     def loss(self, model_fn, x0, generator):
         return diffusion_loss(model_fn, self.schedule, x0, generator, self.prediction, self.weighting)
@@ -175,7 +176,7 @@ class DynamicsPredictor:
         hist = (history_world - history_centre(history_world[:, -1], self.prior.height)) / s.pos_scale
         last = history_world[:, -1].cpu().numpy()
         g = np.asarray(grasp).reshape(len(last), -1)
-        mask = torch.from_numpy(np.stack([[grasp_mask(last[i], int(v), self.hand_radius_m) for v in g[i]]
+        mask = torch.from_numpy(np.stack([grasp_masks(last[i], g[i], self.hand_radius_m)
                                           for i in range(len(last))])).to(hist)
         acts = actions_world / torch.as_tensor(s.action_std, dtype=hist.dtype, device=hist.device)
         return hist, mask.expand(-1, acts.shape[1], -1), acts
