@@ -75,15 +75,8 @@ fuse:
   observations_per_shard: 64
   workspace_min_m: [-0.6, -0.4, -0.02]
   workspace_max_m: [0.6, 0.4, 0.8]
-dpm:                      # Diffusion Perception Model (and its regression ablation)
-  net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
-  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
-              prediction: x0, weighting: uniform}   # eps | x0 | v; uniform | min_snr (x0: val MSE 2325 vs eps 5465 mm2)
-  regression: {loss: mse}   # the regression variant's (mse or l1)
-  augment: {rotate_z: true, jitter_m: 0.002, resample: true}   # training split only; rotate_z turns within
-                            # +-min(yaw_range_deg, 180/k - yaw_range_deg) for a k-fold symmetric template
-  steps: 600
-  batch_size: 16
+training: &train          # the training keys every model shares; each model's section merges them
+                          # (<<: *train) and may override any (docs/architecture.md)
   grad_accum: 1
   lr: 0.001
   weight_decay: 0.01
@@ -95,7 +88,18 @@ dpm:                      # Diffusion Perception Model (and its regression ablat
   checkpoint_every: 100
   log_every: 10
   val_fraction: 0.1
+dpm:                      # Diffusion Perception Model (and its regression ablation)
+  <<: *train
+  net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
+              prediction: x0, weighting: uniform}   # eps | x0 | v; uniform | min_snr (x0: val MSE 2325 vs eps 5465 mm2)
+  regression: {loss: mse}   # the regression variant's (mse or l1)
+  augment: {rotate_z: true, jitter_m: 0.002, resample: true}   # training split only; rotate_z turns within
+                            # +-min(yaw_range_deg, 180/k - yaw_range_deg) for a k-fold symmetric template
+  steps: 600
+  batch_size: 16
 ddm:                      # Diffusion Dynamics Model (and its regression ablation)
+  <<: *train
   net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
   diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
               prediction: x0, weighting: uniform}   # eps | x0 | v; uniform | min_snr (measured: docs/architecture.md)
@@ -106,17 +110,6 @@ ddm:                      # Diffusion Dynamics Model (and its regression ablatio
   commit: 5
   steps: 250
   batch_size: 8
-  grad_accum: 1
-  lr: 0.001
-  weight_decay: 0.01
-  warmup_steps: 40
-  min_lr_ratio: 0.1
-  clip_norm: 1.0
-  ema_decay: 0.995
-  precision: auto
-  checkpoint_every: 100
-  log_every: 10
-  val_fraction: 0.1
 dynamics_prior:           # what every dynamics model (DDM, Transformer, GNN) is told; docs/architecture.md
   velocity: true          # each vertex's last per-step displacement
   vertex_action: true     # the action on the grasped vertices of each future frame
@@ -124,6 +117,7 @@ dynamics_prior:           # what every dynamics model (DDM, Transformer, GNN) is
   pin_grasp: true         # grasped vertices follow the action exactly (the simulator's grasp is hard)
   residual_velocity: true # predict the change from the last per-step displacement (0 = constant velocity)
 gnn:                      # particle-GNN dynamics baseline (AdaptiGraph-style); same data and budget as the DDM
+  <<: *train
   particles: 100
   radius_m: 0.08
   topk: 5
@@ -133,35 +127,14 @@ gnn:                      # particle-GNN dynamics baseline (AdaptiGraph-style); 
   rollout_steps: 3
   steps: 250
   batch_size: 8
-  grad_accum: 1
-  lr: 0.001
-  weight_decay: 0.01
-  warmup_steps: 40
-  min_lr_ratio: 0.1
-  clip_norm: 1.0
-  ema_decay: 0.995
-  precision: auto
-  checkpoint_every: 100
-  log_every: 10
-  val_fraction: 0.1
 template_fit:             # template-fit perception baseline (TRTM-style); same data and budget as the DPM
+  <<: *train
   hidden: 128
   layers: 4
   groups: 64
   group_size: 32
   steps: 600
   batch_size: 16
-  grad_accum: 1
-  lr: 0.001
-  weight_decay: 0.01
-  warmup_steps: 40
-  min_lr_ratio: 0.1
-  clip_norm: 1.0
-  ema_decay: 0.995
-  precision: auto
-  checkpoint_every: 100
-  log_every: 10
-  val_fraction: 0.1
 evaluate:
   horizon: {cloth: 15, tshirt: 35, longsleeve: 35}   # the paper's; capped by the shortest held-out episode
   emd_points: 512         # exact EMD on this many vertices (the same indices in both sets)

@@ -77,12 +77,8 @@ fuse:
   observations_per_shard: 256
   workspace_min_m: [-0.6, -0.4, -0.02]
   workspace_max_m: [0.6, 0.4, 0.8]
-dpm:                      # Diffusion Perception Model (and its regression ablation)
-  net: {preset: paper, overrides: {}}
-  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0}   # the diffusion variant's recipe
-  regression: {loss: mse}   # the regression variant's (mse or l1)
-  steps: 100000
-  batch_size: 2048
+training: &train          # the training keys every model shares; each model's section merges them
+                          # (<<: *train) and may override any (docs/architecture.md)
   grad_accum: 8
   lr: 0.00001
   weight_decay: 0.01
@@ -94,27 +90,37 @@ dpm:                      # Diffusion Perception Model (and its regression ablat
   checkpoint_every: 2000
   log_every: 10
   val_fraction: 0.1
-ddm:                      # Diffusion Dynamics Model (and its regression ablation)
+dpm:                      # Diffusion Perception Model (and its regression ablation)
+  <<: *train
   net: {preset: paper, overrides: {}}
-  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0}   # the diffusion variant's recipe
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
+              prediction: eps, weighting: uniform}
+  regression: {loss: mse}   # the regression variant's (mse or l1)
+  augment: {rotate_z: false, jitter_m: 0.0, resample: false}   # training split only
+  steps: 100000
+  batch_size: 2048
+ddm:                      # Diffusion Dynamics Model (and its regression ablation)
+  <<: *train
+  net: {preset: paper, overrides: {}}
+  diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
+              prediction: eps, weighting: uniform}
   regression: {loss: mse}   # the regression variant's (mse or l1)
   history: 3
+  history_noise_m: 0.0      # training noise on the history positions
   future: 5
   commit: 5
   steps: 100000
   batch_size: 2048
-  grad_accum: 8
-  lr: 0.00001
-  weight_decay: 0.01
-  warmup_steps: 1000
-  min_lr_ratio: 0.1
-  clip_norm: 1.0
-  ema_decay: 0.9999
-  precision: bf16
-  checkpoint_every: 2000
-  log_every: 10
-  val_fraction: 0.1
+dynamics_prior:           # what every dynamics model (DDM, Transformer, GNN) is told; docs/architecture.md
+  velocity: true
+  vertex_action: true
+  height: true
+  pin_grasp: true
+  residual_velocity: false
 gnn:                      # particle-GNN dynamics baseline (AdaptiGraph-style)
+  <<: *train
+  grad_accum: 1
+  lr: 0.0001
   particles: 100
   radius_m: 0.08
   topk: 5
@@ -124,35 +130,16 @@ gnn:                      # particle-GNN dynamics baseline (AdaptiGraph-style)
   rollout_steps: 3
   steps: 100000
   batch_size: 256
+template_fit:             # template-fit perception baseline (TRTM-style)
+  <<: *train
   grad_accum: 1
   lr: 0.0001
-  weight_decay: 0.01
-  warmup_steps: 1000
-  min_lr_ratio: 0.1
-  clip_norm: 1.0
-  ema_decay: 0.9999
-  precision: bf16
-  checkpoint_every: 2000
-  log_every: 10
-  val_fraction: 0.1
-template_fit:             # template-fit perception baseline (TRTM-style)
   hidden: 256
   layers: 8
   groups: 256
   group_size: 64
   steps: 100000
   batch_size: 256
-  grad_accum: 1
-  lr: 0.0001
-  weight_decay: 0.01
-  warmup_steps: 1000
-  min_lr_ratio: 0.1
-  clip_norm: 1.0
-  ema_decay: 0.9999
-  precision: bf16
-  checkpoint_every: 2000
-  log_every: 10
-  val_fraction: 0.1
 evaluate:
   horizon: {cloth: 15, tshirt: 35, longsleeve: 35}
   emd_points: 1024

@@ -5,7 +5,9 @@ import pytest
 import yaml
 
 from uniclothdiff.cli import main
-from uniclothdiff.config import ConfigError, load_params, parse_params
+from pydantic import BaseModel
+
+from uniclothdiff.config import TRAINED_SECTIONS, ConfigError, Params, TrainingParams, load_params, parse_params
 
 from helpers import ROOT, default_params_dict
 
@@ -51,6 +53,10 @@ BAD = [
     ("plan.elites", 99, "elites = 99 must be <= samples"),
     ("plan.tasks", {"cloth": ["juggle"]}, "plan.tasks.cloth.0 = 'juggle'"),
     ("plan.method", "random", "'cem' or 'mppi'"),
+    ("ddm.lr", _DELETE, "required key is missing"),
+    ("plan.tau", _DELETE, "required key is missing"),
+    ("ddm.grad_accum", 3, "batch_size = 8 must be a multiple of grad_accum = 3"),
+    ("training.lr", 0.5, "training.lr = 0.5 is used by no model"),
 ]
 
 
@@ -73,7 +79,8 @@ def test_a_bad_param_is_a_one_line_error_naming_it_and_nothing_is_written(tmp_pa
 
 def test_the_assets_stage_validates_before_writing(tmp_path, capsys):
     d = default_params_dict()
-    d["assets"]["specs"]["cloth"] = {"kind": "mesh", "path": str(tmp_path / "missing.obj")}
+    d["assets"]["specs"]["cloth"] = {"kind": "mesh", "path": str(tmp_path / "missing.obj"), "target_vertices": None,
+                                     "scale": 1.0, "resample": "remesh"}
     (tmp_path / "params.yaml").write_text(yaml.safe_dump(d))
     out = tmp_path / "assets"
     assert main(["assets", "--params", str(tmp_path / "params.yaml"), "--out", str(out)]) == 2
@@ -104,3 +111,38 @@ def test_every_section_rejects_unknown_keys():
         d[section]["bogus"] = 1
         with pytest.raises(ConfigError, match=rf"{section}\.bogus = 1: unknown key"):
             parse_params(d)
+
+
+def _sections(model: type[BaseModel], seen: set) -> None:
+    """Every schema class reachable from model (sub-sections, garment specs)."""
+    import typing
+
+    seen.add(model)
+    for f in model.model_fields.values():
+        todo = [f.annotation]
+        while todo:
+            t = todo.pop()
+            if isinstance(t, type) and issubclass(t, BaseModel) and t not in seen:
+                _sections(t, seen)
+            todo += list(typing.get_args(t))
+
+
+def test_params_files_are_the_one_source_of_values_the_schema_has_no_defaults():
+    seen: set = set()
+    _sections(Params, seen)
+    assert len(seen) > 15
+    with_default = [f"{m.__name__}.{k}" for m in seen for k, f in m.model_fields.items() if not f.is_required()]
+    assert with_default == []
+
+
+def test_the_training_block_is_written_once_and_every_model_merges_it():
+    text = (ROOT / "params.yaml").read_text()
+    assert text.count("\n  <<: *train\n") == len(TRAINED_SECTIONS) and "\ntraining: &train" in text
+    for f in ("params.yaml", "params/paper.yaml"):
+        p = load_params(ROOT / f)
+        for kind in TRAINED_SECTIONS:  # a section holds the shared keys it does not override
+            assert set(TrainingParams.model_fields) <= set(type(getattr(p, kind)).model_fields)
+    default = load_params(ROOT / "params.yaml")
+    assert all(getattr(default, kind).lr == default.training.lr for kind in TRAINED_SECTIONS)
+    paper = load_params(ROOT / "params" / "paper.yaml")
+    assert (paper.ddm.grad_accum, paper.gnn.grad_accum, paper.gnn.lr) == (8, 1, 1e-4)  # per-model overrides

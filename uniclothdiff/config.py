@@ -21,26 +21,26 @@ class _Section(BaseModel):
 
 
 class ComputeParams(_Section):
-    workers: int = Field(2, ge=1, le=256, description="local worker processes for fan-out")
-    dask_address: str | None = Field(None, description="Dask scheduler address (tcp://host:port); local if null")
-    retries: int = Field(2, ge=0, le=10)
+    workers: int = Field(..., ge=1, le=256, description="local worker processes for fan-out")
+    dask_address: str | None = Field(..., description="Dask scheduler address (tcp://host:port); local if null")
+    retries: int = Field(..., ge=0, le=10)
 
 
 class SquareSpec(_Section):
     kind: Literal["square"]
-    resolution: int = Field(25, ge=3, le=200, description="vertices per side")
-    side_m: float = Field(0.3, gt=0.02, le=3.0)
+    resolution: int = Field(..., ge=3, le=200, description="vertices per side")
+    side_m: float = Field(..., gt=0.02, le=3.0)
 
 
 class ShirtSpec(_Section):
     kind: Literal["tshirt", "longsleeve"]
-    resolution: int = Field(13, ge=5, le=100, description="vertices across the body width")
-    body_width_m: float = Field(0.4, gt=0.05, le=2.0)
-    body_length_m: float = Field(0.5, gt=0.05, le=2.0)
-    sleeve_length_m: float = Field(0.12, gt=0.0, le=2.0)
-    sleeve_width_m: float = Field(0.14, gt=0.0, le=2.0)
-    neck_width_m: float = Field(0.12, gt=0.0, le=1.0)
-    layer_gap_m: float = Field(0.012, gt=0.0, le=0.1)
+    resolution: int = Field(..., ge=5, le=100, description="vertices across the body width")
+    body_width_m: float = Field(..., gt=0.05, le=2.0)
+    body_length_m: float = Field(..., gt=0.05, le=2.0)
+    sleeve_length_m: float = Field(..., gt=0.0, le=2.0)
+    sleeve_width_m: float = Field(..., gt=0.0, le=2.0)
+    neck_width_m: float = Field(..., gt=0.0, le=1.0)
+    layer_gap_m: float = Field(..., gt=0.0, le=0.1)
 
     @model_validator(mode="after")
     def _neck_fits(self):
@@ -52,28 +52,28 @@ class ShirtSpec(_Section):
 class MeshSpec(_Section):
     kind: Literal["mesh"]
     path: str = Field(..., min_length=1, description="OBJ or PLY file, relative to the project root")
-    target_vertices: int | None = Field(None, ge=16, le=100_000,
+    target_vertices: int | None = Field(..., ge=16, le=100_000,
                                         description="resample to about this many vertices; null keeps the file's")
-    scale: float = Field(1.0, gt=0.0, le=100.0)
+    scale: float = Field(..., gt=0.0, le=100.0)
     resample: Literal["remesh", "decimate"] = Field(
-        "remesh", description="how target_vertices is reached: ACVD remesh (well-shaped triangles, boundary "
-                              "loops kept) or quadric decimation (coarsens only, can leave slivers)")
+        ..., description="how target_vertices is reached: ACVD remesh (well-shaped triangles, boundary "
+                         "loops kept) or quadric decimation (coarsens only, can leave slivers)")
 
 
 GarmentSpec = Annotated[Union[SquareSpec, ShirtSpec, MeshSpec], Field(discriminator="kind")]
 
 
 class AssetsParams(_Section):
-    n_patches: int = Field(32, ge=1, le=4096, description="FPS patch centres per template")
-    density_kg_m3: float = Field(1e3, gt=0.0, le=1e5)
-    thickness_m: float = Field(1e-3, gt=0.0, le=0.05)
+    n_patches: int = Field(..., ge=1, le=4096, description="FPS patch centres per template")
+    density_kg_m3: float = Field(..., gt=0.0, le=1e5)
+    thickness_m: float = Field(..., gt=0.0, le=0.05)
     specs: dict[str, GarmentSpec]
 
 
 class StrategyMix(_Section):
-    directional: float = Field(0.4, ge=0.0, le=1.0)
-    lift_relocate: float = Field(0.3, ge=0.0, le=1.0)
-    pair_fold: float = Field(0.3, ge=0.0, le=1.0)
+    directional: float = Field(..., ge=0.0, le=1.0)
+    lift_relocate: float = Field(..., ge=0.0, le=1.0)
+    pair_fold: float = Field(..., ge=0.0, le=1.0)
 
     @model_validator(mode="after")
     def _some_strategy(self):
@@ -84,51 +84,51 @@ class StrategyMix(_Section):
 
 class SimulateParams(_Section):
     # Physics (the paper's table where it gives a value).
-    dt_s: float = Field(0.02, gt=1e-4, le=0.05)
-    substeps: int = Field(5, ge=1, le=100, description="time steps per recorded action step")
-    pd_iterations: int = Field(6, ge=1, le=200, description="fewest local/global iterations per time step")
-    pd_max_iterations: int = Field(12, ge=1, le=1000, description="most iterations, until contacts converge")
-    pd_tolerance_m: float = Field(5e-4, gt=0.0, le=0.01,
+    dt_s: float = Field(..., gt=1e-4, le=0.05)
+    substeps: int = Field(..., ge=1, le=100, description="time steps per recorded action step")
+    pd_iterations: int = Field(..., ge=1, le=200, description="fewest local/global iterations per time step")
+    pd_max_iterations: int = Field(..., ge=1, le=1000, description="most iterations, until contacts converge")
+    pd_tolerance_m: float = Field(..., gt=0.0, le=0.01,
                                   description="contacts converged: no penetration deeper than this")
-    stretch_stiffness: float = Field(1e3, gt=0.0, le=1e7)
-    bend_stiffness: float = Field(1e-3, ge=0.0, le=10.0)
-    damping: float = Field(1e-2, ge=0.0, lt=1.0)
-    gravity_m_s2: float = Field(-9.81, ge=-50.0, le=0.0)
-    friction: float = Field(0.5, ge=0.0, le=5.0, description="Coulomb coefficient, cloth on rigid bodies")
-    self_friction: float = Field(0.5, ge=0.0, le=5.0, description="Coulomb coefficient, cloth on cloth")
-    collision_margin_m: float = Field(1e-3, ge=0.0, le=0.05)
-    collision_thickness_m: float = Field(4e-3, gt=0.0, le=0.05,
+    stretch_stiffness: float = Field(..., gt=0.0, le=1e7)
+    bend_stiffness: float = Field(..., ge=0.0, le=10.0)
+    damping: float = Field(..., ge=0.0, lt=1.0)
+    gravity_m_s2: float = Field(..., ge=-50.0, le=0.0)
+    friction: float = Field(..., ge=0.0, le=5.0, description="Coulomb coefficient, cloth on rigid bodies")
+    self_friction: float = Field(..., ge=0.0, le=5.0, description="Coulomb coefficient, cloth on cloth")
+    collision_margin_m: float = Field(..., ge=0.0, le=0.05)
+    collision_thickness_m: float = Field(..., gt=0.0, le=0.05,
                                          description="distance cloth layers keep (vertex-triangle and edge-edge)")
-    max_stretch: float = Field(0.05, gt=0.0, le=1.0, description="strain limit: largest principal stretch - 1")
-    warm_start: bool = Field(False, description="carry contact forces across steps (state beyond positions "
+    max_stretch: float = Field(..., gt=0.0, le=1.0, description="strain limit: largest principal stretch - 1")
+    warm_start: bool = Field(..., description="carry contact forces across steps (state beyond positions "
                                                 "and velocities, which the models and the analytical "
                                                 "baseline cannot see)")
-    self_collision: bool = True
+    self_collision: bool
     # Embodiment.
-    embodiment: Literal["gripper", "hand"] = "gripper"
-    hand_radius_m: float = Field(0.02, gt=0.0, le=0.2)
+    embodiment: Literal["gripper", "hand"]
+    hand_radius_m: float = Field(..., gt=0.0, le=0.2)
     # Dynamics episodes.
-    episodes: int = Field(48, ge=1, le=10_000_000)
-    steps_min: int = Field(10, ge=1, le=1000)
-    steps_max: int = Field(15, ge=1, le=1000)
-    action_min_m: float = Field(0.02, gt=0.0, le=0.5)
-    action_max_m: float = Field(0.05, gt=0.0, le=0.5)
-    strategy_mix: StrategyMix = StrategyMix()
-    yaw_range_deg: float = Field(30.0, ge=0.0, le=180.0,
+    episodes: int = Field(..., ge=1, le=10_000_000)
+    steps_min: int = Field(..., ge=1, le=1000)
+    steps_max: int = Field(..., ge=1, le=1000)
+    action_min_m: float = Field(..., gt=0.0, le=0.5)
+    action_max_m: float = Field(..., gt=0.0, le=0.5)
+    strategy_mix: StrategyMix
+    yaw_range_deg: float = Field(..., ge=0.0, le=180.0,
                                  description="initial cloth yaw drawn in +-this; 180 = any orientation")
-    obstacle_probability: float = Field(0.25, ge=0.0, le=1.0)
-    test_fraction: float = Field(0.2, ge=0.0, lt=1.0, description="share of episodes held out")
+    obstacle_probability: float = Field(..., ge=0.0, le=1.0)
+    test_fraction: float = Field(..., ge=0.0, lt=1.0, description="share of episodes held out")
     # Perception states.
-    perception_states: int = Field(48, ge=0, le=10_000_000)
-    drop_height_m: tuple[float, float] = (0.1, 0.3)
-    settle_s: float = Field(1.0, ge=0.0, le=30.0, description="longest settling of a perception state")
-    rest_speed_m_s: float = Field(0.02, gt=0.0, le=1.0,
+    perception_states: int = Field(..., ge=0, le=10_000_000)
+    drop_height_m: tuple[float, float]
+    settle_s: float = Field(..., ge=0.0, le=30.0, description="longest settling of a perception state")
+    rest_speed_m_s: float = Field(..., gt=0.0, le=1.0,
                                   description="settling ends once no vertex moves faster than this for 0.1 s")
     # Output and rejection.
-    episodes_per_shard: int = Field(16, ge=1, le=100_000)
-    max_strain: float = Field(0.10, gt=0.0, le=10.0, description="reject an episode above this edge strain")
-    max_attempts: int = Field(8, ge=1, le=100, description="redraws before an item is given up")
-    table_half_size_m: tuple[float, float] = (0.6, 0.4)
+    episodes_per_shard: int = Field(..., ge=1, le=100_000)
+    max_strain: float = Field(..., gt=0.0, le=10.0, description="reject an episode above this edge strain")
+    max_attempts: int = Field(..., ge=1, le=100, description="redraws before an item is given up")
+    table_half_size_m: tuple[float, float]
 
     @model_validator(mode="after")
     def _ranges(self):
@@ -146,9 +146,9 @@ class SimulateParams(_Section):
 
 
 class OcclusionMix(_Section):
-    self_: float = Field(0.4, ge=0.0, le=1.0, alias="self")
-    external: float = Field(0.3, ge=0.0, le=1.0)
-    combined: float = Field(0.3, ge=0.0, le=1.0)
+    self_: float = Field(..., ge=0.0, le=1.0, alias="self")
+    external: float = Field(..., ge=0.0, le=1.0)
+    combined: float = Field(..., ge=0.0, le=1.0)
 
     model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
 
@@ -173,31 +173,31 @@ def _range(lo_min, hi_max, name):
 
 class FuseParams(_Section):
     # Cameras.
-    camera: Literal["d435", "l515"] = "d435"
-    image_scale: float = Field(0.5, gt=0.05, le=1.0, description="shrinks resolution and focal length (speed)")
-    cameras: int = Field(4, ge=1, le=8, description="views fused per observation (1 = one-camera robot)")
-    distance_m: tuple[float, float] = (0.6, 1.0)
-    elevation_deg: tuple[float, float] = (35.0, 80.0)
-    azimuth_deg: tuple[float, float] = (0.0, 360.0)
+    camera: Literal["d435", "l515"]
+    image_scale: float = Field(..., gt=0.05, le=1.0, description="shrinks resolution and focal length (speed)")
+    cameras: int = Field(..., ge=1, le=8, description="views fused per observation (1 = one-camera robot)")
+    distance_m: tuple[float, float]
+    elevation_deg: tuple[float, float]
+    azimuth_deg: tuple[float, float]
     # Sensor realism.
-    noise_base_m: float = Field(0.001, ge=0.0, le=0.05)
-    noise_quad_per_m: float = Field(0.0025, ge=0.0, le=0.1, description="sigma(z) = base + quad * z^2")
-    edge_threshold_m: float = Field(0.02, gt=0.0, le=1.0)
-    edge_dropout: float = Field(0.8, ge=0.0, le=1.0)
-    grazing_deg: float = Field(78.0, gt=0.0, le=90.0)
-    quantisation_m: float = Field(0.0, ge=0.0, le=0.01)
+    noise_base_m: float = Field(..., ge=0.0, le=0.05)
+    noise_quad_per_m: float = Field(..., ge=0.0, le=0.1, description="sigma(z) = base + quad * z^2")
+    edge_threshold_m: float = Field(..., gt=0.0, le=1.0)
+    edge_dropout: float = Field(..., ge=0.0, le=1.0)
+    grazing_deg: float = Field(..., gt=0.0, le=90.0)
+    quantisation_m: float = Field(..., ge=0.0, le=0.01)
     # Fusion and augmentation.
-    calibration_rotation_deg: float = Field(1.5, ge=0.0, le=10.0)
-    calibration_translation_m: float = Field(0.005, ge=0.0, le=0.05)
-    dropout: tuple[float, float] = (0.1, 0.2)
-    jitter_m: float = Field(0.002, ge=0.0, le=0.02)
-    voxel_m: float = Field(0.004, ge=0.0, le=0.05)
-    points: int = Field(2048, ge=16, le=200_000)
-    occlusion: OcclusionMix = OcclusionMix()
-    dynamics_first_frames: int = Field(3, ge=0, le=100, description="frames fused at the start of each test episode")
-    observations_per_shard: int = Field(64, ge=1, le=100_000)
-    workspace_min_m: tuple[float, float, float] = (-0.6, -0.4, -0.02)
-    workspace_max_m: tuple[float, float, float] = (0.6, 0.4, 0.8)
+    calibration_rotation_deg: float = Field(..., ge=0.0, le=10.0)
+    calibration_translation_m: float = Field(..., ge=0.0, le=0.05)
+    dropout: tuple[float, float]
+    jitter_m: float = Field(..., ge=0.0, le=0.02)
+    voxel_m: float = Field(..., ge=0.0, le=0.05)
+    points: int = Field(..., ge=16, le=200_000)
+    occlusion: OcclusionMix
+    dynamics_first_frames: int = Field(..., ge=0, le=100, description="frames fused at the start of each test episode")
+    observations_per_shard: int = Field(..., ge=1, le=100_000)
+    workspace_min_m: tuple[float, float, float]
+    workspace_max_m: tuple[float, float, float]
 
     @model_validator(mode="after")
     def _ranges(self):
@@ -212,43 +212,49 @@ class FuseParams(_Section):
 
 
 class NetParams(_Section):
-    preset: Literal["tiny", "cpu", "small", "paper"] = "cpu"
-    overrides: dict[str, int | float | list[int]] = Field(default_factory=dict,
-                                                          description="sizes replacing the preset's")
+    preset: Literal["tiny", "cpu", "small", "paper"]
+    overrides: dict[str, int | float | list[int]] = Field(..., description="sizes replacing the preset's")
 
 
 class DiffusionParams(_Section):
-    steps: int = Field(1000, ge=2, le=10_000, description="diffusion steps T of training and DDPM sampling")
-    schedule: Literal["linear", "scaled_linear", "cosine"] = "linear"
-    prediction: Literal["eps", "x0", "v"] = Field("eps", description="what the network predicts")
-    weighting: Literal["uniform", "min_snr"] = Field("uniform", description="loss weighting over timesteps "
-                                                                            "(min_snr: gamma 5)")
-    sample_steps: int = Field(10, ge=1, le=10_000, description="DDIM steps at inference")
-    eta: float = Field(1.0, ge=0.0, le=1.0, description="DDIM stochasticity (1 = ancestral on the sub-sequence)")
+    steps: int = Field(..., ge=2, le=10_000, description="diffusion steps T of training and DDPM sampling")
+    schedule: Literal["linear", "scaled_linear", "cosine"]
+    prediction: Literal["eps", "x0", "v"] = Field(..., description="what the network predicts")
+    weighting: Literal["uniform", "min_snr"] = Field(..., description="loss weighting over timesteps "
+                                                                       "(min_snr: gamma 5)")
+    sample_steps: int = Field(..., ge=1, le=10_000, description="DDIM steps at inference")
+    eta: float = Field(..., ge=0.0, le=1.0, description="DDIM stochasticity (1 = ancestral on the sub-sequence)")
 
 
 class RegressionParams(_Section):
     """The regression ablation's own settings (its training reads these, never `diffusion`)."""
 
-    loss: Literal["mse", "l1"] = Field("mse", description="loss on the predicted targets (the paper: mse)")
+    loss: Literal["mse", "l1"] = Field(..., description="loss on the predicted targets (the paper: mse)")
 
 
-class _TrainParams(_Section):
-    """What the shared training loop needs, for every model of the project."""
+class TrainingParams(_Section):
+    """The training keys every model shares (params.yaml's `training:` block, merged into each model's
+    section with `<<: *train`); a model's section may override any of them."""
 
-    steps: int = Field(400, ge=1, le=10_000_000, description="optimizer steps")
-    batch_size: int = Field(16, ge=1, le=1_000_000, description="global batch per optimizer step")
-    grad_accum: int = Field(1, ge=1, le=4096)
-    lr: float = Field(1e-3, gt=0.0, le=1.0)
-    weight_decay: float = Field(0.01, ge=0.0, le=1.0)
-    warmup_steps: int = Field(40, ge=0, le=10_000_000)
-    min_lr_ratio: float = Field(0.1, ge=0.0, le=1.0)
-    clip_norm: float = Field(1.0, gt=0.0, le=1e6)
-    ema_decay: float = Field(0.995, ge=0.0, lt=1.0)
-    precision: Literal["auto", "fp32", "bf16"] = "auto"
-    checkpoint_every: int = Field(100, ge=1, le=10_000_000)
-    log_every: int = Field(10, ge=1, le=10_000_000)
-    val_fraction: float = Field(0.1, ge=0.0, lt=1.0, description="share of training episodes for validation")
+    grad_accum: int = Field(..., ge=1, le=4096)
+    lr: float = Field(..., gt=0.0, le=1.0)
+    weight_decay: float = Field(..., ge=0.0, le=1.0)
+    warmup_steps: int = Field(..., ge=0, le=10_000_000)
+    min_lr_ratio: float = Field(..., ge=0.0, le=1.0)
+    clip_norm: float = Field(..., gt=0.0, le=1e6)
+    ema_decay: float = Field(..., ge=0.0, lt=1.0)
+    precision: Literal["auto", "fp32", "bf16"]
+    checkpoint_every: int = Field(..., ge=1, le=10_000_000)
+    log_every: int = Field(..., ge=1, le=10_000_000)
+    val_fraction: float = Field(..., ge=0.0, lt=1.0, description="share of training episodes for validation")
+
+
+class _TrainParams(TrainingParams):
+    """What the shared training loop needs, for every model of the project: the shared keys plus the
+    model's own budget."""
+
+    steps: int = Field(..., ge=1, le=10_000_000, description="optimizer steps")
+    batch_size: int = Field(..., ge=1, le=1_000_000, description="global batch per optimizer step")
 
     @model_validator(mode="after")
     def _batch_divides(self):
@@ -258,29 +264,29 @@ class _TrainParams(_Section):
 
 
 class _ModelTrainParams(_TrainParams):
-    net: NetParams = NetParams()
-    diffusion: DiffusionParams = DiffusionParams()  # read by the diffusion variant only
-    regression: RegressionParams = RegressionParams()  # read by the regression variant only
+    net: NetParams
+    diffusion: DiffusionParams
+    regression: RegressionParams
 
 
 class AugmentParams(_Section):
     """The DPM's training-time augmentation (data.datasets.PerceptionAugment; the training split only)."""
 
-    rotate_z: bool = Field(False, description="turn cloud and mesh about z, within the range the template's "
-                                              "symmetry and simulate.yaw_range_deg allow")
-    jitter_m: float = Field(0.0, ge=0.0, le=0.05, description="Gaussian noise on the points")
-    resample: bool = Field(False, description="draw the points with replacement from the stored cloud")
+    rotate_z: bool = Field(..., description="turn cloud and mesh about z, within the range the template's "
+                                         "symmetry and simulate.yaw_range_deg allow")
+    jitter_m: float = Field(..., ge=0.0, le=0.05, description="Gaussian noise on the points")
+    resample: bool = Field(..., description="draw the points with replacement from the stored cloud")
 
 
 class DPMParams(_ModelTrainParams):
-    augment: AugmentParams = AugmentParams()
+    augment: AugmentParams
 
 
 class DDMParams(_ModelTrainParams):
-    history: int = Field(3, ge=1, le=32)
-    history_noise_m: float = Field(0.0, ge=0.0, le=0.1, description="training noise on the history positions")
-    future: int = Field(5, ge=1, le=64)
-    commit: int = Field(5, ge=1, le=64, description="steps committed per autoregressive rollout step")
+    history: int = Field(..., ge=1, le=32)
+    history_noise_m: float = Field(..., ge=0.0, le=0.1, description="training noise on the history positions")
+    future: int = Field(..., ge=1, le=64)
+    commit: int = Field(..., ge=1, le=64, description="steps committed per autoregressive rollout step")
 
     @model_validator(mode="after")
     def _commit_fits(self):
@@ -292,40 +298,39 @@ class DDMParams(_ModelTrainParams):
 class DynamicsPriorParams(_Section):
     """What every dynamics model (DDM, regression Transformer, GNN) is told (data.datasets.DynamicsPrior)."""
 
-    velocity: bool = Field(True, description="each vertex's last per-step displacement")
-    vertex_action: bool = Field(True, description="the action on the grasped vertices of each future frame")
-    height: bool = Field(True, description="absolute height above the table (positions centred in x-y only)")
-    pin_grasp: bool = Field(True, description="grasped vertices follow the action exactly")
-    residual_velocity: bool = Field(False, description="predict the change from the last per-step displacement")
+    velocity: bool = Field(..., description="each vertex's last per-step displacement")
+    vertex_action: bool = Field(..., description="the action on the grasped vertices of each future frame")
+    height: bool = Field(..., description="absolute height above the table (positions centred in x-y only)")
+    pin_grasp: bool = Field(..., description="grasped vertices follow the action exactly")
+    residual_velocity: bool = Field(..., description="predict the change from the last per-step displacement")
 
 
 class GNNParams(_TrainParams):
     """AdaptiGraph-style particle GNN dynamics baseline."""
 
-    particles: int = Field(100, ge=4, le=10_000, description="FPS particles of the template")
-    radius_m: float = Field(0.08, gt=0.0, le=2.0, description="edge radius between particles")
-    topk: int = Field(5, ge=1, le=64, description="incoming edges per particle (nearest within the radius)")
-    hidden: int = Field(150, ge=8, le=4096)
-    message_steps: int = Field(3, ge=1, le=32, description="propagation steps per prediction")
-    history: int = Field(3, ge=2, le=32, description="frames of history (relative-position features)")
-    rollout_steps: int = Field(3, ge=1, le=64, description="steps of the multi-step training rollout")
+    particles: int = Field(..., ge=4, le=10_000, description="FPS particles of the template")
+    radius_m: float = Field(..., gt=0.0, le=2.0, description="edge radius between particles")
+    topk: int = Field(..., ge=1, le=64, description="incoming edges per particle (nearest within the radius)")
+    hidden: int = Field(..., ge=8, le=4096)
+    message_steps: int = Field(..., ge=1, le=32, description="propagation steps per prediction")
+    history: int = Field(..., ge=2, le=32, description="frames of history (relative-position features)")
+    rollout_steps: int = Field(..., ge=1, le=64, description="steps of the multi-step training rollout")
 
 
 class TemplateFitParams(_TrainParams):
     """TRTM-style template-fit perception baseline: a mesh-graph network regressing vertices from a cloud."""
 
-    hidden: int = Field(128, ge=8, le=4096)
-    layers: int = Field(4, ge=1, le=64, description="graph convolutions over the template's edges")
-    groups: int = Field(64, ge=4, le=4096, description="FPS groups of the point-cloud encoder")
-    group_size: int = Field(32, ge=2, le=1024)
+    hidden: int = Field(..., ge=8, le=4096)
+    layers: int = Field(..., ge=1, le=64, description="graph convolutions over the template's edges")
+    groups: int = Field(..., ge=4, le=4096, description="FPS groups of the point-cloud encoder")
+    group_size: int = Field(..., ge=2, le=1024)
 
 
 class EvaluateParams(_Section):
-    horizon: dict[str, int] = Field(default_factory=lambda: {"cloth": 15, "tshirt": 35},
-                                    description="rollout steps per garment (capped by the test episodes)")
-    emd_points: int = Field(512, ge=8, le=100_000, description="vertices kept for exact EMD (same indices)")
-    max_items: int = Field(0, ge=0, le=1_000_000, description="test items evaluated per table (0: all)")
-    samples: int = Field(4, ge=1, le=256, description="samples per prediction of a diffusion model (DPM, DDM): "
+    horizon: dict[str, int] = Field(..., description="rollout steps per garment (capped by the test episodes)")
+    emd_points: int = Field(..., ge=8, le=100_000, description="vertices kept for exact EMD (same indices)")
+    max_items: int = Field(..., ge=0, le=1_000_000, description="test items evaluated per table (0: all)")
+    samples: int = Field(..., ge=1, le=256, description="samples per prediction of a diffusion model (DPM, DDM): "
                                                       "the first is scored, all give the mean and the spread")
 
     @model_validator(mode="after")
@@ -342,37 +347,34 @@ _TASKS = Literal["lift", "fold_corner", "fold_half", "sleeves_in", "rotate", "pu
 class PlanParams(_Section):
     """Closed-loop MPC trials in the simulator (the plan stage)."""
 
-    tasks: dict[str, list[_TASKS]] = Field(
-        default_factory=lambda: {"cloth": ["lift", "fold_corner", "fold_half", "rotate", "pull"],
-                                 "tshirt": ["lift", "fold_half", "sleeves_in", "rotate", "pull"]},
-        description="tasks per garment (Table 2)")
-    occlusions: list[Literal["self", "external", "combined"]] = Field(["self", "external", "combined"], min_length=1)
-    trials: int = Field(10, ge=1, le=10_000, description="seeded trials per task (occlusion types in turn)")
-    fold_task: dict[str, _TASKS] = Field(default_factory=lambda: {"cloth": "fold_corner", "tshirt": "fold_half"},
-                                         description="the task of the system-variant, embodiment and uncertainty runs")
-    variant_trials: int = Field(2, ge=0, le=10_000,
+    tasks: dict[str, list[_TASKS]] = Field(..., description="tasks per garment (Table 2)")
+    occlusions: list[Literal["self", "external", "combined"]] = Field(..., min_length=1)
+    trials: int = Field(..., ge=1, le=10_000, description="seeded trials per task (occlusion types in turn)")
+    fold_task: dict[str, _TASKS] = Field(..., description="the task of the system-variant, embodiment and "
+                                                          "uncertainty runs")
+    variant_trials: int = Field(..., ge=0, le=10_000,
                                 description="fold trials per system variant (Table 3), hand and uncertainty runs")
-    method: Literal["cem", "mppi"] = "cem"
-    iterations: int = Field(5, ge=1, le=1000)
-    samples: int = Field(16, ge=2, le=100_000, description="action sequences per iteration")
-    horizon: int = Field(5, ge=1, le=64)
-    elites: int = Field(4, ge=1, le=100_000)
-    init_std_m: float = Field(0.02, gt=0.0, le=1.0, description="initial per-axis action std (m per step)")
-    mppi_lambda: float = Field(1e-3, gt=0.0, le=1e6)
-    tau: float = Field(0.01, gt=0.0, le=1e6, description="grasp softmax temperature (m)")
-    regrasp_m: float = Field(0.02, ge=0.0, le=10.0,
+    method: Literal["cem", "mppi"]
+    iterations: int = Field(..., ge=1, le=1000)
+    samples: int = Field(..., ge=2, le=100_000, description="action sequences per iteration")
+    horizon: int = Field(..., ge=1, le=64)
+    elites: int = Field(..., ge=1, le=100_000)
+    init_std_m: float = Field(..., gt=0.0, le=1.0, description="initial per-axis action std (m per step)")
+    mppi_lambda: float = Field(..., gt=0.0, le=1e6)
+    tau: float = Field(..., gt=0.0, le=1e6, description="grasp softmax temperature (m)")
+    regrasp_m: float = Field(..., ge=0.0, le=10.0,
                              description="keep the held vertex until its estimate is this close to its goal")
-    top_k: int = Field(10, ge=1, le=100_000, description="vertices of the informed direction")
-    cost_mse: float = Field(1.0, ge=0.0)
-    cost_chamfer: float = Field(1.0, ge=0.0)
-    cost_smoothness: float = Field(0.1, ge=0.0)
-    uncertainty_weight: float = Field(1.0, ge=0.0, description="spread cost of the uncertainty-aware run (0: skip)")
-    uncertainty_samples: int = Field(4, ge=2, le=256, description="DDM samples per candidate when spread counts")
-    sample_steps: int = Field(10, ge=1, le=10_000, description="DDIM steps of the DDM inside the planner")
-    step_budget_factor: float = Field(1.5, gt=0.0, le=100.0, description="action budget / scripted actions")
-    success_emd_mm: float = Field(20.0, gt=0.0, le=10_000.0)
-    thresholds_mm: list[float] = Field([5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 60.0, 80.0], min_length=1)
-    emd_points: int = Field(256, ge=8, le=100_000)
+    top_k: int = Field(..., ge=1, le=100_000, description="vertices of the informed direction")
+    cost_mse: float = Field(..., ge=0.0)
+    cost_chamfer: float = Field(..., ge=0.0)
+    cost_smoothness: float = Field(..., ge=0.0)
+    uncertainty_weight: float = Field(..., ge=0.0, description="spread cost of the uncertainty-aware run (0: skip)")
+    uncertainty_samples: int = Field(..., ge=2, le=256, description="DDM samples per candidate when spread counts")
+    sample_steps: int = Field(..., ge=1, le=10_000, description="DDIM steps of the DDM inside the planner")
+    step_budget_factor: float = Field(..., gt=0.0, le=100.0, description="action budget / scripted actions")
+    success_emd_mm: float = Field(..., gt=0.0, le=10_000.0)
+    thresholds_mm: list[float] = Field(..., min_length=1)
+    emd_points: int = Field(..., ge=8, le=100_000)
 
     @model_validator(mode="after")
     def _elites_fit(self):
@@ -385,24 +387,24 @@ class DeployParams(_Section):
     """The deploy stage's bundle and the planning service (`uniclothdiff serve`): request limits,
     the robot's workspace and table height in its base frame, planner budget caps, alignment."""
 
-    max_points: int = Field(200_000, ge=16, le=10_000_000, description="points per cloud in a request")
-    min_points: int = Field(64, ge=1, le=1_000_000,
+    max_points: int = Field(..., ge=16, le=10_000_000, description="points per cloud in a request")
+    min_points: int = Field(..., ge=1, le=1_000_000,
                             description="fewest points of a cloud, also after the fuse.voxel_m grid")
-    max_body_bytes: int = Field(33_554_432, ge=1024, le=2**31 - 1, description="request body limit (bytes)")
-    max_pending: int = Field(32, ge=1, le=10_000, description="requests waiting for the engine; more get 429")
-    max_history: int = Field(8, ge=0, le=64, description="previous observations a plan request may carry")
-    workspace_min_m: tuple[float, float, float] = (-1.0, -1.0, -0.3)
-    workspace_max_m: tuple[float, float, float] = (1.0, 1.0, 1.0)
-    floor_m: float = Field(0.0, ge=-10.0, le=10.0,
+    max_body_bytes: int = Field(..., ge=1024, le=2**31 - 1, description="request body limit (bytes)")
+    max_pending: int = Field(..., ge=1, le=10_000, description="requests waiting for the engine; more get 429")
+    max_history: int = Field(..., ge=0, le=64, description="previous observations a plan request may carry")
+    workspace_min_m: tuple[float, float, float]
+    workspace_max_m: tuple[float, float, float]
+    floor_m: float = Field(..., ge=-10.0, le=10.0,
                            description="table surface height in the robot base frame (the grasp path stays above)")
-    max_iterations: int = Field(10, ge=1, le=1000, description="cap of a request's planner iterations")
-    max_samples: int = Field(32, ge=2, le=100_000, description="cap of a request's action samples per iteration")
-    max_horizon: int = Field(10, ge=1, le=64, description="cap of a request's planning horizon")
-    uncertainty_samples: int = Field(8, ge=2, le=256, description="DDM / DPM samples of a request's spread")
-    scale_range: tuple[float, float] = (0.8, 1.25)
-    icp_max_distance_m: float = Field(0.02, gt=0.0, le=1.0, description="ICP correspondence distance")
-    icp_iterations: int = Field(30, ge=1, le=1000)
-    icp_max_rotation_deg: float = Field(30.0, ge=0.0, le=180.0, description="larger ICP rotations are refused")
+    max_iterations: int = Field(..., ge=1, le=1000, description="cap of a request's planner iterations")
+    max_samples: int = Field(..., ge=2, le=100_000, description="cap of a request's action samples per iteration")
+    max_horizon: int = Field(..., ge=1, le=64, description="cap of a request's planning horizon")
+    uncertainty_samples: int = Field(..., ge=2, le=256, description="DDM / DPM samples of a request's spread")
+    scale_range: tuple[float, float]
+    icp_max_distance_m: float = Field(..., gt=0.0, le=1.0, description="ICP correspondence distance")
+    icp_iterations: int = Field(..., ge=1, le=1000)
+    icp_max_rotation_deg: float = Field(..., ge=0.0, le=180.0, description="larger ICP rotations are refused")
 
     @model_validator(mode="after")
     def _ranges(self):
@@ -420,21 +422,26 @@ class DeployParams(_Section):
         return self
 
 
+# The sections that merge the `training:` block (each also has its own steps and batch_size).
+TRAINED_SECTIONS = ("dpm", "ddm", "gnn", "template_fit")
+
+
 class Params(_Section):
-    seed: int = Field(0, ge=0, le=2**31 - 1)
+    seed: int = Field(..., ge=0, le=2**31 - 1)
     garments: list[str] = Field(..., min_length=1)
-    compute: ComputeParams = ComputeParams()
+    compute: ComputeParams
+    training: TrainingParams
     assets: AssetsParams
-    simulate: SimulateParams = SimulateParams()
-    fuse: FuseParams = FuseParams()
-    dpm: DPMParams = DPMParams()
-    ddm: DDMParams = DDMParams()
-    dynamics_prior: DynamicsPriorParams = DynamicsPriorParams()
-    gnn: GNNParams = GNNParams()
-    template_fit: TemplateFitParams = TemplateFitParams()
-    evaluate: EvaluateParams = EvaluateParams()
-    plan: PlanParams = PlanParams()
-    deploy: DeployParams = DeployParams()
+    simulate: SimulateParams
+    fuse: FuseParams
+    dpm: DPMParams
+    ddm: DDMParams
+    dynamics_prior: DynamicsPriorParams
+    gnn: GNNParams
+    template_fit: TemplateFitParams
+    evaluate: EvaluateParams
+    plan: PlanParams
+    deploy: DeployParams
 
     @model_validator(mode="after")
     def _garments_have_specs(self):
@@ -443,6 +450,18 @@ class Params(_Section):
                 raise ValueError(f"garment {g!r} has no entry in assets.specs (known: {sorted(self.assets.specs)})")
         if len(set(self.garments)) != len(self.garments):
             raise ValueError(f"garments = {self.garments} lists a garment twice")
+        return self
+
+    @model_validator(mode="after")
+    def _training_block_used(self):
+        # `dvc exp run -S training.lr=...` rewrites params.yaml with every merged key written out, so the
+        # new value would reach no model: a shared value that no model section holds is refused.
+        for key in TrainingParams.model_fields:
+            value = getattr(self.training, key)
+            if all(getattr(getattr(self, kind), key) != value for kind in TRAINED_SECTIONS):
+                held = ", ".join(f"{kind}.{key} = {getattr(getattr(self, kind), key)!r}" for kind in TRAINED_SECTIONS)
+                raise ValueError(f"training.{key} = {value!r} is used by no model ({held}); set the models' own "
+                                 f"keys (dvc exp run -S ddm.{key}=...)")
         return self
 
 
