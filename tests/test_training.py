@@ -17,16 +17,13 @@ from safetensors.torch import load_file
 
 import train_helpers as h
 from uniclothdiff.checkpoint import CheckpointError, find_checkpoint, read_tensors
-from uniclothdiff.training import (TrainConfig, batch_indices, ema_decay_at, load_weights, lr_factor,
-                                   save_weights, train)
+from uniclothdiff.training import batch_indices, ema_decay_at, load_weights, lr_factor, save_weights, train
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 
-def cfg_(**kw) -> TrainConfig:
-    base = dict(steps=40, batch_size=8, lr=1e-2, warmup_steps=5, checkpoint_every=10, log_every=5)
-    return TrainConfig(**{**base, **kw})
+cfg_ = h.config
 
 
 def full_mse(model) -> float:
@@ -57,7 +54,7 @@ def test_bf16_autocast_on_cpu(tmp_path):
 
 
 def test_lr_schedule():
-    cfg = TrainConfig(steps=110, batch_size=1, warmup_steps=10, min_lr_ratio=0.1)
+    cfg = cfg_(steps=110, batch_size=1, warmup_steps=10, min_lr_ratio=0.1)
     assert lr_factor(0, cfg) == pytest.approx(0.1)
     assert lr_factor(4, cfg) == pytest.approx(0.5)
     assert lr_factor(9, cfg) == pytest.approx(1.0)
@@ -100,12 +97,12 @@ def test_ema_first_step_and_tracking(tmp_path):
 
 
 def test_batches_cover_the_global_batch():
-    cfg = TrainConfig(steps=10, batch_size=12, grad_accum=3)
+    cfg = cfg_(steps=10, batch_size=12, grad_accum=3)
     for step in (0, 5):  # 12 * 5 = 60 crosses the 64-item epoch boundary
-        full = [i for m in batch_indices(step, TrainConfig(steps=10, batch_size=12), h.N_ITEMS) for i in m]
+        full = [i for m in batch_indices(step, cfg_(steps=10, batch_size=12), h.N_ITEMS) for i in m]
         split = [i for r in range(2) for m in batch_indices(step, cfg, h.N_ITEMS, r, 2) for i in m]
         assert split == full and all(len(m) == 2 for m in batch_indices(step, cfg, h.N_ITEMS, 1, 2))
-    epoch0 = [i for s in range(8) for m in batch_indices(s, TrainConfig(steps=10, batch_size=8), 64) for i in m]
+    epoch0 = [i for s in range(8) for m in batch_indices(s, cfg_(steps=10, batch_size=8), 64) for i in m]
     assert sorted(epoch0) == list(range(64))
 
 
@@ -199,12 +196,21 @@ def test_interrupted_swap_falls_back_to_old_checkpoint(tmp_path):
         train(h.make_model(), h.Regression(), h.mse, cfg_(steps=10), tmp_path)
 
 
-def test_config_validation(tmp_path):
-    with pytest.raises(ValueError, match="batch_size must be a multiple of grad_accum"):
-        TrainConfig(steps=1, batch_size=6, grad_accum=4)
-    with pytest.raises(ValueError, match="precision must be one of"):
-        TrainConfig(steps=1, batch_size=4, precision="fp16")
-    assert TrainConfig(steps=1, batch_size=4, betas=[0.9, 0.95]).betas == (0.9, 0.95)
+def test_the_run_config_is_the_params_section_word_for_word(tmp_path):
+    import dataclasses
+
+    from helpers import default_params_dict
+    from uniclothdiff.config import TRAINED_SECTIONS, parse_params
+    from uniclothdiff.fitting import train_config
+    from uniclothdiff.training import ADAM_BETAS
+
+    params = parse_params(default_params_dict())
+    for kind in TRAINED_SECTIONS:
+        mp = getattr(params, kind)
+        got = dataclasses.asdict(train_config(mp, 7))
+        assert got.pop("betas") == ADAM_BETAS and got.pop("seed") == 7 and got.pop("val_every") == mp.checkpoint_every
+        assert got == {k: getattr(mp, k) for k in got}
+    assert cfg_(steps=1, batch_size=4, betas=[0.9, 0.95]).betas == (0.9, 0.95)
     with pytest.raises(ValueError, match="loss_fn must return a scalar"):
         train(h.make_model(), h.Regression(), lambda m, b, g: m(b["x"]), cfg_(steps=1), tmp_path)
 

@@ -31,6 +31,16 @@ class Regression(torch.utils.data.Dataset):
         return {"x": self.x[i], "y": self.y[i]}
 
 
+def config(**kw):
+    """A TrainConfig for the toy problem: these test values, overridden by kw (TrainConfig has no defaults)."""
+    from uniclothdiff.training import ADAM_BETAS, TrainConfig
+
+    base = dict(steps=40, batch_size=8, grad_accum=1, lr=1e-2, weight_decay=0.01, betas=ADAM_BETAS, warmup_steps=5,
+                min_lr_ratio=0.1, clip_norm=1.0, ema_decay=0.999, precision="auto", checkpoint_every=10, log_every=5,
+                val_every=0, seed=0)
+    return TrainConfig(**{**base, **kw})
+
+
 def make_model(seed: int = 0, dropout: float = 0.0) -> torch.nn.Module:
     """A small MLP with a LayerNorm (so both weight-decay groups exist)."""
     torch.manual_seed(seed)
@@ -59,12 +69,12 @@ def val_mse(model):
 def main(argv: list[str]) -> None:
     from safetensors.torch import save_file
 
-    from uniclothdiff.training import TrainConfig, train
+    from uniclothdiff.training import train
 
     torch.set_num_threads(1)
     out, weights, steps, batch, accum = argv[0], argv[1], int(argv[2]), int(argv[3]), int(argv[4])
-    cfg = TrainConfig(steps=steps, batch_size=batch, grad_accum=accum, lr=1e-2, warmup_steps=1,
-                      checkpoint_every=0, log_every=1)
+    cfg = config(steps=steps, batch_size=batch, grad_accum=accum, lr=1e-2, warmup_steps=1, checkpoint_every=0,
+                 log_every=1)
     model = make_model()
     res = train(model, Regression(), mse, cfg, out, device="cpu")
     if int(os.environ.get("RANK", "0")) == 0:  # train() updates model in place; res.model is the EMA

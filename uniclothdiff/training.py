@@ -46,42 +46,37 @@ _RESUME_FREE = ("checkpoint_every", "log_every", "val_every")
 LossFn = Callable[[torch.nn.Module, Mapping[str, Any], torch.Generator], torch.Tensor]
 
 
+# AdamW's (beta1, beta2): torch's defaults, which the paper does not change; not a study knob, so no params
+# key (fitting.train_config passes it).
+ADAM_BETAS = (0.9, 0.999)
+
+
 @dataclass(frozen=True)
 class TrainConfig:
-    """Hyper-parameters of one run; batch_size is the global batch per optimizer step."""
+    """Hyper-parameters of one run; batch_size is the global batch per optimizer step.
+
+    No defaults: the train stages build it by keyword from a validated params section
+    (fitting.train_config), where the ranges and batch_size % grad_accum are checked.
+    """
 
     steps: int
     batch_size: int
-    grad_accum: int = 1
-    lr: float = 3e-4
-    weight_decay: float = 0.01
-    betas: tuple[float, float] = (0.9, 0.999)
-    warmup_steps: int = 50
-    min_lr_ratio: float = 0.1
-    clip_norm: float | None = 1.0
-    ema_decay: float = 0.999
-    precision: str = "auto"
-    checkpoint_every: int = 100
-    log_every: int = 10
-    val_every: int = 0
-    seed: int = 0
+    grad_accum: int
+    lr: float
+    weight_decay: float
+    betas: tuple[float, float]
+    warmup_steps: int
+    min_lr_ratio: float
+    clip_norm: float | None
+    ema_decay: float
+    precision: str  # one of PRECISIONS
+    checkpoint_every: int
+    log_every: int
+    val_every: int
+    seed: int
 
     def __post_init__(self):
         object.__setattr__(self, "betas", tuple(float(b) for b in self.betas))  # YAML gives lists
-        problems = [msg for bad, msg in (
-            (self.steps < 1, "steps must be >= 1"),
-            (self.batch_size < 1, "batch_size must be >= 1"),
-            (self.grad_accum < 1, "grad_accum must be >= 1"),
-            (self.batch_size % max(self.grad_accum, 1) != 0, "batch_size must be a multiple of grad_accum"),
-            (self.warmup_steps < 0, "warmup_steps must be >= 0"),
-            (not 0.0 <= self.min_lr_ratio <= 1.0, "min_lr_ratio must be in [0, 1]"),
-            (not 0.0 <= self.ema_decay < 1.0, "ema_decay must be in [0, 1)"),
-            (self.clip_norm is not None and self.clip_norm <= 0, "clip_norm must be > 0 or None"),
-            (self.precision not in PRECISIONS, f"precision must be one of {PRECISIONS}"),
-            (len(self.betas) != 2, "betas must be two floats"),
-        ) if bad]
-        if problems:
-            raise ValueError(f"invalid TrainConfig: {'; '.join(problems)}")
 
 
 @dataclass
