@@ -20,9 +20,8 @@ from torch.utils.flop_counter import FlopCounterMode
 from uniclothdiff.assets import load_template
 from uniclothdiff.config import load_params
 from uniclothdiff.data.datasets import dynamics_splits, perception_splits
-from uniclothdiff.fitting import vertex_mse_m2
-from uniclothdiff.models.saved import build_net, load_predictor
-from uniclothdiff.models.predictors import DynamicsPredictor, PerceptionPredictor
+from uniclothdiff.fitting import dynamics_prior, vertex_mse_m2
+from uniclothdiff.models.saved import build_net, load_predictor, make_predictor
 
 
 def matmul_peak_flops(n: int = 1024, repeats: int = 20) -> float:
@@ -85,8 +84,8 @@ def main() -> None:
         for preset in presets:
             net_params = mp.net.model_copy(update={"preset": preset, "overrides": {}}) if args.presets else mp.net
             net = build_net(kind, net_params, template, extra)
-            cls = PerceptionPredictor if kind == "dpm" else DynamicsPredictor
-            pred = cls(net, "diffusion", ds.stats, mp.diffusion.steps, mp.diffusion.schedule)
+            pred = make_predictor(kind, net, "diffusion", ds.stats, diffusion=mp.diffusion, regression=None,
+                                  hand_radius_m=0.0, prior=dynamics_prior(params), history_noise_m=0.0)
             rate, flops = training_step_rate(pred, net, batch)
             print(f"train {kind} ({preset}, {sum(p.numel() for p in net.parameters()) / 1e6:.2f}M parameters, "
                   f"batch {mp.batch_size}): {rate:.1f} samples/s, {flops / 1e9:.2f} GFLOP/s achieved, "

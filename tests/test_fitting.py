@@ -5,9 +5,9 @@ import torch
 
 from uniclothdiff.assets import build_template
 from uniclothdiff.config import NetParams, SquareSpec
-from uniclothdiff.data.datasets import DynamicsStats, PerceptionStats
+from uniclothdiff.data.datasets import DynamicsPrior, DynamicsStats, PerceptionStats
+from uniclothdiff.models.predictors import Diffusion, DynamicsPredictor, PerceptionPredictor
 from uniclothdiff.models.saved import build_net
-from uniclothdiff.models.predictors import DynamicsPredictor, PerceptionPredictor
 from uniclothdiff.registry import KINDS
 
 
@@ -17,17 +17,23 @@ def template():
 
 
 
+# A short recipe for the toy models of these tests (the study's comes from params.yaml).
+RECIPE = dict(steps=20, schedule="cosine", prediction="eps", weighting="uniform", sample_steps=4, eta=0.0)
+
+
 def _ddm(template, variant="diffusion", **recipe):
     torch.manual_seed(0)  # build_net draws from the global RNG
-    net = build_net("ddm", NetParams(preset="tiny"), template, {"n_history": 3, "n_future": 5})
+    net = build_net("ddm", NetParams(preset="tiny", overrides={}), template, {"n_history": 3, "n_future": 5})
     stats = DynamicsStats(np.zeros(3), np.full(3, 0.01), np.full(3, 0.02), 0.05)
-    return DynamicsPredictor(net, variant, stats, diffusion_steps=20, sample_steps=4, **recipe)
+    return DynamicsPredictor(net, variant, stats, diffusion=Diffusion(**{**RECIPE, **recipe}), regression_loss="mse",
+                             hand_radius_m=0.0, prior=DynamicsPrior(), history_noise_m=0.0)
 
 
 def _dpm(template, variant="diffusion"):
     torch.manual_seed(0)
-    net = build_net("dpm", NetParams(preset="tiny"), template)
-    return PerceptionPredictor(net, variant, PerceptionStats(0.05), diffusion_steps=20, sample_steps=4)
+    net = build_net("dpm", NetParams(preset="tiny", overrides={}), template)
+    return PerceptionPredictor(net, variant, PerceptionStats(0.05), diffusion=Diffusion(**RECIPE),
+                               regression_loss="mse")
 
 
 def _ddm_batch(template, b=2):
@@ -224,7 +230,8 @@ def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path,
     mp = getattr(params, kind)
     diffusion = getattr(mp, "diffusion", None)
     variant = "regression"
-    before = make_predictor(kind, net, variant, stats, diffusion, prior=model_prior(net_config(params, kind)))
+    before = make_predictor(kind, net, variant, stats, diffusion=diffusion, regression=getattr(mp, "regression", None),
+                            hand_radius_m=0.0, prior=model_prior(net_config(params, kind)), history_noise_m=0.0)
     save_model(tmp_path / "m", net, kind, "cloth", variant, net_config(params, kind), stats, template, diffusion)
     after = load_predictor(tmp_path / "m", template)
     assert after.config["kind"] == kind
@@ -253,8 +260,9 @@ def test_the_regression_variant_reads_its_own_loss_and_saves_no_diffusion_recipe
     pred = (_dpm if kind == "dpm" else _ddm)(template, "regression")
     pred.prior = model_prior(net_config(params, kind))  # the prior the saved model will carry
     batch = (_dpm_batch if kind == "dpm" else _ddm_batch)(template)
-    mse, l1 = (make_predictor(kind, pred.net, "regression", pred.stats, getattr(params, kind).diffusion, 0.0,
-                              RegressionParams(loss=name), pred.prior) for name in ("mse", "l1"))
+    mse, l1 = (make_predictor(kind, pred.net, "regression", pred.stats, diffusion=getattr(params, kind).diffusion,
+                              regression=RegressionParams(loss=name), hand_radius_m=0.0, prior=pred.prior,
+                              history_noise_m=0.0) for name in ("mse", "l1"))
     out = pred.loss(pred.net, batch)  # the regression output for zero input noise, against the target
     assert torch.isclose(mse.loss(pred.net, batch), out)
     assert not torch.isclose(l1.loss(pred.net, batch), out)

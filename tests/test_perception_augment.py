@@ -119,9 +119,10 @@ def test_training_with_augmentation_resumes_bitwise_exactly(square, tmp_path, mo
     """The augmentation draws from the step's generator, so a run cut and resumed equals one straight run."""
     from uniclothdiff.config import NetParams
     from uniclothdiff.data.datasets import PerceptionPairs, PerceptionStats
-    from uniclothdiff.models.predictors import PerceptionPredictor
+    from uniclothdiff.models.predictors import Diffusion, PerceptionPredictor
     from uniclothdiff.models.saved import build_net
-    from uniclothdiff.training import TrainConfig, train
+    import train_helpers
+    from uniclothdiff.training import train
 
     monkeypatch.chdir(tmp_path)
     rng = np.random.default_rng(0)
@@ -132,12 +133,13 @@ def test_training_with_augmentation_resumes_bitwise_exactly(square, tmp_path, mo
             self.points = self.positions[rng.integers(0, len(self.positions), 128)]
 
     ds = PerceptionPairs([Obs() for _ in range(6)], augment=PerceptionAugment(15.0, 0.002, True))
-    cfg = TrainConfig(steps=4, batch_size=2, checkpoint_every=2, log_every=2, val_every=0, warmup_steps=1, seed=3)
+    cfg = train_helpers.config(steps=4, batch_size=2, lr=3e-4, checkpoint_every=2, log_every=2, warmup_steps=1, seed=3)
 
     def run(out, stop_after=None):
         torch.manual_seed(0)
-        net = build_net("dpm", NetParams(preset="tiny"), square)
-        pred = PerceptionPredictor(net, "diffusion", PerceptionStats(0.05), diffusion_steps=20)
+        net = build_net("dpm", NetParams(preset="tiny", overrides={}), square)
+        recipe = Diffusion(steps=20, schedule="cosine", prediction="eps", weighting="uniform", sample_steps=10, eta=0.0)
+        pred = PerceptionPredictor(net, "diffusion", PerceptionStats(0.05), diffusion=recipe, regression_loss=None)
         loss = lambda n, batch, gen: pred.loss(n, ds.augment_batch(batch, gen), gen)  # noqa: E731
         return net, train(net, ds, loss, cfg, out, stop_after=stop_after)
 

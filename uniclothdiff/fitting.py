@@ -20,15 +20,17 @@ from .data.datasets import (DynamicsPrior, PerceptionAugment, augment_rotation_d
 from .data.npz import sha256_file, write_json
 from .models.saved import make_net, make_predictor, save_model
 from .registry import KINDS
-from .training import TrainConfig, train
+from .training import ADAM_BETAS, TrainConfig, train
+
+
+# The TrainConfig fields a model's params section holds, under the same names.
+_SECTION_KEYS = ("steps", "batch_size", "grad_accum", "lr", "weight_decay", "warmup_steps", "min_lr_ratio",
+                 "clip_norm", "ema_decay", "precision", "checkpoint_every", "log_every")
 
 
 def train_config(mp, seed: int) -> TrainConfig:
-    """TrainConfig from a dpm/ddm params section."""
-    return TrainConfig(steps=mp.steps, batch_size=mp.batch_size, grad_accum=mp.grad_accum, lr=mp.lr,
-                       weight_decay=mp.weight_decay, warmup_steps=mp.warmup_steps, min_lr_ratio=mp.min_lr_ratio,
-                       clip_norm=mp.clip_norm, ema_decay=mp.ema_decay, precision=mp.precision,
-                       checkpoint_every=mp.checkpoint_every, log_every=mp.log_every,
+    """TrainConfig from a model's params section (dpm, ddm, gnn, template_fit); validation at every checkpoint."""
+    return TrainConfig(**{k: getattr(mp, k) for k in _SECTION_KEYS}, betas=ADAM_BETAS,
                        val_every=mp.checkpoint_every, seed=seed)
 
 
@@ -143,8 +145,9 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     regression = getattr(mp, "regression", None) if variant == "regression" else None
     unread = {"commit", "regression" if variant == "diffusion" else "diffusion"}
     noise = mp.history_noise_m if kind == "ddm" else 0.0
-    wrap = lambda n: make_predictor(kind, n, variant, train_ds.stats, diffusion, hand, regression,  # noqa: E731
-                                    dynamics_prior(params), noise)
+    wrap = lambda n: make_predictor(kind, n, variant, train_ds.stats, diffusion=diffusion,  # noqa: E731
+                                    regression=regression, hand_radius_m=hand, prior=dynamics_prior(params),
+                                    history_noise_m=noise)
     predictor = wrap(net)
     fingerprint = {"kind": kind, "params": mp.model_dump(mode="json", exclude=unread), "seed": params.seed,
                    "variant": variant, "net": cfg,
@@ -173,3 +176,11 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     # training time is the sum of its pieces), so that the metrics are a function of the inputs.
     return {**metrics, "train_samples_per_s": result.steps_done * mp.batch_size / result.train_s
             if result.train_s else None}
+
+
+def summary(ref, m: dict) -> str:
+    """The train stage's one-line summary of a model (registry.ModelRef) from fit's metrics."""
+    val = "n/a" if m["val_mse_m2"] is None else f"{m['val_mse_m2'] * 1e6:.1f} mm^2"
+    return (f"train_{ref.kind} {ref.item}: {m['steps']} steps on {m['train_items']} items, "
+            f"{m['parameters'] / 1e6:.2f}M parameters, {m['train_samples_per_s'] or 0:.1f} samples/s, "
+            f"validation vertex MSE {val}")

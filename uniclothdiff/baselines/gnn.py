@@ -121,8 +121,7 @@ class GNNPredictor:
 
     variant = "regression"
 
-    def __init__(self, net: ParticleGNN, stats: DynamicsStats, hand_radius_m: float = 0.0,
-                 prior: DynamicsPrior = DynamicsPrior()):
+    def __init__(self, net: ParticleGNN, stats: DynamicsStats, hand_radius_m: float, prior: DynamicsPrior):
         self.net, self.stats, self.hand_radius_m, self.prior = net, stats, hand_radius_m, prior
 
     def _grasp_flags(self, x_vertices: torch.Tensor, grasp: torch.Tensor) -> torch.Tensor:

@@ -41,11 +41,14 @@ def _sample(eps_fn, schedule, shape, sample_steps, eta, generator, device, clip_
                        clip_x0=clip_x0)
 
 
-class _Diffusion:
-    """The diffusion recipe of a predictor: schedule, what the network predicts, loss weighting, sampler."""
+class Diffusion:
+    """The diffusion recipe of a predictor: schedule, what the network predicts, loss weighting, sampler.
 
-    def __init__(self, steps: int, schedule: str, sample_steps: int, eta: float, prediction: str = "eps",
-                 weighting: str = "uniform"):
+    Built by keyword from a validated `dpm.diffusion` / `ddm.diffusion` section or a saved model's copy of
+    it (``Diffusion(**section.model_dump())``); it has no defaults of its own.
+    """
+
+    def __init__(self, *, steps: int, schedule: str, prediction: str, weighting: str, sample_steps: int, eta: float):
         self.schedule = NoiseSchedule(steps, schedule)
         self.sample_steps, self.eta, self.prediction, self.weighting = sample_steps, eta, prediction, weighting
         if prediction not in PREDICTIONS:
@@ -60,23 +63,41 @@ class _Diffusion:
                        clip_x0)
 
 
-class PerceptionPredictor:
+class _Objective:
+    """What the DPM and DDM share: the variant, its diffusion recipe (diffusion variant) or regression loss.
+
+    regression_loss may be None for a loaded model saved without one: it predicts, but cannot train.
+    """
+
+    def __init__(self, variant: str, diffusion: Diffusion | None, regression_loss: str | None):
+        self.variant = _check_variant(variant)
+        if variant == "diffusion" and diffusion is None:
+            raise ValueError("the diffusion variant needs its diffusion recipe")
+        self.diffusion = diffusion if variant == "diffusion" else None
+        self.regression_loss = _regression_loss(regression_loss) if regression_loss is not None else None
+        d = self.diffusion
+        self.schedule, self.sample_steps, self.eta = (d.schedule, d.sample_steps, d.eta) if d else (None, None, None)
+
+    def _regress(self, pred, target):
+        if self.regression_loss is None:
+            raise ValueError("this regression model was saved without its loss (regression.loss): it cannot train")
+        return self.regression_loss(pred, target)
+
+
+class PerceptionPredictor(_Objective):
     """The DPM (or its regression ablation): fused point cloud -> template-ordered mesh."""
 
-    def __init__(self, net, variant: str, stats: PerceptionStats, diffusion_steps: int = 100,
-                 schedule: str = "cosine", sample_steps: int = 10, eta: float = 0.0, regression_loss: str = "mse",
-                 prediction: str = "eps", weighting: str = "uniform"):
-        self.net, self.variant, self.stats = net, _check_variant(variant), stats
-        self.diffusion = _Diffusion(diffusion_steps, schedule, sample_steps, eta, prediction, weighting)
-        self.schedule, self.sample_steps, self.eta = self.diffusion.schedule, sample_steps, eta
-        self.regression_loss = _regression_loss(regression_loss)
+    def __init__(self, net, variant: str, stats: PerceptionStats, *, diffusion: Diffusion | None,
+                 regression_loss: str | None):
+        super().__init__(variant, diffusion, regression_loss)
+        self.net, self.stats = net, stats
 
     def loss(self, net, batch, generator=None) -> torch.Tensor:
         """Training loss of one batch (epsilon MSE for diffusion, the regression loss on the target otherwise)."""
         points, target = batch["points"], batch["target"]
         if self.variant == "regression":
             zeros = torch.zeros_like(target)
-            return self.regression_loss(net(zeros, torch.zeros(len(target), device=target.device), points), target)
+            return self._regress(net(zeros, torch.zeros(len(target), device=target.device), points), target)
         return self.diffusion.loss(lambda x, t: net(x, t, points), target, generator)
 
     @torch.no_grad()
@@ -105,7 +126,7 @@ def estimate(perception, observation_points: np.ndarray, seed: int) -> np.ndarra
     return perception.predict(points, generator=g)[0, 0].numpy()
 
 
-class DynamicsPredictor:
+class DynamicsPredictor(_Objective):
     """The DDM (or its regression ablation): history + grasp + actions -> future meshes.
 
     prior (data.datasets.DynamicsPrior) says how positions are centred and whether grasped vertices
@@ -119,15 +140,11 @@ class DynamicsPredictor:
 
     cache_history: bool = True
 
-    def __init__(self, net, variant: str, stats: DynamicsStats, diffusion_steps: int = 100,
-                 schedule: str = "cosine", sample_steps: int = 10, eta: float = 0.0, hand_radius_m: float = 0.0,
-                 regression_loss: str = "mse", prediction: str = "eps", weighting: str = "uniform",
-                 prior: DynamicsPrior = DynamicsPrior(), history_noise_m: float = 0.0):
-        self.net, self.variant, self.stats = net, _check_variant(variant), stats
-        self.diffusion = _Diffusion(diffusion_steps, schedule, sample_steps, eta, prediction, weighting)
-        self.schedule, self.sample_steps, self.eta = self.diffusion.schedule, sample_steps, eta
+    def __init__(self, net, variant: str, stats: DynamicsStats, *, diffusion: Diffusion | None,
+                 regression_loss: str | None, hand_radius_m: float, prior: DynamicsPrior, history_noise_m: float):
+        super().__init__(variant, diffusion, regression_loss)
+        self.net, self.stats = net, stats
         self.hand_radius_m, self.prior, self.history_noise_m = hand_radius_m, prior, history_noise_m
-        self.regression_loss = _regression_loss(regression_loss)
 
     @property
     def history(self) -> int:
@@ -167,7 +184,7 @@ class DynamicsPredictor:
         target = target - self._reference(hist)
         cond = (hist, batch["grasp_mask"], batch["actions"])
         if self.variant == "regression":
-            return self.regression_loss(net(torch.zeros_like(target), target.new_zeros(len(target)), *cond), target)
+            return self._regress(net(torch.zeros_like(target), target.new_zeros(len(target)), *cond), target)
         return self.diffusion.loss(lambda x, t: net(x, t, *cond), target, generator)
 
     def _inputs(self, history_world, grasp, actions_world):

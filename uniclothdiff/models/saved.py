@@ -18,12 +18,14 @@ from ..config import ConfigError
 from ..data.datasets import DynamicsPrior, DynamicsStats, PerceptionStats
 from ..registry import KINDS
 from .networks import PRESETS, DynamicsNet, PerceptionNet
-from .predictors import DynamicsPredictor, PerceptionPredictor
+from .predictors import Diffusion, DynamicsPredictor, PerceptionPredictor
 
 NETS = {"dpm": PerceptionNet, "ddm": DynamicsNet}
 # The initial weights of a model that is loaded next: any fixed seed (they are overwritten), so that loading
 # leaves the global torch RNG as it always did.
 LOAD_INIT_SEED = 0
+# History noise is a training input (ddm.history_noise_m); a loaded model only predicts.
+LOADED_HISTORY_NOISE_M = 0.0
 
 
 def build_net(kind: str, net_params, template, extra: dict | None = None):
@@ -72,19 +74,18 @@ def model_prior(cfg: dict) -> DynamicsPrior:
     return DynamicsPrior(**cfg["prior"]) if "prior" in cfg else DynamicsPrior()
 
 
-def make_predictor(kind: str, net, variant: str, stats, diffusion=None, hand_radius_m: float = 0.0,
-                   regression=None, prior: DynamicsPrior = DynamicsPrior(), history_noise_m: float = 0.0):
-    """A network wrapped with its objective and world-frame inference. A DPM or DDM reads the
-    diffusion settings for the diffusion variant and the regression settings for the other one."""
-    d = diffusion if variant == "diffusion" else None
-    recipe = (dict(diffusion_steps=d.steps, schedule=d.schedule, sample_steps=d.sample_steps, eta=d.eta,
-                   prediction=d.prediction, weighting=d.weighting) if d is not None else {})
-    loss = regression.loss if variant == "regression" and regression is not None else "mse"
+def make_predictor(kind: str, net, variant: str, stats, *, diffusion, regression, hand_radius_m: float,
+                   prior: DynamicsPrior, history_noise_m: float):
+    """A network wrapped with its objective and world-frame inference. A DPM or DDM reads the diffusion
+    settings (a DiffusionParams) for the diffusion variant and the regression settings (a RegressionParams)
+    for the other one; each is a params section or a saved model's copy of it, so nothing here has a default."""
+    recipe = Diffusion(**diffusion.model_dump()) if variant == "diffusion" else None
+    loss = regression.loss if variant == "regression" and regression is not None else None
     if kind == "dpm":
-        return PerceptionPredictor(net, variant, stats, regression_loss=loss, **recipe)
+        return PerceptionPredictor(net, variant, stats, diffusion=recipe, regression_loss=loss)
     if kind == "ddm":
-        return DynamicsPredictor(net, variant, stats, hand_radius_m=hand_radius_m, regression_loss=loss,
-                                 prior=prior, history_noise_m=history_noise_m, **recipe)
+        return DynamicsPredictor(net, variant, stats, diffusion=recipe, regression_loss=loss,
+                                 hand_radius_m=hand_radius_m, prior=prior, history_noise_m=history_noise_m)
     if kind == "gnn":
         from ..baselines.gnn import GNNPredictor
 
@@ -124,7 +125,8 @@ def load_predictor(model_dir: Path, template):
     load_weights(net, Path(model_dir) / "model")
     d = DiffusionParams(**cfg["diffusion"]) if cfg["diffusion"] else None
     r = RegressionParams(**cfg["regression"]) if cfg.get("regression") else None
-    predictor = make_predictor(kind, net.eval(), cfg["variant"], stats, d, cfg["hand_radius_m"], r,
-                               model_prior(cfg["net"]))
+    predictor = make_predictor(kind, net.eval(), cfg["variant"], stats, diffusion=d, regression=r,
+                               hand_radius_m=cfg["hand_radius_m"], prior=model_prior(cfg["net"]),
+                               history_noise_m=LOADED_HISTORY_NOISE_M)
     predictor.config = cfg
     return predictor
