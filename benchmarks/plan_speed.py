@@ -20,7 +20,7 @@ from uniclothdiff.assets import load_template
 from uniclothdiff.config import load_params
 from uniclothdiff.data.episodes import read_episodes
 from uniclothdiff.models.saved import load_predictor
-from uniclothdiff.planning.planner import Planner, PlannerConfig
+from uniclothdiff.planning.planner import TABLE_TOP_M, Planner, PlannerConfig, planner_config
 from uniclothdiff.rollouts import LearnedDynamics
 
 
@@ -74,9 +74,11 @@ def main() -> None:
     ep = next(read_episodes(Path(args.data) / "simulate" / g, split="test"))
     history, goal = ep.positions[:ddm.history], ep.positions[-1].astype(np.float64)
     pp = params.plan
-    paper = PlannerConfig(iterations=5, samples=16, horizon=5, elites=4, action_max_m=params.simulate.action_max_m)
-    default = PlannerConfig(pp.method, pp.iterations, pp.samples, pp.horizon, pp.init_std_m, elites=pp.elites,
-                            action_max_m=params.simulate.action_max_m)
+    def planner(**sizes) -> PlannerConfig:  # the params' planner with other sizes (the paper's: 5 x 16, horizon 5)
+        return planner_config(pp.model_copy(update=sizes), params.simulate, spread_weight=0.0, floor_m=TABLE_TOP_M)
+
+    paper = planner(iterations=5, samples=16, horizon=5, elites=4)
+    default = planner()
     print(f"{g}: DDM {sum(p.numel() for p in ddm.net.parameters()) / 1e6:.2f}M parameters, "
           f"{template.n_vertices} vertices, {args.threads} threads")
     before, t = cache_seconds(ddm, paper, history, goal, ddm.sample_steps)
@@ -91,10 +93,10 @@ def main() -> None:
     print(f"default planner ({pp.iterations} it x {pp.samples} samples, horizon {pp.horizon}, "
           f"DDIM-{pp.sample_steps}): {t:.2f} s per replan")
     for n in (8, 16, 32):
-        cfg = PlannerConfig(iterations=5, samples=n, horizon=5, elites=min(4, n), action_max_m=paper.action_max_m)
+        cfg = planner(iterations=5, samples=n, horizon=5, elites=min(4, n))
         print(f"  samples {n:>2}, horizon 5: {replan_seconds(ddm, cfg, history, goal, ddm.sample_steps):.2f} s")
     for h in (1, 5, 10):
-        cfg = PlannerConfig(iterations=5, samples=16, horizon=h, elites=4, action_max_m=paper.action_max_m)
+        cfg = planner(iterations=5, samples=16, horizon=h, elites=4)
         print(f"  samples 16, horizon {h:>2}: {replan_seconds(ddm, cfg, history, goal, ddm.sample_steps):.2f} s")
 
 

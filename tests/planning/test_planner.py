@@ -68,8 +68,9 @@ def test_with_the_simulator_as_model_and_the_true_state_the_planner_solves_a_one
     scene.apply_action(corner, np.array([-0.04, -0.02, 0.0]), sim.substeps)
     goal = scene.x.copy()
     model = AnalyticalDynamics(template, sim, geometry)
-    cfg = PlannerConfig(method, iterations=3, samples=8, horizon=1, init_std_m=0.01, elites=3, tau=1e-3,
-                        weights=CostWeights(smoothness=0.0))
+    cfg = PlannerConfig(method, iterations=3, samples=8, horizon=1, init_std_m=0.01, min_std_m=0.002, elites=3,
+                        mppi_lambda=1e-3, tau=1e-3, top_k=10, action_max_m=sim.action_max_m, floor_m=0.0,
+                        weights=CostWeights(mse=1.0, chamfer=1.0, smoothness=0.0, spread=0.0))
     plan = Planner(model, cfg, template.n_vertices).plan(np.stack([start, start]), goal, np.random.default_rng(0))
     moved = np.linalg.norm(goal - start, axis=1)
     assert moved[plan.grasp] >= 0.9 * moved.max()  # tau -> 0: (one of) the most displaced vertices
@@ -86,3 +87,21 @@ def test_the_held_vertex_is_kept_until_it_is_near_its_goal():
     assert keeps_grasp(2, current, goal, 0.02)  # 5 cm to go
     assert not keeps_grasp(2, current, goal, 0.06)  # close enough: regrasp
     assert not keeps_grasp(-1, current, goal, 0.0) and not keeps_grasp(None, current, goal, 0.0)
+
+
+def test_the_planner_is_the_plan_params_word_for_word(sim_params):
+    from helpers import default_params_dict
+
+    from uniclothdiff.config import parse_params
+    from uniclothdiff.planning.planner import MIN_STD_M, planner_config
+
+    params = parse_params(default_params_dict())
+    pp = params.plan
+    cfg = planner_config(pp, params.simulate, spread_weight=0.5, floor_m=0.1)
+    assert (cfg.method, cfg.iterations, cfg.samples, cfg.horizon, cfg.elites, cfg.top_k) == (
+        pp.method, pp.iterations, pp.samples, pp.horizon, pp.elites, pp.top_k)
+    assert (cfg.init_std_m, cfg.mppi_lambda, cfg.tau) == (pp.init_std_m, pp.mppi_lambda, pp.tau)  # tau 0.01, not 1
+    assert cfg.min_std_m == min(pp.init_std_m, MIN_STD_M) and cfg.action_max_m == params.simulate.action_max_m
+    assert cfg.floor_m == 0.1
+    assert cfg.weights == CostWeights(mse=pp.cost_mse, chamfer=pp.cost_chamfer, smoothness=pp.cost_smoothness,
+                                      spread=0.5)

@@ -10,10 +10,10 @@ import torch
 
 @dataclass(frozen=True)
 class CostWeights:
-    mse: float = 1.0
-    chamfer: float = 1.0
-    smoothness: float = 0.1
-    spread: float = 0.0  # uncertainty-aware planning: penalise sample spread of the final state (m^2)
+    mse: float
+    chamfer: float
+    smoothness: float
+    spread: float  # uncertainty-aware planning: penalise sample spread of the final state (m^2); 0: off
 
 
 def chamfer_m(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:

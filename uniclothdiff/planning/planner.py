@@ -8,7 +8,7 @@ clipped to the per-step bound and so that the grasped vertex stays above the tab
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -16,34 +16,48 @@ from .costs import CostWeights, plan_costs
 from .informed import check_goal, grasp_probabilities, informed_direction
 
 
+# CEM's floor on the refitted per-axis std (m per step), so that the elites never collapse the search to
+# one sequence while iterations remain; never above the initial std (plan.init_std_m).
+MIN_STD_M = 0.002
+# The simulator's table top (world z-up, table at z = 0): the floor of the plan stage's trials; the
+# service plans in the robot base frame with deploy.floor_m instead.
+TABLE_TOP_M = 0.0
+# The PlannerConfig fields a plan params section holds, under the same names.
+_PLAN_KEYS = ("method", "iterations", "samples", "horizon", "init_std_m", "elites", "mppi_lambda", "tau", "top_k")
+
+
 @dataclass(frozen=True)
 class PlannerConfig:
-    method: str = "cem"  # cem | mppi
-    iterations: int = 5
-    samples: int = 16
-    horizon: int = 5
-    init_std_m: float = 0.02
-    min_std_m: float = 0.002
-    elites: int = 4
-    mppi_lambda: float = 1e-3
-    tau: float = 1.0
-    top_k: int = 10
-    action_max_m: float = 0.05
-    floor_m: float = 0.0
-    weights: CostWeights = field(default_factory=CostWeights)
+    """One planner's settings (no defaults: planner_config builds it from the plan and simulate params)."""
 
-    def __post_init__(self):
+    method: str  # cem | mppi
+    iterations: int
+    samples: int
+    horizon: int
+    init_std_m: float
+    min_std_m: float
+    elites: int
+    mppi_lambda: float
+    tau: float
+    top_k: int
+    action_max_m: float
+    floor_m: float
+    weights: CostWeights
+
+    def __post_init__(self):  # the service's budgets replace samples and elites after validation
         if self.method not in ("cem", "mppi"):
             raise ValueError(f"method = {self.method!r}: must be cem or mppi")
         if not 1 <= self.elites <= self.samples:
             raise ValueError(f"elites = {self.elites}: must be in [1, samples = {self.samples}]")
 
 
-def planner_config(pp, sim, spread_weight: float = 0.0) -> PlannerConfig:
-    """The planner of the plan params (pp) and the action bound of the simulate params (sim); floor at z = 0."""
-    return PlannerConfig(pp.method, pp.iterations, pp.samples, pp.horizon, pp.init_std_m, min(pp.init_std_m, 0.002),
-                         pp.elites, pp.mppi_lambda, pp.tau, pp.top_k, sim.action_max_m, 0.0,
-                         CostWeights(pp.cost_mse, pp.cost_chamfer, pp.cost_smoothness, spread_weight))
+def planner_config(pp, sim, *, spread_weight: float, floor_m: float) -> PlannerConfig:
+    """The planner of the plan params (pp), the action bound of the simulate params (sim), the spread cost's
+    weight (0: plain planning) and the table height floor_m (TABLE_TOP_M in simulation)."""
+    return PlannerConfig(**{k: getattr(pp, k) for k in _PLAN_KEYS}, min_std_m=min(pp.init_std_m, MIN_STD_M),
+                         action_max_m=sim.action_max_m, floor_m=floor_m,
+                         weights=CostWeights(mse=pp.cost_mse, chamfer=pp.cost_chamfer, smoothness=pp.cost_smoothness,
+                                             spread=spread_weight))
 
 
 @dataclass

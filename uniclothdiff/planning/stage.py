@@ -20,7 +20,7 @@ import torch
 from .. import flows
 from ..data.npz import write_json, write_npz, write_text
 from ..registry import DYNAMICS_ROLES, dynamics_models, perception_models
-from .planner import planner_config
+from .planner import TABLE_TOP_M, planner_config
 from .trials import TrialSpec, run_trial
 
 PERCEPTION = ("dpm", "transformer")  # roles (registry.py): the paper's Table 3 variants
@@ -98,7 +98,8 @@ def run_plan_job(job: PlanJob) -> list[dict]:
                                    sample_steps=params.plan.sample_steps)
         t0 = time.time()
         r = run_trial(spec, g, template, params, perception, dynamics,
-                      planner_config(params.plan, params.simulate, spec.spread_weight), record=spec == job.example)
+                      planner_config(params.plan, params.simulate, spread_weight=spec.spread_weight,
+                                     floor_m=TABLE_TOP_M), record=spec == job.example)
         out.append({**r, "wall_s": time.time() - t0})
     return out
 

@@ -25,7 +25,6 @@ import queue
 import threading
 import time
 from concurrent.futures import Future
-from dataclasses import replace
 
 import numpy as np
 import torch
@@ -206,7 +205,7 @@ class Engine:
         budget = {k: v for k, v in req.budget.model_dump().items() if v is not None}
         pp = pp.model_copy(update={**budget, "elites": min(pp.elites, budget.get("samples", pp.samples))})
         spread_weight = pp.uncertainty_weight if req.uncertainty_aware else 0.0
-        config = replace(planner_config(pp, b.simulate, spread_weight), floor_m=b.deploy.floor_m)
+        config = planner_config(pp, b.simulate, spread_weight=spread_weight, floor_m=b.deploy.floor_m)
         dynamics = LearnedDynamics(models.ddm, pp.uncertainty_samples if req.uncertainty_aware else 1, b.ddm.commit,
                                    seeds.serving(seed, g, "ddm"), sample_steps=pp.sample_steps)
         held = req.held_vertex
