@@ -89,7 +89,7 @@ def cmd_ingest(args) -> int:
 
 
 def _train(args, kind: str) -> int:
-    from .fitting import fit
+    from .fitting import fit, summary
     from .registry import ModelRef
 
     ref = ModelRef(kind, args.garment, getattr(args, "variant", None))
@@ -98,12 +98,9 @@ def _train(args, kind: str) -> int:
     # A kind without variants trains a regression objective.
     m = fit(params, kind, args.garment, ref.variant or "regression", template, data, Path(args.out) / ref.item,
             Path(args.metrics), Path(args.live), Path(".checkpoints") / ref.checkpoint_name)
-    if m:
+    if m:  # rank 0
         args.stage_timings = {"train_samples_per_s": m["train_samples_per_s"]}
-        val = "n/a" if m["val_mse_m2"] is None else f"{m['val_mse_m2'] * 1e6:.1f} mm^2"
-        print(f"train_{kind} {ref.item}: {m['steps']} steps on {m['train_items']} items, "
-              f"{m['parameters'] / 1e6:.2f}M parameters, {m['train_samples_per_s'] or 0:.1f} samples/s, "
-              f"validation vertex MSE {val}")
+        print(summary(ref, m))
     return 0
 
 
@@ -134,7 +131,7 @@ def _model_inputs(models: Path, refs) -> dict[str, str]:
 
 def cmd_evaluate(args) -> int:
     """Evaluate every model and baseline of one garment on its held-out episodes and observations."""
-    from .evaluation import evaluate_garment
+    from .evaluation.stage import evaluate_garment, summary
     from .registry import models_of, stage_name
 
     sim_dir, fuse_dir, models = Path(args.simulate) / args.garment, Path(args.fuse) / args.garment, Path(args.models)
@@ -146,10 +143,7 @@ def cmd_evaluate(args) -> int:
     params, template, _ = _garment_inputs(args, need)
     r = evaluate_garment(params, g, template, sim_dir, fuse_dir, models, Path(args.metrics) / g,
                          Path(args.plots) / g, Path(args.captures) if args.captures else None)
-    p, d, q = r["perception"]["methods"], r["dynamics_gt"]["methods"], r["dynamics_perceived"]["methods"]
-    mse = lambda rows: ", ".join(f"{k} {v['mse_mm2']['mean']:.0f}" for k, v in rows.items())  # noqa: E731
-    print(f"evaluate {g}: perception MSE mm^2 ({mse(p)}); dynamics {r['dynamics_gt']['horizon']} steps, "
-          f"GT input ({mse(d)}); perceived input ({mse(q)}); {r['wall_s']:.1f} s")
+    print(summary(g, r))
     return 0
 
 
@@ -231,49 +225,16 @@ def cmd_serve(args) -> int:
 
 def cmd_plan_once(args) -> int:
     """Plan once for a capture file (segmented cloud: PLY, PCD or NPZ `points`, base frame) towards a goal file."""
-    import json
-
-    from .data.npz import write_json
-    from .serve.stage import plan_request, read_state_file
+    from .serve.once import add_joint_trajectory, plan_once, summary, write_plan
 
     budget = {k: getattr(args, k) for k in ("method", "iterations", "samples", "horizon") if getattr(args, k)}
-    req = plan_request(args.garment, read_state_file(args.capture), read_state_file(args.goal),
-                       embodiment=args.embodiment, budget=budget or None, seed=args.seed,
-                       uncertainty=args.uncertainty or None, return_states=args.states or None)
-    if args.url:
-        from .serve.client import Client, ServiceError
-        from .serve.server import read_token
-
-        import httpx
-
-        try:
-            with Client(args.url, token=read_token(args.token_file)) as client:
-                r = client.post("/v1/plan", req, arrays=False)
-        except ServiceError as err:
-            raise ValueError(f"{args.url}: refused with {err.status}: {err.detail}") from None
-        except httpx.HTTPError as err:
-            raise ValueError(f"{args.url}: {type(err).__name__}: {err}") from None
-    else:
-        from .serve.bundle import load_bundle
-        from .serve.engine import Engine
-
-        engine = Engine(load_bundle(args.bundle), args.threads)
-        r = engine.plan(engine.plan_request(req)).model_dump(mode="json")
+    r = plan_once(args.garment, args.capture, args.goal, bundle=args.bundle, url=args.url, token_file=args.token_file,
+                  embodiment=args.embodiment, budget=budget, seed=args.seed, uncertainty=args.uncertainty,
+                  states=args.states, threads=args.threads)
     if args.urdf:
-        from .serve.trajectory import joint_trajectory
-
-        qpos0 = [float(v) for v in args.initial_qpos.split(",")] if args.initial_qpos else None
-        t = joint_trajectory(args.urdf, args.ee_link, [r["grasp"]["position"], *r["waypoints"]], qpos0)
-        r["joint_trajectory"] = {"joints": t["joints"], "qpos": t["qpos"].tolist(),
-                                 "note": "first row: at the grasp point; then one row per waypoint"}
-    if args.out:
-        write_json(Path(args.out), r)
-    else:
-        print(json.dumps(r))
-    g = r["grasp"]
-    print(f"plan-once {args.garment}: grasp vertex {g['vertex']} at {[round(v, 3) for v in g['position']]} m, "
-          f"{len(r['waypoints'])} waypoints, cost {r['cost']:.4g}, {r['timing']['total_s']:.2f} s"
-          + (f" -> {args.out}" if args.out else ""), file=sys.stderr)
+        add_joint_trajectory(r, args.urdf, args.ee_link, args.initial_qpos)
+    write_plan(r, args.out)
+    print(summary(args.garment, r, args.out), file=sys.stderr)
     return 0
 
 

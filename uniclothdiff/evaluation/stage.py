@@ -121,3 +121,13 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
         write_text(plots_dir / f"{key}.csv", _curves_csv(curves[key]))
     write_npz(plots_dir / "examples.npz", examples)
     return {"perception": percep, **tables, "wall_s": time.time() - t0}
+
+
+def summary(garment: str, r: dict) -> str:
+    """The evaluate stage's one-line summary: every method's mean MSE per table, horizon, wall time."""
+    def mse(table: str) -> str:
+        return ", ".join(f"{k} {v['mse_mm2']['mean']:.0f}" for k, v in r[table]["methods"].items())
+
+    return (f"evaluate {garment}: perception MSE mm^2 ({mse('perception')}); dynamics {r['dynamics_gt']['horizon']} "
+            f"steps, GT input ({mse('dynamics_gt')}); perceived input ({mse('dynamics_perceived')}); "
+            f"{r['wall_s']:.1f} s")
