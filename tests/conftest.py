@@ -3,7 +3,7 @@ import pytest
 from helpers import default_params_dict
 
 from uniclothdiff.assets import build_template
-from uniclothdiff.config import ShirtSpec, SquareSpec, parse_params
+from uniclothdiff.config import SquareSpec, parse_params
 
 
 @pytest.fixture(autouse=True)
@@ -24,7 +24,7 @@ def cloth_template():
 
 @pytest.fixture(scope="session")
 def tshirt_template():
-    return build_template("tshirt", ShirtSpec(kind="tshirt"), 16, 1e3, 1e-3, 0)
+    return build_template("tshirt", parse_params(default_params_dict()).assets.specs["tshirt"], 16, 1e3, 1e-3, 0)
 
 
 @pytest.fixture

@@ -72,7 +72,7 @@ def shirt_obj(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def remeshed(shirt_obj):
-    spec = MeshSpec(kind="mesh", path=str(shirt_obj), target_vertices=TARGET)
+    spec = MeshSpec(kind="mesh", path=str(shirt_obj), target_vertices=TARGET, scale=1.0, resample="remesh")
     return build_template("shirt", spec, n_patches=16, density_kg_m3=200.0, thickness_m=1e-3, seed=0)
 
 
@@ -149,8 +149,9 @@ def test_remesh_refines_a_coarse_file(tmp_path):
 
 def test_resample_is_validated(tmp_path):
     with pytest.raises(pydantic.ValidationError):
-        MeshSpec(kind="mesh", path="x.obj", target_vertices=600, resample="smooth")
-    assert MeshSpec(kind="mesh", path="x.obj").resample == "remesh"
+        MeshSpec(kind="mesh", path="x.obj", target_vertices=600, scale=1.0, resample="smooth")
+    with pytest.raises(ValueError, match="resample"):  # no default: params.yaml says which
+        MeshSpec(kind="mesh", path="x.obj", target_vertices=600, scale=1.0)
     v, f = worn_tshirt_quads(cell_m=0.05)
     trimesh.Trimesh(v, _tri(f), process=False).export(tmp_path / "s.obj")
     with pytest.raises(ValueError, match="s.obj.*resample"):

@@ -125,7 +125,7 @@ def test_a_fast_pair_fold_has_no_crossing_in_any_frame(garment, cloth_template, 
 
 def test_a_crumpling_drop_of_an_imported_worn_tshirt_has_no_crossing(tmp_path, sim_params):
     path = write_worn_tshirt_obj(tmp_path / "worn_tshirt.obj")
-    t = build_template("worn", MeshSpec(kind="mesh", path=str(path), target_vertices=600), 16, 200.0, 1e-3, 0)
+    t = build_template("worn", MeshSpec(kind="mesh", path=str(path), target_vertices=600, scale=1.0, resample="remesh"), 16, 200.0, 1e-3, 0)
     assert crossings(t.vertices, t.faces, t.edges) == 0
     solver = ClothSolver(t.vertices, t.faces, t.edges, t.mass, cloth_params(sim_params))
     # Turned onto its back (tilted 75 degrees about x) and 5 cm up: it lands, and the tubes of the
