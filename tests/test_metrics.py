@@ -10,6 +10,8 @@ from uniclothdiff.metrics import (
     chamfer_mm,
     emd_mm,
     mean_ci95,
+    paired_difference,
+    paired_ratio,
     per_vertex_spread_mm,
     spearman,
     summary,
@@ -151,3 +153,47 @@ def test_spearman():
     assert spearman(x, -(x**3)) == pytest.approx(-1.0)
     assert math.isnan(spearman(x, np.ones(10)))
     assert math.isnan(spearman(np.zeros(10), x))
+
+
+def test_the_paired_bootstrap_interval_covers_the_true_ratio_at_about_its_level():
+    """Seeded simulation: items of varying difficulty (a shared lognormal factor), method A's error 1.5x
+    method B's in expectation. The paired percentile interval of the ratio of means covers 1.5 in about
+    95% of 300 studies of 50 items, and is much narrower than an interval that resamples the two methods'
+    items independently (which ignores that both err most on the same hard items)."""
+    rng = np.random.default_rng(7)
+    true, hits, widths, unpaired = 1.5, 0, [], []
+    for k in range(300):
+        difficulty = rng.lognormal(0.0, 0.8, 50)
+        b = difficulty * rng.gamma(20.0, 1 / 20.0, 50)
+        a = true * difficulty * rng.gamma(20.0, 1 / 20.0, 50)
+        r = paired_ratio(a, b, seed=k, resamples=2000)
+        assert r["ci95_lo"] < r["ratio"] < r["ci95_hi"] and r["n"] == 50
+        hits += r["ci95_lo"] <= true <= r["ci95_hi"]
+        widths.append(r["ci95_hi"] - r["ci95_lo"])
+        if k < 20:
+            ia, ib = rng.integers(0, 50, (2, 2000, 50))
+            unpaired.append(np.subtract(*np.percentile(a[ia].mean(1) / b[ib].mean(1), [97.5, 2.5])))
+    assert 0.90 <= hits / 300 <= 0.99
+    assert np.median(widths) < 0.5 * np.median(unpaired)
+
+
+def test_the_paired_bootstrap_is_seeded_and_refuses_unpaired_sets():
+    a, b = np.random.default_rng(0).lognormal(0.0, 1.0, (2, 10))
+    assert paired_ratio(a, b, seed=3) == paired_ratio(a, b, seed=3)
+    assert paired_ratio(a, b, seed=3) != paired_ratio(a, b, seed=4)
+    assert paired_ratio(a, b)["ratio"] == pytest.approx(a.mean() / b.mean())
+    one = paired_ratio([2.0], [4.0])
+    assert one == {"ratio": 0.5, "ci95_lo": None, "ci95_hi": None, "n": 1}  # no interval from one item
+    assert paired_ratio([1.0, 2.0], [0.0, 0.0])["ratio"] is None  # undefined, not inf
+    with pytest.raises(ValueError, match="equal, non-empty"):
+        paired_ratio([1.0, 2.0], [1.0])
+
+
+def test_the_paired_difference_of_successes_on_shared_trials():
+    ours = np.array([1, 1, 1, 0, 1, 1, 1, 1, 0, 1], float)
+    theirs = np.array([0, 1, 0, 0, 1, 0, 1, 0, 0, 1], float)
+    d = paired_difference(ours, theirs, seed=0)
+    assert d["difference"] == pytest.approx(0.4) and d["n"] == 10
+    assert 0.0 < d["ci95_lo"] < 0.4 < d["ci95_hi"] <= 0.8  # the pairs disagree 4 times, always our way
+    same = paired_difference(ours, ours)
+    assert same["difference"] == 0.0 and same["ci95_lo"] == same["ci95_hi"] == 0.0

@@ -81,6 +81,52 @@ def summary(values) -> dict:
     return {"mean": clean(m), "ci95": clean(h), "n": int(np.asarray(values).size)}
 
 
+BOOTSTRAP_RESAMPLES = 10_000
+
+
+def _resample_means(values: np.ndarray, rng: np.random.Generator, resamples: int) -> np.ndarray:
+    """(k, n) per-item values -> (k, resamples) means over items resampled with replacement, the SAME
+    items for all k rows (a paired bootstrap: every resample keeps each item's values together)."""
+    n = values.shape[1]
+    idx = rng.integers(0, n, size=(resamples, n))
+    return values[:, idx].mean(axis=2)
+
+
+def _paired(a, b) -> np.ndarray:
+    a, b = np.asarray(a, dtype=np.float64).ravel(), np.asarray(b, dtype=np.float64).ravel()
+    if a.shape != b.shape or a.size == 0:
+        raise ValueError(f"a paired statistic needs two equal, non-empty sets of per-item values, got {a.size} "
+                         f"and {b.size}")
+    return np.stack([a, b])
+
+
+def paired_ratio(numerator, denominator, seed: np.random.SeedSequence | int = 0,
+                 resamples: int = BOOTSTRAP_RESAMPLES) -> dict:
+    """Ratio of the means of two methods' per-item scores on the same items, with its paired bootstrap
+    95% percentile interval: {"ratio", "ci95_lo", "ci95_hi", "n"} (None where undefined)."""
+    v = _paired(numerator, denominator)
+    ratio = v[0].mean() / v[1].mean() if v[1].mean() > 0 else float("nan")
+    lo = hi = float("nan")
+    if v.shape[1] > 1 and np.isfinite(ratio):
+        m = _resample_means(v, np.random.default_rng(seed), resamples)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            lo, hi = np.percentile(m[0] / m[1], [2.5, 97.5])
+    clean = lambda x: float(x) if np.isfinite(x) else None  # noqa: E731
+    return {"ratio": clean(ratio), "ci95_lo": clean(lo), "ci95_hi": clean(hi), "n": int(v.shape[1])}
+
+
+def paired_difference(a, b, seed: np.random.SeedSequence | int = 0, resamples: int = BOOTSTRAP_RESAMPLES) -> dict:
+    """Difference of the means of paired per-item values (a - b, e.g. two systems' successes on the same
+    trials), with its paired bootstrap 95% percentile interval: {"difference", "ci95_lo", "ci95_hi", "n"}."""
+    v = _paired(a, b)
+    diff = float(v[0].mean() - v[1].mean())
+    lo = hi = None
+    if v.shape[1] > 1:
+        m = _resample_means(v, np.random.default_rng(seed), resamples)
+        lo, hi = (float(x) for x in np.percentile(m[0] - m[1], [2.5, 97.5]))
+    return {"difference": diff, "ci95_lo": lo, "ci95_hi": hi, "n": int(v.shape[1])}
+
+
 def per_vertex_spread_mm(samples) -> np.ndarray:
     """(S, ..., V, 3) -> (..., V): sqrt of summed per-axis variance over samples (ddof=0), mm."""
     s = np.asarray(samples, dtype=np.float64)

@@ -17,6 +17,9 @@ init        fitting.py              derive_seed("init", seed, kind, garment, var
 training    training.py             derive_seed("order", seed, epoch), ("torch", seed, step, rank),
                                     ("noise", seed, step, rank x accumulation + micro-batch)
 rollout     rollouts.py             seed + n: a LearnedDynamics' n-th call (evaluate, plan, serving)
+bootstrap   evaluation/, planning/  SeedSequence([seed, 5, crc32(statistic)]): the paired bootstrap of one
+                                    ratio or difference (e.g. "dynamics_gt/gnn_over_ddm"), so that adding a
+                                    method changes no other interval
 serving     serve/engine.py         int(SeedSequence([seed, crc32(garment), stream, index]).generate_state(1)[0]);
                                     stream: resample 0, dpm 1, dpm_spread 2, planner 3, ddm 4, ddm_spread 5
 
@@ -37,6 +40,7 @@ SIMULATION = {"episode": 1, "perception": 2}  # sim items, by kind
 PERCEPTION = 3  # fuse items; by the state's source:
 PERCEPTION_SOURCE = {"perception": 1, "episode": 2}
 PLANNING = 4
+BOOTSTRAP = 5
 SERVING = {"resample": 0, "dpm": 1, "dpm_spread": 2, "planner": 3, "ddm": 4, "ddm_spread": 5}
 
 
@@ -79,6 +83,11 @@ def init(seed: int, kind: str, garment: str, variant: str | None) -> int:
 def rollout(seed: int, call: int) -> int:
     """The torch generator seed of a dynamics model's call-th rollout."""
     return seed + call
+
+
+def bootstrap(seed: int, statistic: str) -> np.random.SeedSequence:
+    """The resampling of one paired statistic, named by its table and key."""
+    return np.random.SeedSequence([seed, BOOTSTRAP, zlib.crc32(statistic.encode())])
 
 
 def serving(seed: int, garment: str, stream: str, index: int = 0) -> int:

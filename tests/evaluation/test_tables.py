@@ -5,7 +5,7 @@ import torch
 
 from uniclothdiff.data.episodes import Episode
 from uniclothdiff.data.observations import Observation
-from uniclothdiff.evaluation import dynamics_table, make_cases, mse_ratios, perception_table
+from uniclothdiff.evaluation import dynamics_table, make_cases, perception_table
 from uniclothdiff.evaluation.stage import _curves_csv, perceived_histories
 from uniclothdiff.rollouts import constant_velocity, no_motion
 
@@ -44,7 +44,7 @@ def test_perfect_rollouts_score_zero_and_no_motion_matches_a_hand_computation():
     still = no_motion(hist, None, np.stack([c.actions for c in cases]))
     samples = np.stack([truth + d for d in (0.001, -0.001, 0.0)])  # three samples whose mean is the truth
     table, curves = dynamics_table({"oracle": truth[None], "no_motion": still, "sampled": samples}, cases,
-                                   emd_points=64)
+                                   emd_points=64, reference="no_motion")
     for m in ("mse_mm2", "cd_mm", "emd_mm"):
         assert table["methods"]["oracle"][m]["mean"] == pytest.approx(0.0, abs=1e-9)
     expect = np.mean([np.mean(np.sum((c.truth - c.episode.positions[1]) ** 2, -1)) for c in cases]) * 1e6
@@ -58,8 +58,13 @@ def test_perfect_rollouts_score_zero_and_no_motion_matches_a_hand_computation():
     assert table["methods"]["sampled_mean"]["mse_mm2"]["mean"] == pytest.approx(0.0, abs=1e-6)
     assert "oracle_mean" not in table["methods"]
     assert "oracle" not in table["uncertainty"]
-    ratios = mse_ratios(table, "no_motion")
-    assert ratios["oracle_over_no_motion"] == pytest.approx(0.0, abs=1e-9)
+    ratios = table["ratios"]
+    assert ratios["oracle_over_no_motion"]["ratio"] == pytest.approx(0.0, abs=1e-9)
+    assert ratios["oracle_over_no_motion"]["ci95_hi"] == pytest.approx(0.0, abs=1e-9)
+    s = ratios["sampled_over_no_motion"]  # 3 mm² on every case over no motion's per-case MSE
+    assert s["ratio"] == pytest.approx(3.0 / expect, rel=1e-5) and s["n"] == 4
+    assert s["ci95_lo"] <= s["ratio"] <= s["ci95_hi"]
+    assert set(ratios) == {"oracle_over_no_motion", "sampled_over_no_motion", "sampled_mean_over_no_motion"}
     csv = _curves_csv(curves).splitlines()
     assert csv[0].split(",")[:3] == ["step", "oracle_mse_mm2", "oracle_mse_mm2_ci95"] and len(csv) == 1 + h
 
@@ -99,7 +104,9 @@ def test_perception_rows_score_the_offset_of_a_shifted_estimate():
     lookup = {o.points.tobytes(): o.positions for o in obs}
     shift = np.array([0.003, 0.0, 0.004], np.float32)  # 5 mm
     table = perception_table({"oracle": _Shifted(lookup, 0.0), "shifted": _Shifted(lookup, shift)}, obs,
-                             emd_points=64, samples=4)
+                             emd_points=64, samples=4, reference="shifted")
+    r = table["ratios"]["oracle_over_shifted"]
+    assert r["ratio"] == pytest.approx(0.0, abs=1e-6) and r["n"] == 5 and list(table["ratios"]) == ["oracle_over_shifted"]
     assert table["methods"]["oracle"]["mse_mm2"]["mean"] == pytest.approx(0.0, abs=1e-6)
     assert table["methods"]["shifted"]["mse_mm2"]["mean"] == pytest.approx(25.0, rel=1e-4)
     assert table["methods"]["shifted"]["emd_mm"]["mean"] == pytest.approx(5.0, rel=1e-4)

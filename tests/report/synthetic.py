@@ -22,6 +22,10 @@ def row(mse, cd, emd):
     return {"mse_mm2": summary(*mse), "cd_mm": summary(*cd), "emd_mm": summary(*emd)}
 
 
+def ratio(r, lo, hi, n=4):
+    return {"ratio": r, "ci95_lo": lo, "ci95_hi": hi, "n": n}
+
+
 def params(garments=("cloth",)):
     d = tiny_params_dict()
     d["garments"] = list(garments)
@@ -64,6 +68,7 @@ def write_garment(root: Path, p, g: str, rng: np.random.Generator):
                     "template_fit": row((3000.0, 300.0), (15.0, 1.0), (30.0, 3.0))},
         "uncertainty": {"dpm": {"samples": 4, "mean_spread_mm": 30.0, "spearman_pooled": 0.41,
                                 "spearman_per_item": summary(0.45, 0.05), "sample_mean_mse_mm2": 1000.0}},
+        "ratios": {"transformer_over_dpm": ratio(2.0, 1.5, 2.6), "template_fit_over_dpm": ratio(2.43, 1.9, 3.1)},
         "test_items": 4})
     for key, base in (("dynamics_gt", 100.0), ("dynamics_perceived", 300.0)):
         methods = {"ddm": base, "transformer": 2 * base, "gnn": 3 * base, "no_motion": 5 * base}
@@ -74,6 +79,8 @@ def write_garment(root: Path, p, g: str, rng: np.random.Generator):
                             "final_step_mse_mm2": summary(2 * v, 1.0)} for k, v in methods.items()},
             "uncertainty": {"ddm": {"samples": 4, "mean_spread_mm": 5.0, "spearman_pooled": 0.5,
                                     "spearman_per_item": summary(0.5, 0.1), "sample_mean_mse_mm2": base}},
+            "ratios": {f"{k}_over_ddm": ratio(v / base, 0.8 * v / base, 1.3 * v / base, 3)
+                       for k, v in methods.items() if k != "ddm"},
             "episodes": 3, "horizon": 2, "start_frame": 1, "perceived_history_mse_mm2": 777.0})
         header = ["step"] + [f"{k}_{mm}{s}" for k in methods for mm in ("mse_mm2", "cd_mm", "emd_mm")
                              for s in ("", "_ci95")]
@@ -89,6 +96,9 @@ def write_garment(root: Path, p, g: str, rng: np.random.Generator):
                                            "all": cell(4, 10)}},
         "table3_variants": {v: cell(1, 2) for v in ("ddm+dpm", "transformer+dpm", "gnn+dpm", "ddm+transformer",
                                                     "transformer+transformer", "gnn+transformer")},
+        "table3_differences": {"ddm+dpm_minus_gnn+dpm": {"difference": 0.5, "ci95_lo": 0.0, "ci95_hi": 1.0, "n": 2},
+                               "ddm+dpm_minus_transformer+dpm": {"difference": 0.0, "ci95_lo": None,
+                                                                 "ci95_hi": None, "n": 1}},
         "embodiment": {"gripper": cell(1, 2), "hand": cell(0, 2)},
         "uncertainty_aware": {"off": cell(1, 2), "on": cell(2, 2)},
         "success_vs_threshold": {"10mm": 0.0, "45mm": 0.4}})

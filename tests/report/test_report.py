@@ -66,8 +66,9 @@ def test_dynamics_tables_and_ratios(study):
     assert t5["Analytical simulator"][2] == "1200 ± 120" and "Analytical simulator" not in t4
     assert "the DPM history itself is 777 mm² (cloth)" in md
     ratios = {r[0]: r for r in _rows(md, "## Ratios")}
-    assert ratios["GNN / DDM, ground-truth input"][1:] == ["3.00", "15.0"]  # ours 300/100, the paper's 0.75/0.05
-    assert ratios["Transformer / DPM, state estimation"][1] == "2.00"
+    # ours: evaluate's paired ratio with its bootstrap interval; the paper's 0.75/0.05
+    assert ratios["GNN / DDM, ground-truth input"][1:] == ["3.00 [2.40, 3.90]", "15.0"]
+    assert ratios["Transformer / DPM, state estimation"][1] == "2.00 [1.50, 2.60]"
 
 
 def test_manipulation_tables(study):
@@ -76,7 +77,9 @@ def test_manipulation_tables(study):
     assert t2["Self"][2:4] == ["3/4 [30%, 95%]", "9"] and t2["Comb."][5] == "3"
     assert t2["Self"][4].startswith("1/1") and t2["Ext."][4].startswith("0/1")  # GNN trials by occlusion
     t3 = {r[0]: r for r in _rows(md, "## Table 3")}
-    assert t3["**DDM + DPM**"][1:] == ["1/2 [9%, 91%]", "9"]
+    assert t3["**DDM + DPM**"][1:] == ["1/2 [9%, 91%]", "—", "9"]
+    assert t3["GNN + DPM"][2] == "0.500 [0.000, 1.00]"  # paired by trial, bootstrap interval
+    assert t3["Transformer + DPM"][2] == "0.000 (n = 1)"
     assert "| cloth | 0% | 40% |" in md
 
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..metrics import summary
-from .scoring import METRICS, row, score_many, uncertainty
+from .scoring import METRICS, paired_ratios, row, score_many, uncertainty
 
 
 @dataclass(frozen=True)
@@ -56,22 +56,28 @@ def case_arrays(cases: list[Case]) -> tuple[np.ndarray, np.ndarray]:
     return np.stack([c.grasp for c in cases]), np.stack([c.actions for c in cases])
 
 
-def dynamics_table(rollouts: dict, cases: list[Case], emd_points: int, seed: int = 0) -> tuple[dict, dict]:
+def dynamics_table(rollouts: dict, cases: list[Case], emd_points: int, seed: int = 0, reference: str | None = None,
+                   name: str = "dynamics") -> tuple[dict, dict]:
     """Rows and per-step curves of precomputed rollouts {method: (S, B, T, V, 3)} against the cases' truth.
 
+    With a reference method, table["ratios"] holds every other method's MSE over its, paired per case
+    (scoring.paired_ratios; `name` names the table's bootstrap streams).
     Returns (table, curves): curves[method][metric] = (means per step, CI half-widths per step).
     """
     truth = np.stack([c.truth for c in cases])
     table = {"methods": {}, "uncertainty": {}, "episodes": len(cases), "horizon": cases[0].horizon,
              "start_frame": cases[0].start}
-    curves = {}
-    for name, pred in with_sample_means(rollouts).items():
+    curves, per_case_mse = {}, {}
+    for method, pred in with_sample_means(rollouts).items():
         per = score_many(pred[0], truth, emd_points, seed)  # (B, T) per metric
-        table["methods"][name] = {**row({m: per[m].mean(axis=1) for m in METRICS}),
-                                  "final_step_mse_mm2": summary(per["mse_mm2"][:, -1])}
-        curves[name] = {m: [summary(per[m][:, t]) for t in range(per[m].shape[1])] for m in METRICS}
+        table["methods"][method] = {**row({m: per[m].mean(axis=1) for m in METRICS}),
+                                    "final_step_mse_mm2": summary(per["mse_mm2"][:, -1])}
+        per_case_mse[method] = per["mse_mm2"].mean(axis=1)
+        curves[method] = {m: [summary(per[m][:, t]) for t in range(per[m].shape[1])] for m in METRICS}
         if pred.shape[0] > 1:
-            table["uncertainty"][name] = uncertainty(pred, truth)
+            table["uncertainty"][method] = uncertainty(pred, truth)
+    if reference is not None:
+        table["ratios"] = paired_ratios(per_case_mse, reference, seed, name)
     return table, curves
 
 
@@ -85,9 +91,3 @@ def with_sample_means(predictions: dict) -> dict:
             out[f"{name}_mean"] = pred.mean(axis=0, keepdims=True)
     return out
 
-
-def mse_ratios(table: dict, reference: str) -> dict:
-    """Mean-MSE ratio of every other method to the reference method (e.g. GNN / DDM)."""
-    ref = table["methods"].get(reference, {}).get("mse_mm2", {}).get("mean")
-    return {f"{name}_over_{reference}": m["mse_mm2"]["mean"] / ref
-            for name, m in table["methods"].items() if name != reference and ref}

@@ -10,7 +10,7 @@ import numpy as np
 import torch
 
 from ..metrics import chamfer_mm, emd_mm, summary
-from .scoring import row, score_many, uncertainty
+from .scoring import paired_ratios, row, score_many, uncertainty
 
 @torch.no_grad()
 def estimate(predictor, clouds: np.ndarray, samples: int = 1, seed: int = 0, batch: int = 16) -> np.ndarray:
@@ -37,10 +37,11 @@ def capture_scores(estimates: np.ndarray, clouds: list[np.ndarray], emd_points: 
 
 
 def perception_table(methods: dict, observations: list, emd_points: int, samples: int, seed: int = 0,
-                     captures: list | None = None, estimates: dict | None = None) -> dict:
+                     captures: list | None = None, estimates: dict | None = None, reference: str | None = None) -> dict:
     """Rows of every method on the held-out perception observations (plus captures if given).
 
-    If `estimates` is a dict, it receives each method's scored estimates (N, V, 3).
+    If `estimates` is a dict, it receives each method's scored estimates (N, V, 3). With a reference
+    method, table["ratios"] holds every other method's MSE over its, paired per observation.
     """
     clouds = np.stack([o.points for o in observations])
     truth = np.stack([o.positions for o in observations])
@@ -48,18 +49,23 @@ def perception_table(methods: dict, observations: list, emd_points: int, samples
              "occlusion_counts": {k: sum(o.occlusion == k for o in observations)
                                   for k in sorted({o.occlusion for o in observations})},
              }
-    real = {}
+    real, per_item_mse = {}, {}
     for name, predictor in methods.items():
         est = estimate(predictor, clouds, samples, seed)
-        table["methods"][name] = row(score_many(est[0], truth, emd_points, seed))
+        scored = {name: score_many(est[0], truth, emd_points, seed)}
         if estimates is not None:
             estimates[name] = est[0]
         if est.shape[0] > 1:
             table["uncertainty"][name] = uncertainty(est, truth)
-            table["methods"][f"{name}_mean"] = row(score_many(est.mean(axis=0), truth, emd_points, seed))
+            scored[f"{name}_mean"] = score_many(est.mean(axis=0), truth, emd_points, seed)
+        for key, per in scored.items():
+            table["methods"][key] = row(per)
+            per_item_mse[key] = per["mse_mm2"]
         if captures:
             cap = estimate(predictor, np.stack([c.points for c in captures]), 1, seed)[0]
             real[name] = capture_scores(cap, [c.points for c in captures], emd_points, seed)
+    if reference is not None:
+        table["ratios"] = paired_ratios(per_item_mse, reference, seed, "perception")
     if real:  # absent without captures (the report says "not measured"): metrics hold numbers only
         table["real_world"] = real
     return table

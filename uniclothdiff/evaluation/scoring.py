@@ -3,7 +3,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..metrics import chamfer_mm, emd_mm, per_vertex_spread_mm, spearman, summary, vertex_mse_mm2
+from .. import seeds
+from ..metrics import chamfer_mm, emd_mm, paired_ratio, per_vertex_spread_mm, spearman, summary, vertex_mse_mm2
 
 METRICS = ("mse_mm2", "cd_mm", "emd_mm")
 
@@ -25,6 +26,16 @@ def score_many(pred: np.ndarray, truth: np.ndarray, emd_points: int, seed: int =
 def row(per_item: dict[str, np.ndarray]) -> dict:
     """A table row: each metric's mean and 95% CI half-width over items."""
     return {m: summary(np.asarray(per_item[m]).ravel()) for m in METRICS}
+
+
+def paired_ratios(per_item_mse: dict[str, np.ndarray], reference: str, seed: int, table: str) -> dict:
+    """Every method's mean MSE over the reference method's (e.g. `gnn_over_ddm`), paired per held-out item,
+    with its bootstrap 95% interval (metrics.paired_ratio; each ratio its own seeds.bootstrap stream)."""
+    if reference not in per_item_mse:
+        return {}
+    ref = per_item_mse[reference]
+    return {f"{m}_over_{reference}": paired_ratio(v, ref, seeds.bootstrap(seed, f"{table}/{m}_over_{reference}"))
+            for m, v in per_item_mse.items() if m != reference}
 
 
 def finite_or_none(x: float) -> float | None:

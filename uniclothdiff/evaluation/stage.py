@@ -21,7 +21,7 @@ from ..data.observations import read_observations
 from ..models.saved import load_predictor
 from ..registry import dynamics_models, perception_models
 from ..rollouts import LearnedDynamics, constant_velocity, no_motion
-from .dynamics import case_arrays, dynamics_table, make_cases, mse_ratios
+from .dynamics import case_arrays, dynamics_table, make_cases
 from .examples import dynamics_examples, perception_examples
 from .perception import estimate, perception_table
 from .scoring import METRICS
@@ -81,9 +81,8 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
     captures = list(read_observations(captures_dir)) if captures_dir else None
     estimates: dict = {}
     percep = perception_table(perception, held_out, ev.emd_points, ev.samples, seed, captures,
-                              estimates)
+                              estimates, reference="dpm")
     examples = perception_examples(held_out, estimates)
-    percep["ratios"] = mse_ratios(percep, "dpm")
 
     history = max(dynamics["ddm"].history, dynamics["gnn"].net.history)
     horizon = ev.horizon.get(garment)
@@ -103,9 +102,8 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
             rollouts["analytical"] = analytical(hist, grasp, actions)
         rollouts["no_motion"] = no_motion(hist, grasp, actions)
         rollouts["constant_velocity"] = constant_velocity(hist, grasp, actions)
-        tables[key], curves[key] = dynamics_table(rollouts, cases, ev.emd_points, seed)
+        tables[key], curves[key] = dynamics_table(rollouts, cases, ev.emd_points, seed, reference="ddm", name=key)
         examples.update(dynamics_examples(key, rollouts, cases, hist))
-        tables[key]["ratios"] = mse_ratios(tables[key], "ddm")
     # The analytical baseline drops self-collision for a start state with crossings (baselines/analytical.py).
     tables["dynamics_perceived"]["analytical_crossed_starts"] = {
         "crossed": sum(start_crossings(template, h[-1]) > 0 for h in est_hist), "cases": len(cases)}

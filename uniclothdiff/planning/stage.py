@@ -17,8 +17,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .. import flows
+from .. import flows, seeds
 from ..data.npz import write_json, write_npz, write_text
+from ..metrics import paired_difference
 from ..registry import DYNAMICS_ROLES, dynamics_models, perception_models
 from .planner import planner_config
 from .trials import TrialSpec, run_trial
@@ -110,8 +111,22 @@ def _rate(rows: list[dict]) -> dict:
             "final_emd_mm": float(np.mean([r["final_emd_mm"] for r in rows])) if n else None}
 
 
-def tables(pp, garment: str, results: list[dict]) -> dict:
-    """The manipulation tables from trial results."""
+def _success_differences(main: list[dict], variants: dict[str, list[dict]], seed: int) -> dict:
+    """The main system's fold success minus each other variant's, paired by trial (the variants of a trial
+    index start from the same state), with a bootstrap 95% interval."""
+    ours = {r["index"]: float(r["success"]) for r in main}
+    out = {}
+    for name, rows in variants.items():
+        theirs = {r["index"]: float(r["success"]) for r in rows}
+        both = sorted(set(ours) & set(theirs))
+        if both:
+            out[f"ddm+dpm_minus_{name}"] = paired_difference(
+                [ours[i] for i in both], [theirs[i] for i in both], seeds.bootstrap(seed, f"plan/{name}"))
+    return out
+
+
+def tables(pp, garment: str, results: list[dict], seed: int) -> dict:
+    """The manipulation tables from trial results (seed: the study's, for the bootstrap intervals)."""
     key = lambda r: (r["dynamics"], r["perception"], r["embodiment"], r["spread_weight"])  # noqa: E731
     main = [r for r in results if key(r) == MAIN]
     fold = pp.fold_task[garment]
@@ -126,10 +141,12 @@ def tables(pp, garment: str, results: list[dict]) -> dict:
     out = {"success_emd_mm": pp.success_emd_mm, "trials": len(results), "table2_task_occlusion": table2}
     if n_var:
         fold_main = [r for r in first(main) if cycled(r)]
-        out["table3_variants"] = {
-            f"{d}+{p}": _rate(fold_main if (d, p) == MAIN[:2] else
-                              first([r for r in results if key(r) == (d, p, "gripper", 0.0)]))
-            for d in DYNAMICS for p in PERCEPTION}
+        variants = {f"{d}+{p}": fold_main if (d, p) == MAIN[:2] else
+                    first([r for r in results if key(r) == (d, p, "gripper", 0.0)])
+                    for d in DYNAMICS for p in PERCEPTION}
+        out["table3_variants"] = {v: _rate(rows) for v, rows in variants.items()}
+        out["table3_differences"] = _success_differences(
+            fold_main, {v: rows for v, rows in variants.items() if v != "ddm+dpm"}, seed)
         out["embodiment"] = {"gripper": _rate(fold_main),
                              "hand": _rate(first([r for r in results if key(r) == ("ddm", "dpm", "hand", 0.0)]))}
         if pp.uncertainty_weight > 0:
@@ -189,7 +206,7 @@ def plan_garment(params, garment: str, template_path: Path, models_dir: Path, me
                                              retries=c.retries, desc=f"plan {garment}") for r in rows]
     records = [(r, r.pop("record")) for r in results if "record" in r]
     trial_s = [r.pop("wall_s") for r in results]  # timings go to reports/timings/, not the metrics or plots
-    out = tables(pp, garment, results)
+    out = tables(pp, garment, results, params.seed)
     thr = ["threshold_mm,success_rate"] + [f"{t:g},{out['success_vs_threshold'][f'{t:g}mm']:.4g}"
                                            for t in pp.thresholds_mm]
     Path(metrics_dir).mkdir(parents=True, exist_ok=True)

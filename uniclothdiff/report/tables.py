@@ -50,6 +50,15 @@ def ours(s: dict | None) -> str:
     return f"{number(s['mean'])} ± {number(ci)}" if ci is not None else f"{number(s['mean'])} (n = {s.get('n', 1)})"
 
 
+def interval(stat: dict | None, key: str) -> str:
+    """A paired statistic {key, ci95_lo, ci95_hi, n} as 'value [lo, hi]' (its bootstrap 95% interval)."""
+    if not stat or stat.get(key) is None:
+        return "n/a"
+    if stat.get("ci95_lo") is None:
+        return f"{number(stat[key])} (n = {stat.get('n', 1)})"
+    return f"{number(stat[key])} [{number(stat['ci95_lo'])}, {number(stat['ci95_hi'])}]"
+
+
 def published(v: tuple | None) -> str:
     return NOT_IN_PAPER if v is None else f"{v[0]:g} ± {v[1]:g}"
 
@@ -194,16 +203,19 @@ def table2_tasks(results: dict) -> str:
 
 
 def table3(results: dict, notes: Notes) -> str:
-    """Success of each dynamics + perception variant on the fold task."""
+    """Success of each dynamics + perception variant on the fold task, and the paper's system's success
+    minus the variant's, paired by trial (bootstrap 95% interval)."""
     header = ["Dynamics + Perception"]
     for g in results:
-        header += [f"{g} (ours)", f"{g} paper /10"]
+        header += [f"{g} (ours)", f"{g}: DDM + DPM minus this", f"{g} paper /10"]
     rows = []
     for v, label in VARIANT_NAMES.items():
         row = [label]
         for g, r in results.items():
             t3 = r.plan.get("table3_variants")
             row.append(rate(t3.get(v)) if t3 else f"not run {notes(NO_VARIANTS)}")
+            diff = r.plan.get("table3_differences", {}).get(f"ddm+dpm_minus_{v}")
+            row.append("—" if v == "ddm+dpm" else interval(diff, "difference") if t3 else "not run")
             pub = paper.TABLE3.get(g)
             row.append(str(pub[v]) if pub else NOT_IN_PAPER)
         rows.append(row)
@@ -221,21 +233,20 @@ RATIOS = [  # (label, table key, numerator, denominator)
 
 
 def ratios(results: dict) -> str:
-    """MSE ratios: unitless, so ours and the paper's are directly comparable."""
+    """MSE ratios: unitless, so ours and the paper's are directly comparable. Ours are ratios of mean MSE
+    with the paired bootstrap 95% interval over held-out items (evaluate computes them)."""
     header = ["MSE ratio"]
     for g in results:
-        header += [f"{g} (ours)", f"{g} paper"]
+        header += [f"{g} (ours) [95% CI]", f"{g} paper"]
     rows = []
     pub_tables = {"dynamics_gt": paper.TABLE4, "dynamics_perceived": paper.TABLE5}
     for label, key, a, b in RATIOS:
         row = [label]
         for g, r in results.items():
-            methods = (r.perception if key == "perception" else r.dynamics[key])["methods"]
-            mine = (methods[a]["mse_mm2"]["mean"] / methods[b]["mse_mm2"]["mean"]
-                    if a in methods and b in methods and methods[b]["mse_mm2"]["mean"] else None)
+            mine = (r.perception if key == "perception" else r.dynamics[key]).get("ratios", {}).get(f"{a}_over_{b}")
             pub = (paper.TABLE1 if key == "perception" else pub_tables[key]).get(g, {})
             their = pub[a]["mse"][0] / pub[b]["mse"][0] if a in pub and b in pub else None
-            row += [number(mine) if mine is not None else "n/a", number(their) if their is not None else NOT_IN_PAPER]
+            row += [interval(mine, "ratio"), number(their) if their is not None else NOT_IN_PAPER]
         rows.append(row)
     return md_table(header, rows)
 
