@@ -187,6 +187,37 @@ def cmd_timings(args) -> int:
     return 0
 
 
+def cmd_scaling(args) -> int:
+    """The data-scaling study (reports/scaling.md, figures/scaling.png) from the experiments' metrics."""
+    import json
+    import subprocess
+
+    from .report.scaling import write_scaling
+
+    params = load_params(args.params)
+    if args.exp_show:
+        text = Path(args.exp_show).read_text()
+    else:
+        done = subprocess.run(["dvc", "exp", "show", "--json"], capture_output=True, text=True)
+        if done.returncode != 0:
+            raise ValueError(f"dvc exp show --json failed: {done.stderr.strip().splitlines()[-1:]}")
+        text = done.stdout
+    try:
+        exp_show = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--exp-show: not the JSON of `dvc exp show --json` ({err.msg}, line {err.lineno})") from None
+    if not isinstance(exp_show, list):
+        raise ValueError("--exp-show: not the JSON of `dvc exp show --json` (expected a list of revisions)")
+    c = write_scaling(exp_show, list(params.garments), Path(args.reports), "bash scripts/scaling")
+    spans = []
+    for family in ("dynamics", "perception"):
+        sizes = sorted({p.size for fam in c.values() for pts in fam[family].values() for p in pts})
+        if sizes:
+            spans.append(f"{family} {len(sizes)} training sizes ({sizes[0]:,} to {sizes[-1]:,})")
+    print(f"scaling: {'; '.join(spans)} -> {Path(args.reports) / 'scaling.md'}")
+    return 0
+
+
 def cmd_provenance(args) -> int:
     """The code hash of this checkout, or (given CODE_HASH) the commits whose committed report names it."""
     from .report.provenance import REPORT, code_hash, commits_with_code
@@ -381,6 +412,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--data", default="data", help="reads assets/ and the simulate and fuse manifests")
     s = _verb(sub, "timings", cmd_timings)
     s.add_argument("--reports", default="reports", help="reads timings/*.json; writes timings.md")
+    s = _verb(sub, "scaling", cmd_scaling)
+    s.add_argument("--params", default="params.yaml", help="params file (its garments)")
+    s.add_argument("--exp-show", default=None, help="a saved `dvc exp show --json` output (else it is run)")
+    s.add_argument("--reports", default="reports", help="writes scaling.md and figures/scaling.png")
     s = _verb(sub, "provenance", cmd_provenance)
     s.add_argument("code_hash", nargs="?", metavar="CODE_HASH", help="a report's or a bundle's code hash")
     s = _verb(sub, "deploy", cmd_deploy)

@@ -1,0 +1,206 @@
+"""The data-scaling study: held-out MSE against training-set size, from `dvc exp show --json`.
+
+Each experiment of the scaling queue (`scripts/scaling`) reruns the study's trainings and evaluate on a
+fraction of the training data (`train_subset`; the held-out sets do not change). This module reads the
+experiments' metrics from the JSON that `dvc exp show --json` prints, and writes `reports/scaling.md`
+and `reports/figures/scaling.png`: per garment, the dynamics models (from ground-truth input) against
+training transitions and the perception models against training observations, each point the held-out
+mean with its 95% CI, and a power law MSE = a n^b fitted per method by least squares in log-log. Where
+two methods' fits cross, the table says at which training size (an extrapolation beyond the measured
+sizes is marked as one).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..data.npz import write_text
+from .tables import md_table, number
+
+# (family, metrics file, methods, training metrics file that counts the data, its count key, axis label)
+FAMILIES = (
+    ("dynamics", "dynamics_gt", ("ddm", "transformer", "gnn"), "train_ddm-{g}-diffusion", "train_transitions",
+     "training transitions"),
+    ("perception", "perception", ("dpm", "transformer", "template_fit"), "train_dpm-{g}-diffusion", "train_items",
+     "training observations"),
+)
+LABELS = {"ddm": "DDM", "dpm": "DPM", "transformer": "Transformer", "gnn": "GNN", "template_fit": "Template fit"}
+
+
+@dataclass(frozen=True)
+class Point:
+    experiment: str
+    subset: float
+    size: int  # training transitions or observations
+    mean: float  # held-out MSE, mm^2
+    ci95: float | None
+
+
+def _experiments(exp_show: list) -> list[tuple[str, dict]]:
+    """(name, data) of every finished experiment and baseline in `dvc exp show --json` output (DVC 3)."""
+    out = []
+    for entry in exp_show:
+        if entry.get("rev") == "workspace":
+            continue
+        if entry.get("data") and not entry.get("error"):
+            out.append((entry.get("name") or entry["rev"][:7], entry["data"]))
+        for rng in entry.get("experiments") or []:
+            for state in rng.get("revs") or []:
+                if state.get("data") and not state.get("error"):
+                    out.append((state.get("name") or rng.get("name") or state["rev"][:7], state["data"]))
+    return out
+
+
+def _file(data: dict, kind: str, path: str) -> dict | None:
+    """The parsed content of one params or metrics file of an experiment (None if absent or failed)."""
+    return ((data.get(kind) or {}).get(path) or {}).get("data")
+
+
+def collect(exp_show: list, garments: list[str]) -> dict:
+    """{garment: {family: {method: [Point, ...] sorted by size}}} from every experiment that has them.
+
+    Experiments with the same training size (e.g. the baseline commit and an experiment at subset 1)
+    are kept once, the first in the JSON's order."""
+    out: dict = {g: {f[0]: {m: [] for m in f[2]} for f in FAMILIES} for g in garments}
+    seen: set = set()
+    for name, data in _experiments(exp_show):
+        params = _file(data, "params", "params.yaml") or {}
+        subset = float(params.get("train_subset", 1.0))
+        for g in garments:
+            for family, table, methods, train_file, count_key, _ in FAMILIES:
+                counts = _file(data, "metrics", f"reports/metrics/{train_file.format(g=g)}.json") or {}
+                metrics = _file(data, "metrics", f"reports/metrics/{g}/{table}.json") or {}
+                size = counts.get(count_key)
+                if not size or (g, family, size) in seen:
+                    continue
+                seen.add((g, family, size))
+                for m in methods:
+                    s = (metrics.get("methods") or {}).get(m, {}).get("mse_mm2")
+                    if s and s.get("mean"):
+                        out[g][family][m].append(Point(name, subset, int(size), float(s["mean"]), s.get("ci95")))
+    for g in out:
+        for family in out[g]:
+            for m in out[g][family]:
+                out[g][family][m].sort(key=lambda p: p.size)
+    return out
+
+
+def power_law(points: list[Point]) -> dict | None:
+    """Least-squares fit of log MSE = log a + b log n: {"a", "b", "b_se", "sizes"}; None under 2 sizes."""
+    if len({p.size for p in points}) < 2:
+        return None
+    x = np.log([p.size for p in points])
+    y = np.log([p.mean for p in points])
+    design = np.stack([np.ones_like(x), x], axis=1)
+    coef, *_ = np.linalg.lstsq(design, y, rcond=None)
+    resid = y - design @ coef
+    dof = len(x) - 2
+    b_se = None
+    if dof > 0:
+        cov = (resid @ resid / dof) * np.linalg.inv(design.T @ design)
+        b_se = float(math.sqrt(cov[1, 1]))
+    return {"a": float(math.exp(coef[0])), "b": float(coef[1]), "b_se": b_se,
+            "sizes": (min(p.size for p in points), max(p.size for p in points))}
+
+
+def crossing(f: dict, g: dict) -> float | None:
+    """The training size where two power laws meet (None if they are parallel)."""
+    if f is None or g is None or math.isclose(f["b"], g["b"]):
+        return None
+    return math.exp(math.log(g["a"] / f["a"]) / (f["b"] - g["b"]))
+
+
+def _fit_cell(fit: dict | None) -> str:
+    if fit is None:
+        return "n/a (one size)"
+    se = f" ± {fit['b_se']:.2f}" if fit["b_se"] is not None else ""
+    return f"{number(fit['a'])} n^({fit['b']:.2f}{se})"
+
+
+def _crossing_cell(f: dict | None, g: dict | None) -> str:
+    n = crossing(f, g)
+    if n is None:
+        return "none (parallel or unfitted)"
+    lo, hi = min(f["sizes"][0], g["sizes"][0]), max(f["sizes"][1], g["sizes"][1])
+    where = "within the measured sizes" if lo <= n <= hi else "extrapolated"
+    return f"{n:,.0f} ({where})" if n < 1e12 else "beyond 10^12 (extrapolated)"
+
+
+def render(collected: dict, command: str) -> str:
+    """reports/scaling.md."""
+    lines = ["# Data scaling", "",
+             "Held-out MSE (mm², mean ± Student-t 95% CI over held-out items) against training-set size; each "
+             "size is one DVC experiment (`train_subset`), the held-out sets are the default study's. Fits: "
+             "least squares in log-log, the exponent ± its standard error.", "",
+             f"Regenerate: `{command}`", ""]
+    for g, families in collected.items():
+        for family, _, methods, _, _, axis in FAMILIES:
+            series = families[family]
+            sizes = sorted({p.size for m in methods for p in series[m]})
+            lines += [f"## {g}: {family} ({axis})", ""]
+            if not sizes:
+                lines += ["no experiment has these metrics", ""]
+                continue
+            rows = []
+            for n in sizes:
+                row = [f"{n:,}"]
+                for m in methods:
+                    p = next((p for p in series[m] if p.size == n), None)
+                    row.append("—" if p is None else
+                               f"{number(p.mean)} ± {number(p.ci95)}" if p.ci95 is not None else number(p.mean))
+                rows.append(row)
+            fits = {m: power_law(series[m]) for m in methods}
+            rows.append(["fit"] + [_fit_cell(fits[m]) for m in methods])
+            lines += [md_table([axis] + [LABELS[m] for m in methods], rows), ""]
+            first = methods[0]
+            lines += [f"- {LABELS[m]} and {LABELS[first]} fits cross at: {_crossing_cell(fits[m], fits[first])}"
+                      for m in methods[1:]]
+            lines.append("")
+    return "\n".join(lines)
+
+
+def figure(collected: dict, path: Path) -> Path:
+    """reports/figures/scaling.png: a log-log panel per garment and family, CIs as error bars, fits as lines."""
+    from .figures import COLORS, figure as styled
+
+    garments = list(collected)
+    with styled(path, figsize=(4.2 * len(FAMILIES), 3.2 * len(garments))) as fig:
+        axes = fig.subplots(len(garments), len(FAMILIES), squeeze=False)
+        for i, g in enumerate(garments):
+            for j, (family, _, methods, _, _, axis) in enumerate(FAMILIES):
+                ax = axes[i][j]
+                for m in methods:
+                    pts = collected[g][family][m]
+                    if not pts:
+                        continue
+                    n = np.array([p.size for p in pts], float)
+                    y = np.array([p.mean for p in pts])
+                    ci = np.array([p.ci95 or 0.0 for p in pts])
+                    ax.errorbar(n, y, yerr=np.minimum(ci, 0.95 * y), fmt="o", color=COLORS[m], capsize=3,
+                                label=LABELS[m])
+                    fit = power_law(pts)
+                    if fit:
+                        grid = np.geomspace(n.min(), n.max(), 50)
+                        ax.plot(grid, fit["a"] * grid ** fit["b"], color=COLORS[m], lw=1,
+                                label=f"{LABELS[m]} fit: n^{fit['b']:.2f}")
+                ax.set_xscale("log")
+                ax.set_yscale("log")
+                ax.set_xlabel(axis)
+                ax.set_ylabel("held-out MSE (mm²)")
+                ax.set_title(f"{g}: {family}")
+                ax.legend()
+    return path
+
+
+def write_scaling(exp_show: list, garments: list[str], reports: Path, command: str) -> dict:
+    """Write reports/scaling.md and reports/figures/scaling.png; returns what was collected."""
+    collected = collect(exp_show, garments)
+    if not any(pts for fam in collected.values() for series in fam.values() for pts in series.values()):
+        raise ValueError("dvc exp show output has no experiment with training counts and evaluate metrics "
+                         "(run the scaling queue first: scripts/scaling)")
+    figure(collected, Path(reports) / "figures" / "scaling.png")
+    write_text(Path(reports) / "scaling.md", render(collected, command))
+    return collected
