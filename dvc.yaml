@@ -99,6 +99,7 @@ stages:
       - data/fuse/${item.garment}
     params:
       - seed
+      - train_subset
       - dpm.net
       - dpm.steps
       - dpm.batch_size
@@ -155,6 +156,7 @@ stages:
       - data/simulate/${item.garment}
     params:
       - seed
+      - train_subset
       - ddm.net
       - ddm.history
       - ddm.future
@@ -212,6 +214,7 @@ stages:
         - data/simulate/${item}
       params:
         - seed
+        - train_subset
         - gnn
         - dynamics_prior
         - ddm.future
@@ -253,6 +256,7 @@ stages:
         - data/fuse/${item}
       params:
         - seed
+        - train_subset
         - template_fit
       outs:
         - models/template_fit/${item}

@@ -1,6 +1,7 @@
 # Every knob of the study, one section per stage. Validated by uniclothdiff/config.py.
 seed: 0
 garments: [cloth, tshirt]
+train_subset: 1.0       # share of the training data every model trains on (the data-scaling study: scripts/scaling)
 compute:
   workers: 2
   dask_address: null   # e.g. tcp://scheduler:8786 to fan simulation out over a Dask cluster

@@ -3,6 +3,7 @@
 # on a machine with many cores and, for training, GPUs. Sections follow params.yaml.
 seed: 0
 garments: [cloth, tshirt, longsleeve]
+train_subset: 1.0       # share of the training data every model trains on (the data-scaling study: scripts/scaling)
 compute:
   workers: 64
   dask_address: null   # e.g. tcp://scheduler:8786 to fan simulation out over a Dask cluster

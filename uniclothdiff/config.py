@@ -429,6 +429,9 @@ TRAINED_SECTIONS = ("dpm", "ddm", "gnn", "template_fit")
 class Params(_Section):
     seed: int = Field(..., ge=0, le=2**31 - 1)
     garments: list[str] = Field(..., min_length=1)
+    train_subset: float = Field(..., gt=0.0, le=1.0, description="share of the training episodes and perception "
+                                "states every model trains on (the first by index; the data-scaling study, "
+                                "scripts/scaling); validation and held-out sets do not change")
     compute: ComputeParams
     training: TrainingParams
     assets: AssetsParams

@@ -72,14 +72,16 @@ def splits(params, kind: str, data_dir: Path, hand_radius_m: float = 0.0, templa
     from .baselines.gnn import GNNWindows
 
     mp = getattr(params, kind)
+    sub = params.train_subset
     if KINDS[kind].perception:
         augment = perception_augment(params, template) if kind == "dpm" else PerceptionAugment()
-        return perception_splits(data_dir, mp.val_fraction, augment)
+        return perception_splits(data_dir, mp.val_fraction, augment, train_subset=sub)
     prior = dynamics_prior(params)
     if kind == "ddm":
-        return dynamics_splits(data_dir, mp.history, mp.future, mp.val_fraction, hand_radius_m, prior=prior)
+        return dynamics_splits(data_dir, mp.history, mp.future, mp.val_fraction, hand_radius_m, prior=prior,
+                               train_subset=sub)
     return dynamics_splits(data_dir, mp.history, mp.rollout_steps, mp.val_fraction, hand_radius_m, GNNWindows,
-                           prior, val_future=params.ddm.future)
+                           prior, val_future=params.ddm.future, train_subset=sub)
 
 
 def vertex_mse_m2(pred: np.ndarray, truth: np.ndarray) -> float:
@@ -170,6 +172,8 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
                "train_items": len(train_ds), "val_items": len(val_ds) if val_ds else 0,
                "test_items": len(test_ds) if test_ds else 0,
                "parameters": sum(p.numel() for p in net.parameters())}
+    if not KINDS[kind].perception:  # the training data's size in the paper's unit (the scaling study's axis)
+        metrics["train_transitions"] = int(sum(e.n_steps for e in train_ds.episodes))
     metrics_path.parent.mkdir(parents=True, exist_ok=True)
     write_json(metrics_path, metrics)
     # Throughput is a measured time, not a result: it goes to the stage's timing file (a resumed run's

@@ -15,12 +15,17 @@ from .episodes import read_episodes
 from .observations import read_observations
 
 
-def split_train_val(indices: list[int], val_fraction: float) -> tuple[set[int], set[int]]:
-    """Training and validation item indices (validation: the last share of the sorted indices)."""
+def split_train_val(indices: list[int], val_fraction: float, train_subset: float = 1.0) -> tuple[set[int], set[int]]:
+    """Training and validation item indices (validation: the last share of the sorted indices).
+
+    train_subset keeps the first share (at least one) of the training indices; the validation indices
+    do not depend on it, and a smaller subset is a prefix of a larger one (items are drawn independently
+    per index, so a prefix is a random subset)."""
     idx = sorted(set(indices))
     n_val = int(np.ceil(val_fraction * len(idx))) if val_fraction > 0 and len(idx) > 1 else 0
     n_val = min(n_val, len(idx) - 1)
-    return set(idx[: len(idx) - n_val]), set(idx[len(idx) - n_val:])
+    train = idx[: len(idx) - n_val]
+    return set(train[: max(1, int(np.ceil(train_subset * len(train))))]), set(idx[len(idx) - n_val:])
 
 
 @dataclass(frozen=True)
@@ -136,11 +141,12 @@ class PerceptionPairs(torch.utils.data.Dataset):
         return self.augment(batch, self.stats.pos_scale, generator) if self.augment else batch
 
 
-def perception_splits(fuse_dir, val_fraction: float, augment: PerceptionAugment = PerceptionAugment()):
+def perception_splits(fuse_dir, val_fraction: float, augment: PerceptionAugment = PerceptionAugment(),
+                      train_subset: float = 1.0):
     """Train / validation / test DPM datasets of a fuse output (stats from train only; the training
-    split alone augments)."""
+    split alone augments; train_subset: split_train_val)."""
     obs = [o for o in read_observations(fuse_dir) if o.source == "perception"]
-    train_idx, val_idx = split_train_val([o.index for o in obs if o.split == "train"], val_fraction)
+    train_idx, val_idx = split_train_val([o.index for o in obs if o.split == "train"], val_fraction, train_subset)
     train = PerceptionPairs([o for o in obs if o.split == "train" and o.index in train_idx], augment=augment)
     pick = lambda keep: PerceptionPairs(keep, train.stats) if keep else None  # noqa: E731
     return (train, pick([o for o in obs if o.split == "train" and o.index in val_idx]),
@@ -280,16 +286,17 @@ def normalise_window(hist, actions, grasp, stats: DynamicsStats, hand_radius_m=0
 
 
 def dynamics_splits(sim_dir, history: int, future: int, val_fraction: float, hand_radius_m: float = 0.0,
-                    windows=None, prior: DynamicsPrior = DynamicsPrior(), val_future: int | None = None):
+                    windows=None, prior: DynamicsPrior = DynamicsPrior(), val_future: int | None = None,
+                    train_subset: float = 1.0):
     """Train / validation / test window datasets of a simulate output (stats from train only).
 
     windows is the training dataset class (DynamicsWindows, or a subclass with other item tensors);
     validation and test windows are DynamicsWindows of val_future steps (default: future), so that
-    models trained on different window lengths validate on the same ones.
+    models trained on different window lengths validate on the same ones. train_subset: split_train_val.
     """
     windows = windows or DynamicsWindows
     eps = list(read_episodes(sim_dir))
-    train_idx, val_idx = split_train_val([e.index for e in eps if e.split == "train"], val_fraction)
+    train_idx, val_idx = split_train_val([e.index for e in eps if e.split == "train"], val_fraction, train_subset)
     train = windows([e for e in eps if e.index in train_idx and e.split == "train"], history, future,
                     hand_radius_m=hand_radius_m, prior=prior)
 

@@ -14,12 +14,13 @@ def farthest_point_sample(points: torch.Tensor, n: int) -> torch.Tensor:
     if n > m:
         raise ValueError(f"farthest_point_sample: asked for {n} samples from {m} points")
     idx = torch.zeros(b, n, dtype=torch.long, device=points.device)
+    coords = points.transpose(1, 2).contiguous()  # (B, 3, N): each step reduces over 3 rows, not a stride-3 axis
     dist = torch.full((b, m), float("inf"), device=points.device, dtype=points.dtype)
     rows = torch.arange(b, device=points.device)
     last = torch.zeros(b, dtype=torch.long, device=points.device)
     for i in range(1, n):
-        d = (points - points[rows, last][:, None]).square().sum(-1)
-        dist = torch.minimum(dist, d)
+        d = (coords - coords[rows, :, last][:, :, None]).square_().sum(1)
+        torch.minimum(dist, d, out=dist)
         last = dist.argmax(-1)
         idx[:, i] = last
     return idx
@@ -36,11 +37,6 @@ def gather_points(points: torch.Tensor, idx: torch.Tensor) -> torch.Tensor:
     flat = idx.reshape(b, -1)
     out = points.gather(1, flat[..., None].expand(-1, -1, points.shape[-1]))
     return out.reshape(*idx.shape, points.shape[-1])
-
-
-def nearest_centre(points: torch.Tensor, centres: torch.Tensor) -> torch.Tensor:
-    """Index (B, N) of the centre (B, G, 3) nearest each point (B, N, 3): its Voronoi cell."""
-    return torch.cdist(points, centres).argmin(dim=-1)
 
 
 class PointCloudEncoder(nn.Module):
@@ -64,8 +60,9 @@ class PointCloudEncoder(nn.Module):
         cover, each point's group (B, N) (None without)."""
         centre_idx = farthest_point_sample(points, self.n_groups)
         centres = gather_points(points, centre_idx)
-        cell = nearest_centre(points, centres) if self.cover else None
-        return centre_idx, knn(centres, points, self.group_size), cell
+        dist = torch.cdist(centres, points)  # (B, G, N): the KNN groups and the Voronoi cells read the same
+        members = dist.topk(self.group_size, dim=-1, largest=False).indices
+        return centre_idx, members, dist.argmin(dim=1) if self.cover else None
 
     def forward(self, points: torch.Tensor) -> torch.Tensor:
         centre_idx, members, cell = self.group(points)
