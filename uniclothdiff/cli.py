@@ -89,7 +89,7 @@ def cmd_ingest(args) -> int:
 
 
 def _train(args, kind: str) -> int:
-    from .fitting import fit
+    from .fitting import fit, summary
     from .registry import ModelRef
 
     ref = ModelRef(kind, args.garment, getattr(args, "variant", None))
@@ -98,12 +98,9 @@ def _train(args, kind: str) -> int:
     # A kind without variants trains a regression objective.
     m = fit(params, kind, args.garment, ref.variant or "regression", template, data, Path(args.out) / ref.item,
             Path(args.metrics), Path(args.live), Path(".checkpoints") / ref.checkpoint_name)
-    if m:
+    if m:  # rank 0
         args.stage_timings = {"train_samples_per_s": m["train_samples_per_s"]}
-        val = "n/a" if m["val_mse_m2"] is None else f"{m['val_mse_m2'] * 1e6:.1f} mm^2"
-        print(f"train_{kind} {ref.item}: {m['steps']} steps on {m['train_items']} items, "
-              f"{m['parameters'] / 1e6:.2f}M parameters, {m['train_samples_per_s'] or 0:.1f} samples/s, "
-              f"validation vertex MSE {val}")
+        print(summary(ref, m))
     return 0
 
 
@@ -134,7 +131,7 @@ def _model_inputs(models: Path, refs) -> dict[str, str]:
 
 def cmd_evaluate(args) -> int:
     """Evaluate every model and baseline of one garment on its held-out episodes and observations."""
-    from .evaluation import evaluate_garment
+    from .evaluation.stage import evaluate_garment, summary
     from .registry import models_of, stage_name
 
     sim_dir, fuse_dir, models = Path(args.simulate) / args.garment, Path(args.fuse) / args.garment, Path(args.models)
@@ -146,10 +143,7 @@ def cmd_evaluate(args) -> int:
     params, template, _ = _garment_inputs(args, need)
     r = evaluate_garment(params, g, template, sim_dir, fuse_dir, models, Path(args.metrics) / g,
                          Path(args.plots) / g, Path(args.captures) if args.captures else None)
-    p, d, q = r["perception"]["methods"], r["dynamics_gt"]["methods"], r["dynamics_perceived"]["methods"]
-    mse = lambda rows: ", ".join(f"{k} {v['mse_mm2']['mean']:.0f}" for k, v in rows.items())  # noqa: E731
-    print(f"evaluate {g}: perception MSE mm^2 ({mse(p)}); dynamics {r['dynamics_gt']['horizon']} steps, "
-          f"GT input ({mse(d)}); perceived input ({mse(q)}); {r['wall_s']:.1f} s")
+    print(summary(g, r))
     return 0
 
 
@@ -184,6 +178,37 @@ def cmd_timings(args) -> int:
     t = write_timings(Path(args.reports))
     print(f"timings: {len(t)} stage runs, {sum(r['wall_s'] for r in t.values()) / 60:.1f} min in all -> "
           f"{Path(args.reports) / TABLE}")
+    return 0
+
+
+def cmd_scaling(args) -> int:
+    """The data-scaling study (reports/scaling.md, figures/scaling.png) from the experiments' metrics."""
+    import json
+    import subprocess
+
+    from .report.scaling import write_scaling
+
+    params = load_params(args.params)
+    if args.exp_show:
+        text = Path(args.exp_show).read_text()
+    else:
+        done = subprocess.run(["dvc", "exp", "show", "--json"], capture_output=True, text=True)
+        if done.returncode != 0:
+            raise ValueError(f"dvc exp show --json failed: {done.stderr.strip().splitlines()[-1:]}")
+        text = done.stdout
+    try:
+        exp_show = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--exp-show: not the JSON of `dvc exp show --json` ({err.msg}, line {err.lineno})") from None
+    if not isinstance(exp_show, list):
+        raise ValueError("--exp-show: not the JSON of `dvc exp show --json` (expected a list of revisions)")
+    c = write_scaling(exp_show, list(params.garments), Path(args.reports), "bash scripts/scaling")
+    spans = []
+    for family in ("dynamics", "perception"):
+        sizes = sorted({p.size for fam in c.values() for pts in fam[family].values() for p in pts})
+        if sizes:
+            spans.append(f"{family} {len(sizes)} training sizes ({sizes[0]:,} to {sizes[-1]:,})")
+    print(f"scaling: {'; '.join(spans)} -> {Path(args.reports) / 'scaling.md'}")
     return 0
 
 
@@ -231,49 +256,16 @@ def cmd_serve(args) -> int:
 
 def cmd_plan_once(args) -> int:
     """Plan once for a capture file (segmented cloud: PLY, PCD or NPZ `points`, base frame) towards a goal file."""
-    import json
-
-    from .data.npz import write_json
-    from .serve.stage import plan_request, read_state_file
+    from .serve.once import add_joint_trajectory, plan_once, summary, write_plan
 
     budget = {k: getattr(args, k) for k in ("method", "iterations", "samples", "horizon") if getattr(args, k)}
-    req = plan_request(args.garment, read_state_file(args.capture), read_state_file(args.goal),
-                       embodiment=args.embodiment, budget=budget or None, seed=args.seed,
-                       uncertainty=args.uncertainty or None, return_states=args.states or None)
-    if args.url:
-        from .serve.client import Client, ServiceError
-        from .serve.server import read_token
-
-        import httpx
-
-        try:
-            with Client(args.url, token=read_token(args.token_file)) as client:
-                r = client.post("/v1/plan", req, arrays=False)
-        except ServiceError as err:
-            raise ValueError(f"{args.url}: refused with {err.status}: {err.detail}") from None
-        except httpx.HTTPError as err:
-            raise ValueError(f"{args.url}: {type(err).__name__}: {err}") from None
-    else:
-        from .serve.bundle import load_bundle
-        from .serve.engine import Engine
-
-        engine = Engine(load_bundle(args.bundle), args.threads)
-        r = engine.plan(engine.plan_request(req)).model_dump(mode="json")
+    r = plan_once(args.garment, args.capture, args.goal, bundle=args.bundle, url=args.url, token_file=args.token_file,
+                  embodiment=args.embodiment, budget=budget, seed=args.seed, uncertainty=args.uncertainty,
+                  states=args.states, threads=args.threads)
     if args.urdf:
-        from .serve.trajectory import joint_trajectory
-
-        qpos0 = [float(v) for v in args.initial_qpos.split(",")] if args.initial_qpos else None
-        t = joint_trajectory(args.urdf, args.ee_link, [r["grasp"]["position"], *r["waypoints"]], qpos0)
-        r["joint_trajectory"] = {"joints": t["joints"], "qpos": t["qpos"].tolist(),
-                                 "note": "first row: at the grasp point; then one row per waypoint"}
-    if args.out:
-        write_json(Path(args.out), r)
-    else:
-        print(json.dumps(r))
-    g = r["grasp"]
-    print(f"plan-once {args.garment}: grasp vertex {g['vertex']} at {[round(v, 3) for v in g['position']]} m, "
-          f"{len(r['waypoints'])} waypoints, cost {r['cost']:.4g}, {r['timing']['total_s']:.2f} s"
-          + (f" -> {args.out}" if args.out else ""), file=sys.stderr)
+        add_joint_trajectory(r, args.urdf, args.ee_link, args.initial_qpos)
+    write_plan(r, args.out)
+    print(summary(args.garment, r, args.out), file=sys.stderr)
     return 0
 
 
@@ -381,6 +373,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--data", default="data", help="reads assets/ and the simulate and fuse manifests")
     s = _verb(sub, "timings", cmd_timings)
     s.add_argument("--reports", default="reports", help="reads timings/*.json; writes timings.md")
+    s = _verb(sub, "scaling", cmd_scaling)
+    s.add_argument("--params", default="params.yaml", help="params file (its garments)")
+    s.add_argument("--exp-show", default=None, help="a saved `dvc exp show --json` output (else it is run)")
+    s.add_argument("--reports", default="reports", help="writes scaling.md and figures/scaling.png")
     s = _verb(sub, "provenance", cmd_provenance)
     s.add_argument("code_hash", nargs="?", metavar="CODE_HASH", help="a report's or a bundle's code hash")
     s = _verb(sub, "deploy", cmd_deploy)
