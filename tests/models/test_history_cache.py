@@ -86,3 +86,23 @@ def test_predictor_cached_and_uncached_give_the_same_samples(template, eta):
     assert out[True].shape == (2, 8, F, v, 3)
     assert not torch.allclose(out[True][:, 0], out[True][:, 1])  # candidates differ, so rows are not mixed up
     torch.testing.assert_close(out[True], out[False], atol=1e-5, rtol=0)
+
+
+@torch.no_grad()
+def test_inference_kernels_match_the_training_path(template):
+    """The cached path's kernels: the pool's gather + max, the plain attention over keys and values made
+    once (with a mask, in the transposed layout), the blend in one baddbmm."""
+    net = trained_like(template)
+    tok = net.tokenizer
+    assert tok.members is not None and (tok.members.shape[1] > torch.bincount(tok.patch_of_vertex).min())  # padded
+    h = torch.randn(3, len(template[0]), tok.point_mlp[0][0].out_features)
+    for a, b in zip(tok._pool(h, gather=True), tok._pool(h)):
+        torch.testing.assert_close(a, b, atol=0, rtol=0)  # a max of the same values: exact
+    attn = net.spatial[0].cross
+    x, cond = torch.randn(4, 7, attn.q.in_features), torch.randn(4, 6, attn.kv.in_features)
+    mask = torch.rand(7, 6) > 0.5
+    mask[:, 0] = True
+    torch.testing.assert_close(attn.attend(x, *attn.keys_values(cond), mask), attn(x, cond, mask), atol=1e-5, rtol=0)
+    dec = net.decoder
+    tokens, skip = torch.randn(3, tok.n_patches, dec.mlp[0].in_features - h.shape[-1]), h
+    torch.testing.assert_close(dec.forward_blend_last(tokens, skip), dec(tokens, skip), atol=1e-5, rtol=0)

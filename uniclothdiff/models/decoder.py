@@ -48,5 +48,8 @@ class VertexDecoder(nn.Module):
         """forward with the first layer's token part applied to the P tokens before the blend (blend
         weights sum to 1, so the same function), instead of to the V interpolated vertices."""
         first, d = self.mlp[0], tokens.shape[-1]
-        h = self.interpolate(tokens @ first.weight[:, :d].T) + F.linear(vertex_feats, first.weight[:, d:], first.bias)
+        projected = tokens @ first.weight[:, :d].T  # (B, P, hidden)
+        blend = self.blend.to(tokens.dtype).expand(tokens.shape[0], -1, -1)
+        # The blend added to the skip part in one pass (baddbmm), not a matmul and then an add.
+        h = torch.baddbmm(F.linear(vertex_feats, first.weight[:, d:], first.bias), blend, projected)
         return self.mlp[1:](h)

@@ -76,9 +76,13 @@ class PerceptionNet(_FromPreset, nn.Module):
 class DynamicsCache:
     """What a causal DynamicsNet computes once per model call and reuses at every denoising step."""
 
-    keys: list[torch.Tensor]  # per layer, the history tokens the future frames attend (B, H, P, dim)
+    # per layer, the keys and values (B, P, heads, H, dim / heads) of the history frames that the future
+    # frames' temporal attention reads
+    keys: list[tuple[torch.Tensor, torch.Tensor]]
     fixed: torch.Tensor  # the tokenizer's first layer on the future frames' inputs but x (B*F, V, hidden)
-    cond: torch.Tensor  # action tokens, the null token first (B, 1 + F, cond_dim)
+    # per layer, the cross-attention's keys and values (B, heads, 1 + F, dim / heads) of the action tokens
+    # (the null token first)
+    cross: list[tuple[torch.Tensor, torch.Tensor]]
 
 
 class DynamicsNet(_FromPreset, nn.Module):
@@ -214,9 +218,10 @@ class DynamicsNet(_FromPreset, nn.Module):
         skip = skip.unflatten(0, (b, frames))[:, h:].flatten(0, 1)
         return self._decode(tokens[:, h:], skip, c_future)
 
-    def encode_history(self, history: torch.Tensor) -> list[torch.Tensor]:
-        """Per layer, the history tokens (B, H, P, dim) that the future frames' temporal attention reads:
-        a function of the history alone (a causal network's history frames never see t, x, grasp or actions)."""
+    def encode_history(self, history: torch.Tensor) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Per layer, the keys and values (B, P, heads, H, dim / heads) of the history frames that the future
+        frames' temporal attention reads: a function of the history alone (a causal network's history
+        frames never see t, x, grasp or actions)."""
         if not self.causal:
             raise ValueError("DynamicsNet.encode_history: a non-causal network's history frames see the future")
         b, h = history.shape[:2]
@@ -227,36 +232,39 @@ class DynamicsNet(_FromPreset, nn.Module):
         keys = []
         for spatial, temporal in zip(self.spatial, self.temporal):
             tokens = spatial(tokens.flatten(0, 1), c.flatten(0, 1), null).unflatten(0, (b, h))
-            keys.append(temporal.keys_of(tokens, c))
+            keys.append(temporal.past_keys_values(tokens, c))
             tokens = temporal(tokens, c)  # history frames attend every history frame
         return keys
 
     def prepare(self, history: torch.Tensor, grasp_mask: torch.Tensor, actions: torch.Tensor,
                 rows: torch.Tensor | None = None) -> DynamicsCache:
         """The per-call cache of forward_cached: U histories (U, H, V, 3), each encoded once, and for the
-        B batch items their history's row rows (B,) (None: U = B, one each), grasp masks and actions."""
+        B batch items their history's row rows (B,) (None: U = B, one each), grasp masks and actions
+        (whose tokens' cross-attention keys and values every layer makes here, once)."""
         b, f = actions.shape[:2]
         if grasp_mask.dim() == 2:
             grasp_mask = grasp_mask[:, None].expand(b, f, grasp_mask.shape[-1])
         keys = self.encode_history(history)
         if rows is not None:
-            history, keys = history[rows], [k[rows] for k in keys]
+            history, keys = history[rows], [(k[rows], v[rows]) for k, v in keys]
         zeros = actions.new_zeros(*grasp_mask.shape, 3)
         future = self._future_features(self.future_static(history, grasp_mask, actions), zeros).flatten(0, 1)
-        return DynamicsCache(keys, self.tokenizer.first_layer_fixed(future, self.X_COLUMNS), self.action_tokens(actions))
+        cond = self.action_tokens(actions)
+        return DynamicsCache(keys, self.tokenizer.first_layer_fixed(future, self.X_COLUMNS),
+                             [spatial.cross.keys_values(cond) for spatial in self.spatial])
 
     def forward_cached(self, x: torch.Tensor, t: torch.Tensor, cache: DynamicsCache) -> torch.Tensor:
-        """forward on the future frames alone, against the history encoded in cache (prepare)."""
+        """forward on the future frames alone, against the history and actions encoded in cache (prepare):
+        the history frames' temporal keys / values and the action tokens' cross keys / values are read,
+        not made again, and the spatial blocks run an item's frames together (TransformerBlock.forward_frames)."""
         b, f = x.shape[:2]
-        h = self.n_history
+        h, p = self.n_history, self.tokenizer.n_patches
         c = self.t_embed(t)
         frame_mask, act_mask = self.masks(f, x.device)
-        frame_mask, act_mask = frame_mask[h:], act_mask[h:].repeat(b, 1)[:, None, None]  # future rows
+        frame_mask, cross_mask = frame_mask[h:], act_mask[h:].repeat_interleave(p, dim=0)  # future rows
         tokens, skip = self.tokenizer.forward_varying(cache.fixed, x.flatten(0, 1), self.X_COLUMNS)
         tokens = tokens.unflatten(0, (b, f)) + self.frame_embed[h:h + f]
-        c_frames = c.repeat_interleave(f, dim=0)
-        cond_frames = cache.cond.repeat_interleave(f, dim=0)
-        for spatial, temporal, past in zip(self.spatial, self.temporal, cache.keys):
-            tokens = spatial(tokens.flatten(0, 1), c_frames, cond_frames, act_mask).unflatten(0, (b, f))
-            tokens = temporal(tokens, c, frame_mask, past=past)
+        for spatial, temporal, past, cross in zip(self.spatial, self.temporal, cache.keys, cache.cross):
+            tokens = spatial.forward_frames(tokens, c, cross, cross_mask)
+            tokens = temporal.forward_past(tokens, c, frame_mask, past)
         return self._decode(tokens, skip, c, blend_last=True)

@@ -6,6 +6,9 @@ world-frame predictions (several samples each for the diffusion variant).
 """
 from __future__ import annotations
 
+import ctypes
+import sys
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -27,6 +30,30 @@ def _regression_loss(name: str):
     if name not in REGRESSION_LOSSES:
         raise ValueError(f"regression loss = {name!r}: must be one of {sorted(REGRESSION_LOSSES)}")
     return REGRESSION_LOSSES[name]
+
+
+_FREED_MEMORY_KEPT = False
+
+
+def keep_freed_memory() -> None:
+    """Let glibc keep freed memory for the next allocation (once per process; no-op elsewhere).
+
+    By default glibc serves a large block (a sampler step's (B*F, V, hidden) activations are ~10 MB)
+    with a fresh mmap and returns it to the OS on free, so every step pays the page faults of touching
+    new memory again (measured: a quarter of a DDIM-10 call's CPU time in the kernel). A fixed mmap
+    threshold of 256 MB and a trim threshold of 1 GB make such blocks heap memory that is reused. Only
+    the allocator's policy changes: no value does; the process keeps its peak heap.
+    """
+    global _FREED_MEMORY_KEPT
+    if _FREED_MEMORY_KEPT or not sys.platform.startswith("linux"):
+        return
+    _FREED_MEMORY_KEPT = True
+    try:
+        libc = ctypes.CDLL("libc.so.6")
+        libc.mallopt(-3, 256 << 20)  # M_MMAP_THRESHOLD
+        libc.mallopt(-1, 1 << 30)  # M_TRIM_THRESHOLD
+    except (OSError, AttributeError):  # not glibc
+        pass
 
 
 # Targets are normalised to unit spread; at the noisiest steps x0 = (x_t - sqrt(1-abar) eps) / sqrt(abar)
@@ -113,8 +140,10 @@ class DynamicsPredictor:
     history_noise_m: Gaussian noise (m) added to the history positions in training, against the drift
     of the model's own rollouts.
     cache_history: predict encodes each distinct history once per call and denoises the future frames
-    alone against it (DynamicsNet.prepare / forward_cached); False runs every frame at every step, as
-    training does (same samples for the same noise; benchmarks/plan_speed.py times both).
+    alone against it (DynamicsNet.prepare / forward_cached, with the inference kernels of the blocks),
+    and lets the process keep freed memory (keep_freed_memory); False runs every frame at every step
+    through the training path, as before the cache (same samples for the same noise;
+    benchmarks/plan_speed.py times both).
     """
 
     cache_history: bool = True
@@ -189,6 +218,7 @@ class DynamicsPredictor:
         if not (self.cache_history and self.net.causal):
             rep = hist.repeat(copies, 1, 1, 1)
             return lambda x, t: self.net(x, t, rep, *cond)
+        keep_freed_memory()
         # CEM candidates share one history: encode each distinct one once.
         unique, rows = torch.unique(hist.flatten(1), dim=0, return_inverse=True)
         cache = self.net.prepare(unique.unflatten(1, hist.shape[1:]), *cond, rows.repeat(copies))

@@ -34,6 +34,13 @@ class MeshTokenizer(nn.Module):
         # Rest offset from the patch centre tells the shared MLP where in its patch a vertex sits.
         self.register_buffer("offset", verts - verts[centres[patch]])
         self.register_buffer("centre_code", sincos_3d(verts[centres], dim))
+        # Each patch's vertices (P, K), a short patch padded with its first vertex again (a max is
+        # unchanged by a repeat): the inference path pools with one gather and a max over K.
+        members = [torch.nonzero(patch == i).flatten() for i in range(self.n_patches)]
+        k = max(len(m) for m in members)
+        padded = (torch.stack([torch.cat([m, m[:1].expand(k - len(m))]) for m in members])
+                  if all(len(m) for m in members) else None)  # an empty patch pools to 0: scatter only
+        self.register_buffer("members", padded, persistent=False)
         self.point_mlp = nn.Sequential(mlp([in_dim + 3, hidden, hidden]), nn.GELU())
         self.proj = nn.Linear(hidden, dim)
 
@@ -54,11 +61,17 @@ class MeshTokenizer(nn.Module):
         """forward of the features that first_layer_fixed made `fixed` of, with `values` in the varying columns."""
         first = self.point_mlp[0][0]
         h = torch.addmm(fixed.flatten(0, 1), values.flatten(0, 1), first.weight[:, varying].T).view_as(fixed)
-        return self._pool(self.point_mlp[1](self.point_mlp[0][2](self.point_mlp[0][1](h))))
+        return self._pool(self.point_mlp[1](self.point_mlp[0][2](self.point_mlp[0][1](h))), gather=True)
 
-    def _pool(self, h: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    def _pool(self, h: torch.Tensor, gather: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """Patch tokens from per-vertex features h (B, V, hidden) and h. gather: the max over each patch's
+        members (a gather, then a max over K), the same values as the scatter's, at a fraction of its cost."""
         b = h.shape[0]
-        index = self.patch_of_vertex[None, :, None].expand_as(h)
-        # include_self=False makes the max depend only on the patch's vertices, in any order.
-        pooled = h.new_zeros(b, self.n_patches, h.shape[-1]).scatter_reduce(1, index, h, "amax", include_self=False)
+        if gather and self.members is not None:
+            pooled = h.index_select(1, self.members.flatten()).unflatten(1, self.members.shape).amax(dim=2)
+        else:
+            index = self.patch_of_vertex[None, :, None].expand_as(h)
+            # include_self=False makes the max depend only on the patch's vertices, in any order.
+            pooled = h.new_zeros(b, self.n_patches, h.shape[-1]).scatter_reduce(1, index, h, "amax",
+                                                                                 include_self=False)
         return self.proj(pooled) + self.centre_code, h
