@@ -1,11 +1,13 @@
 """Latency of one MPC replan with the trained DDM on this CPU: at the paper's planner (CEM, 5 iterations
 x 16 samples, horizon 5, DDIM with the model's own step count), at the default study's planner, and
-how it grows with the number of samples and the horizon. The paper's planner runs twice in one process:
-with the DDM's history encoded once per model call (DynamicsPredictor.cache_history, the default) and
-with every frame run at every denoising step (the path before the cache), and the ratio is printed.
+how it grows with the number of samples and the horizon. The paper's planner runs in one process with
+the DDM's history encoded once per model call (DynamicsPredictor.cache_history, the default) and with
+every frame run at every denoising step (the path before the cache, first on its own, then taking turns
+with the new one), and the ratios are printed, of wall and of process CPU time (CPU time is the steadier
+figure on a shared machine).
 
 Run after `dvc repro train_ddm` (models/ddm/<garment>-diffusion):
-    python benchmarks/plan_speed.py [--params params.yaml] [--garment cloth] [--threads 2] [--model DIR]
+    python benchmarks/plan_speed.py [--params params.yaml] [--garment cloth] [--threads 2] [--model DIR] [--repeats 3]
 """
 from __future__ import annotations
 
@@ -24,10 +26,11 @@ from uniclothdiff.planning.planner import Planner, PlannerConfig
 from uniclothdiff.rollouts import LearnedDynamics
 
 
-def timed_plan(planner: Planner, history, goal, seed: int) -> float:
-    t0 = time.perf_counter()
+def timed_plan(planner: Planner, history, goal, seed: int) -> tuple[float, float]:
+    """Wall time and process CPU time (all threads) of one replan."""
+    t0, c0 = time.perf_counter(), time.process_time()
     planner.plan(history, goal, np.random.default_rng(seed))
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def replan_seconds(predictor, config: PlannerConfig, history, goal, sample_steps, repeats: int = 2) -> float:
@@ -35,23 +38,33 @@ def replan_seconds(predictor, config: PlannerConfig, history, goal, sample_steps
     dyn = LearnedDynamics(predictor, 1, predictor.future, 0, sample_steps=sample_steps)
     planner = Planner(dyn, config, goal.shape[0])
     planner.plan(history, goal, np.random.default_rng(0))
-    return min(timed_plan(planner, history, goal, k) for k in range(repeats))
+    return min(timed_plan(planner, history, goal, k)[0] for k in range(repeats))
 
 
-def cache_seconds(predictor, config: PlannerConfig, history, goal, sample_steps, repeats: int = 3):
-    """Best-of replan times (every frame at every step, history encoded once per call) after a warm-up,
-    the two paths taking turns so that a change in the machine's load reaches both."""
+def cache_seconds(predictor, config: PlannerConfig, history, goal, sample_steps, repeats: int = 3) -> dict:
+    """Median (wall, CPU) replan times of three paths, each after a warm-up:
+    "before": every frame at every step through the training path (cache_history = False), timed first,
+    while the process still has the default allocator (as before the cache);
+    "after": the history encoded once per call (the default; it also makes the process keep freed
+    memory, models.predictors.keep_freed_memory), taking turns with
+    "old_kept": the old path again, now with the freed-memory setting, so that the network's part of
+    the change is seen alone and a change in the machine's load reaches both."""
     planner = Planner(LearnedDynamics(predictor, 1, predictor.future, 0, sample_steps=sample_steps), config,
                       goal.shape[0])
-    times = {False: [], True: []}
+    times = {"before": [], "after": [], "old_kept": []}
+    predictor.cache_history = False
     for k in range(-1, repeats):  # k = -1: warm-up
-        for cached in times:
+        t = timed_plan(planner, history, goal, max(k, 0))
+        if k >= 0:
+            times["before"].append(t)
+    for k in range(-1, repeats):
+        for name, cached in (("after", True), ("old_kept", False)):
             predictor.cache_history = cached
             t = timed_plan(planner, history, goal, max(k, 0))
             if k >= 0:
-                times[cached].append(t)
+                times[name].append(t)
     predictor.cache_history = True
-    return min(times[False]), min(times[True])
+    return {name: tuple(np.median(np.array(ts), axis=0)) for name, ts in times.items()}
 
 
 def main() -> None:
@@ -62,6 +75,7 @@ def main() -> None:
     ap.add_argument("--model", default=None, help="a trained DDM's folder (default: models/ddm/<garment>-diffusion)")
     ap.add_argument("--data", default="data", help="the folder holding assets/ and simulate/")
     ap.add_argument("--paper-only", action="store_true", help="time the paper planner only (no sweeps)")
+    ap.add_argument("--repeats", type=int, default=3, help="timed replans of each path (after a warm-up)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     params = load_params(args.params)
@@ -79,9 +93,13 @@ def main() -> None:
                             action_max_m=params.simulate.action_max_m)
     print(f"{g}: DDM {sum(p.numel() for p in ddm.net.parameters()) / 1e6:.2f}M parameters, "
           f"{template.n_vertices} vertices, {args.threads} threads")
-    before, t = cache_seconds(ddm, paper, history, goal, ddm.sample_steps)
-    print(f"paper planner (5 it x 16 samples, horizon 5, DDIM-{ddm.sample_steps}): {t:.2f} s per replan "
-          f"(target <= 2 s); {before:.2f} s with every frame at every step: {before / t:.2f}x")
+    m = cache_seconds(ddm, paper, history, goal, ddm.sample_steps, args.repeats)
+    (t, cpu), (before, before_cpu), (kept, kept_cpu) = m["after"], m["before"], m["old_kept"]
+    print(f"paper planner (5 it x 16 samples, horizon 5, DDIM-{ddm.sample_steps}), median of {args.repeats}: "
+          f"{t:.2f} s per replan (target <= 2 s; CPU {cpu:.2f} s); before (every frame at every step, default "
+          f"allocator) {before:.2f} s (CPU {before_cpu:.2f} s): {before / t:.2f}x wall, {before_cpu / cpu:.2f}x "
+          f"CPU; the old path taking turns with the new, both keeping freed memory: {kept:.2f} s (CPU "
+          f"{kept_cpu:.2f} s): {kept / t:.2f}x wall, {kept_cpu / cpu:.2f}x CPU")
     if args.paper_only:
         return
     t = replan_seconds(ddm, paper, history, goal, 5)
