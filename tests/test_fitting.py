@@ -272,5 +272,6 @@ def test_the_regression_variant_reads_its_own_loss_and_saves_no_diffusion_recipe
     loaded = load_predictor(tmp_path / "m", template)
     assert loaded.config["diffusion"] is None and loaded.config["regression"] == {"loss": "l1"}
     assert torch.isclose(loaded.loss(loaded.net, batch), l1.loss(pred.net, batch))
+    extra = {} if kind == "dpm" else {"hand_radius_m": 0.0, "prior": pred.prior, "history_noise_m": 0.0}
     with pytest.raises(ValueError, match="regression loss = 'huber'"):
-        type(pred)(pred.net, "regression", pred.stats, regression_loss="huber")
+        type(pred)(pred.net, "regression", pred.stats, diffusion=None, regression_loss="huber", **extra)

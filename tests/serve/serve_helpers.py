@@ -22,7 +22,7 @@ def tiny_deploy_params_dict() -> dict:
     """The tiny study's params for one garment, with small request limits."""
     d = tiny_params_dict()
     d["garments"] = ["cloth"]
-    d["deploy"] = {"max_points": MAX_POINTS, "max_body_bytes": MAX_BODY, "min_points": 32}
+    d["deploy"] = {**d["deploy"], "max_points": MAX_POINTS, "max_body_bytes": MAX_BODY, "min_points": 32}
     return d
 
 
