@@ -97,7 +97,7 @@ dpm:                      # Diffusion Perception Model (and its regression ablat
   regression: {loss: mse}   # the regression variant's (mse or l1)
   augment: {rotate_z: true, jitter_m: 0.002, resample: true}   # training split only; rotate_z turns within
                             # +-min(yaw_range_deg, 180/k - yaw_range_deg) for a k-fold symmetric template
-  steps: 600
+  steps: 450               # the 30-minute budget (600 in the ablations: validation 5-10% lower at 600)
   batch_size: 16
 ddm:                      # Diffusion Dynamics Model (and its regression ablation)
   <<: *train
@@ -134,7 +134,7 @@ template_fit:             # template-fit perception baseline (TRTM-style); same 
   layers: 4
   groups: 64
   group_size: 32
-  steps: 600
+  steps: 450               # the DPM's budget
   batch_size: 16
 evaluate:
   horizon: {cloth: 15, tshirt: 35, longsleeve: 35}   # the paper's; capped by the shortest held-out episode
@@ -165,7 +165,7 @@ plan:                     # closed-loop MPC trials in the simulator (sized for t
   cost_smoothness: 0.1
   uncertainty_weight: 1.0 # spread cost of the uncertainty-aware run (0: skip that run)
   uncertainty_samples: 4
-  sample_steps: 5         # DDIM steps of the DDM inside the planner
+  sample_steps: 4         # DDIM steps of the DDM inside the planner (5 before the 30-minute rebalance)
   step_budget_factor: 1.5
   success_emd_mm: 45.0
   thresholds_mm: [10.0, 20.0, 30.0, 45.0, 60.0, 80.0]

@@ -1,6 +1,9 @@
 """Per-item scores of predicted meshes against ground truth, and table rows with 95% CIs."""
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 
 from .. import seeds
@@ -19,7 +22,10 @@ def score_many(pred: np.ndarray, truth: np.ndarray, emd_points: int, seed: int =
     """Scores of (..., V, 3) predictions, one per leading index: arrays of shape pred.shape[:-2]."""
     lead = pred.shape[:-2]
     flat_p, flat_t = pred.reshape(-1, *pred.shape[-2:]), truth.reshape(-1, *truth.shape[-2:])
-    rows = [score(p, t, emd_points, seed) for p, t in zip(flat_p, flat_t)]
+    # The exact EMD (a 512 x 512 assignment, ~50 ms) is most of an evaluate stage's time; scipy's solver
+    # releases the GIL, so the items are scored on every core (the same numbers as one by one).
+    with ThreadPoolExecutor(max(1, min(len(flat_p), os.cpu_count() or 1))) as pool:
+        rows = list(pool.map(lambda pt: score(pt[0], pt[1], emd_points, seed), zip(flat_p, flat_t)))
     return {m: np.array([r[m] for r in rows]).reshape(lead) for m in METRICS}
 
 

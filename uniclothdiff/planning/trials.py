@@ -47,6 +47,26 @@ def initial_scene(template, sim, rng, embodiment: str):
     return scene
 
 
+_GOALS: dict = {}
+
+
+def trial_goal(spec: TrialSpec, garment: str, template, sim, seed: int) -> tuple[np.ndarray, int, bool]:
+    """The goal of a trial (the scripted task run from its initial state), the scripted step count and
+    whether the task ends with a release. Every variant of a task and index shares it, so a worker
+    simulates it once (the simulator is deterministic: the same arrays as running it again)."""
+    key = (garment, spec.task, spec.index, seed, template.n_vertices,
+           hash(np.asarray(template.vertices).tobytes()), sim.model_dump_json())
+    if key not in _GOALS:
+        goal_scene = initial_scene(template, sim, trial_rng(seed, garment, spec, 0), "gripper")
+        releases = task_moves(spec.task, template, goal_scene.x)[-1].release
+        scripted = execute_task(goal_scene, spec.task, template, sim.action_max_m, sim.substeps)
+        _GOALS[key] = (goal_scene.x.copy(), scripted, releases)
+        if len(_GOALS) > 64:
+            _GOALS.pop(next(iter(_GOALS)))
+    goal, scripted, releases = _GOALS[key]
+    return goal.copy(), scripted, releases
+
+
 def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynamics, planner_config,
               record: bool = False) -> dict:
     """One closed-loop trial; returns the EMD per step (true state), the final EMD and success.
@@ -56,12 +76,8 @@ def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynam
     before each action and after the last (steps + 1); the grasped vertices; the executed actions.
     """
     pp, sim, seed = params.plan, params.simulate, params.seed
-    rng_state = trial_rng(seed, garment, spec, 0)
-    goal_scene = initial_scene(template, sim, rng_state, "gripper")  # one goal for every variant of a trial
+    goal, scripted, releases = trial_goal(spec, garment, template, sim, seed)
     scene = initial_scene(template, sim, trial_rng(seed, garment, spec, 0), spec.embodiment)
-    releases = task_moves(spec.task, template, goal_scene.x)[-1].release
-    scripted = execute_task(goal_scene, spec.task, template, sim.action_max_m, sim.substeps)
-    goal = goal_scene.x.copy()
     budget = max(1, int(np.ceil(pp.step_budget_factor * scripted)))
     rng = trial_rng(seed, garment, spec, 1)
     planner = Planner(dynamics, planner_config, template.n_vertices)
