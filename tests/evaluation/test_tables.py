@@ -126,3 +126,18 @@ def test_perceived_histories_need_the_fused_first_frames_of_every_case():
     np.testing.assert_allclose(est[1, 0], obs[2].positions)
     with pytest.raises(ValueError, match="dynamics_first_frames >= 2"):
         perceived_histories(_Shifted(lookup, 0.0), obs[:3], cases, seed=0)
+
+
+def test_scoring_many_items_on_every_core_gives_the_one_by_one_scores():
+    from uniclothdiff.evaluation.scoring import METRICS, score, score_many
+
+    rng = np.random.default_rng(3)
+    truth = rng.normal(0, 0.1, (3, 4, 40, 3))
+    pred = truth + rng.normal(0, 0.02, truth.shape)
+    many = score_many(pred, truth, emd_points=32, seed=5)
+    for m in METRICS:
+        assert many[m].shape == (3, 4)
+    for i in range(3):
+        for j in range(4):
+            one = score(pred[i, j], truth[i, j], 32, 5)
+            assert all(many[m][i, j] == one[m] for m in METRICS)  # bit for bit, in item order

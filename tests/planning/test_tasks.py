@@ -49,3 +49,28 @@ def test_every_task_makes_a_valid_goal_different_from_the_start(task, tshirt_tem
 def test_an_unknown_task_is_a_one_line_error(cloth_template):
     with pytest.raises(ValueError, match="task = 'juggle': not one of"):
         task_moves("juggle", cloth_template, cloth_template.vertices)
+
+
+def test_a_trial_goal_is_simulated_once_and_is_the_same_as_a_fresh_run(cloth_template, sim_params, monkeypatch):
+    from uniclothdiff.planning import trials
+    from uniclothdiff.planning.trials import TrialSpec, trial_goal
+
+    sim = sim_params.model_copy(update={"obstacle_probability": 0.0})
+    spec = TrialSpec("rotate", 0, "self", "ddm", "dpm")
+    monkeypatch.setattr(trials, "_GOALS", {})
+    first = trial_goal(spec, "cloth", cloth_template, sim, 0)
+    calls, real = [], trials.execute_task
+    monkeypatch.setattr(trials, "execute_task", lambda *a, **k: calls.append(a) or 0)
+    variant = TrialSpec("rotate", 0, "external", "gnn", "transformer", "hand")  # another variant of the trial
+    again = trial_goal(variant, "cloth", cloth_template, sim, 0)
+    assert not calls  # served from the worker's cache
+    np.testing.assert_array_equal(first[0], again[0])
+    assert first[1:] == again[1:]
+    again[0][:] = 0.0  # a caller may write into its goal: the cache keeps its own copy
+    assert np.abs(trial_goal(spec, "cloth", cloth_template, sim, 0)[0]).max() > 0
+    monkeypatch.setattr(trials, "execute_task", real)
+    monkeypatch.setattr(trials, "_GOALS", {})  # a fresh simulation of the same trial: the same arrays
+    fresh = trial_goal(spec, "cloth", cloth_template, sim, 0)
+    np.testing.assert_array_equal(first[0], fresh[0])
+    other = trial_goal(TrialSpec("rotate", 1, "self", "ddm", "dpm"), "cloth", cloth_template, sim, 0)
+    assert not np.array_equal(first[0], other[0])  # another trial index: another goal
