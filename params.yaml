@@ -151,7 +151,7 @@ plan:                     # closed-loop MPC trials in the simulator (sized for t
   fold_task: {cloth: fold_corner, tshirt: sleeves_in}
   variant_trials: 1       # fold trials per system variant (Table 3), also hand and uncertainty-aware runs
   method: cem             # cem | mppi
-  iterations: 3
+  iterations: 2           # CEM rounds per replan (3 before the 30-minute rebalance of 2026-12-20)
   samples: 8
   horizon: 5
   elites: 3
@@ -165,7 +165,7 @@ plan:                     # closed-loop MPC trials in the simulator (sized for t
   cost_smoothness: 0.1
   uncertainty_weight: 1.0 # spread cost of the uncertainty-aware run (0: skip that run)
   uncertainty_samples: 4
-  sample_steps: 4         # DDIM steps of the DDM inside the planner (5 before the 30-minute rebalance)
+  sample_steps: 3         # DDIM steps of the DDM inside the planner (5 before the 30-minute rebalance)
   step_budget_factor: 1.5
   success_emd_mm: 45.0
   thresholds_mm: [10.0, 20.0, 30.0, 45.0, 60.0, 80.0]
