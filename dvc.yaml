@@ -8,6 +8,7 @@ stages:
       - uniclothdiff/__init__.py
       - uniclothdiff/cli.py
       - uniclothdiff/config.py
+      - uniclothdiff/config_models.py
       - uniclothdiff/assets
       - uniclothdiff/data
     params:
@@ -29,6 +30,7 @@ stages:
         - uniclothdiff/__init__.py
         - uniclothdiff/cli.py
         - uniclothdiff/config.py
+        - uniclothdiff/config_models.py
         - uniclothdiff/assets
         - uniclothdiff/data
         - uniclothdiff/flows.py
@@ -53,6 +55,7 @@ stages:
         - uniclothdiff/__init__.py
         - uniclothdiff/cli.py
         - uniclothdiff/config.py
+        - uniclothdiff/config_models.py
         - uniclothdiff/assets
         - uniclothdiff/data
         - uniclothdiff/flows.py
@@ -84,6 +87,7 @@ stages:
       - uniclothdiff/__init__.py
       - uniclothdiff/cli.py
       - uniclothdiff/config.py
+      - uniclothdiff/config_models.py
       - uniclothdiff/assets
       - uniclothdiff/baselines/__init__.py
       - uniclothdiff/baselines/gnn.py
@@ -141,6 +145,7 @@ stages:
       - uniclothdiff/__init__.py
       - uniclothdiff/cli.py
       - uniclothdiff/config.py
+      - uniclothdiff/config_models.py
       - uniclothdiff/assets
       - uniclothdiff/baselines/__init__.py
       - uniclothdiff/baselines/gnn.py
@@ -199,6 +204,7 @@ stages:
         - uniclothdiff/__init__.py
         - uniclothdiff/cli.py
         - uniclothdiff/config.py
+        - uniclothdiff/config_models.py
         - uniclothdiff/assets
         - uniclothdiff/baselines/__init__.py
         - uniclothdiff/baselines/gnn.py
@@ -241,6 +247,7 @@ stages:
         - uniclothdiff/__init__.py
         - uniclothdiff/cli.py
         - uniclothdiff/config.py
+        - uniclothdiff/config_models.py
         - uniclothdiff/assets
         - uniclothdiff/baselines/__init__.py
         - uniclothdiff/baselines/gnn.py
@@ -278,6 +285,7 @@ stages:
         - uniclothdiff/__init__.py
         - uniclothdiff/cli.py
         - uniclothdiff/config.py
+        - uniclothdiff/config_models.py
         - uniclothdiff/assets
         - uniclothdiff/baselines
         - uniclothdiff/checkpoint.py
@@ -329,6 +337,7 @@ stages:
         - uniclothdiff/__init__.py
         - uniclothdiff/cli.py
         - uniclothdiff/config.py
+        - uniclothdiff/config_models.py
         - uniclothdiff/assets
         - uniclothdiff/baselines
         - uniclothdiff/checkpoint.py

@@ -9,30 +9,29 @@ from pathlib import Path
 from typing import Annotated, Literal, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import ConfigDict, Field, ValidationError, model_validator
+
+from .config_models import (AugmentParams, DDMParams, DiffusionParams, DPMParams, DynamicsPriorParams,  # noqa: F401
+                            GNNParams, NetParams, RegressionParams, Section, TemplateFitParams, TrainingParams)
 
 
 class ConfigError(ValueError):
     """A params file that does not match the schema (message is one line)."""
 
 
-class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-
-class ComputeParams(_Section):
+class ComputeParams(Section):
     workers: int = Field(..., ge=1, le=256, description="local worker processes for fan-out")
     dask_address: str | None = Field(..., description="Dask scheduler address (tcp://host:port); local if null")
     retries: int = Field(..., ge=0, le=10)
 
 
-class SquareSpec(_Section):
+class SquareSpec(Section):
     kind: Literal["square"]
     resolution: int = Field(..., ge=3, le=200, description="vertices per side")
     side_m: float = Field(..., gt=0.02, le=3.0)
 
 
-class ShirtSpec(_Section):
+class ShirtSpec(Section):
     kind: Literal["tshirt", "longsleeve"]
     resolution: int = Field(..., ge=5, le=100, description="vertices across the body width")
     body_width_m: float = Field(..., gt=0.05, le=2.0)
@@ -49,7 +48,7 @@ class ShirtSpec(_Section):
         return self
 
 
-class MeshSpec(_Section):
+class MeshSpec(Section):
     kind: Literal["mesh"]
     path: str = Field(..., min_length=1, description="OBJ or PLY file, relative to the project root")
     target_vertices: int | None = Field(..., ge=16, le=100_000,
@@ -63,14 +62,14 @@ class MeshSpec(_Section):
 GarmentSpec = Annotated[Union[SquareSpec, ShirtSpec, MeshSpec], Field(discriminator="kind")]
 
 
-class AssetsParams(_Section):
+class AssetsParams(Section):
     n_patches: int = Field(..., ge=1, le=4096, description="FPS patch centres per template")
     density_kg_m3: float = Field(..., gt=0.0, le=1e5)
     thickness_m: float = Field(..., gt=0.0, le=0.05)
     specs: dict[str, GarmentSpec]
 
 
-class StrategyMix(_Section):
+class StrategyMix(Section):
     directional: float = Field(..., ge=0.0, le=1.0)
     lift_relocate: float = Field(..., ge=0.0, le=1.0)
     pair_fold: float = Field(..., ge=0.0, le=1.0)
@@ -82,7 +81,7 @@ class StrategyMix(_Section):
         return self
 
 
-class SimulateParams(_Section):
+class SimulateParams(Section):
     # Physics (the paper's table where it gives a value).
     dt_s: float = Field(..., gt=1e-4, le=0.05)
     substeps: int = Field(..., ge=1, le=100, description="time steps per recorded action step")
@@ -145,7 +144,7 @@ class SimulateParams(_Section):
         return self
 
 
-class OcclusionMix(_Section):
+class OcclusionMix(Section):
     self_: float = Field(..., ge=0.0, le=1.0, alias="self")
     external: float = Field(..., ge=0.0, le=1.0)
     combined: float = Field(..., ge=0.0, le=1.0)
@@ -171,7 +170,7 @@ def _range(lo_min, hi_max, name):
     return check
 
 
-class FuseParams(_Section):
+class FuseParams(Section):
     # Cameras.
     camera: Literal["d435", "l515"]
     image_scale: float = Field(..., gt=0.05, le=1.0, description="shrinks resolution and focal length (speed)")
@@ -211,122 +210,7 @@ class FuseParams(_Section):
         return self
 
 
-class NetParams(_Section):
-    preset: Literal["tiny", "cpu", "small", "paper"]
-    overrides: dict[str, int | float | list[int]] = Field(..., description="sizes replacing the preset's")
-
-
-class DiffusionParams(_Section):
-    steps: int = Field(..., ge=2, le=10_000, description="diffusion steps T of training and DDPM sampling")
-    schedule: Literal["linear", "scaled_linear", "cosine"]
-    prediction: Literal["eps", "x0", "v"] = Field(..., description="what the network predicts")
-    weighting: Literal["uniform", "min_snr"] = Field(..., description="loss weighting over timesteps "
-                                                                       "(min_snr: gamma 5)")
-    sample_steps: int = Field(..., ge=1, le=10_000, description="DDIM steps at inference")
-    eta: float = Field(..., ge=0.0, le=1.0, description="DDIM stochasticity (1 = ancestral on the sub-sequence)")
-
-
-class RegressionParams(_Section):
-    """The regression ablation's own settings (its training reads these, never `diffusion`)."""
-
-    loss: Literal["mse", "l1"] = Field(..., description="loss on the predicted targets (the paper: mse)")
-
-
-class TrainingParams(_Section):
-    """The training keys every model shares (params.yaml's `training:` block, merged into each model's
-    section with `<<: *train`); a model's section may override any of them."""
-
-    grad_accum: int = Field(..., ge=1, le=4096)
-    lr: float = Field(..., gt=0.0, le=1.0)
-    weight_decay: float = Field(..., ge=0.0, le=1.0)
-    warmup_steps: int = Field(..., ge=0, le=10_000_000)
-    min_lr_ratio: float = Field(..., ge=0.0, le=1.0)
-    clip_norm: float = Field(..., gt=0.0, le=1e6)
-    ema_decay: float = Field(..., ge=0.0, lt=1.0)
-    precision: Literal["auto", "fp32", "bf16"]
-    checkpoint_every: int = Field(..., ge=1, le=10_000_000)
-    log_every: int = Field(..., ge=1, le=10_000_000)
-    val_fraction: float = Field(..., ge=0.0, lt=1.0, description="share of training episodes for validation")
-
-
-class _TrainParams(TrainingParams):
-    """What the shared training loop needs, for every model of the project: the shared keys plus the
-    model's own budget."""
-
-    steps: int = Field(..., ge=1, le=10_000_000, description="optimizer steps")
-    batch_size: int = Field(..., ge=1, le=1_000_000, description="global batch per optimizer step")
-
-    @model_validator(mode="after")
-    def _batch_divides(self):
-        if self.batch_size % self.grad_accum:
-            raise ValueError(f"batch_size = {self.batch_size} must be a multiple of grad_accum = {self.grad_accum}")
-        return self
-
-
-class _ModelTrainParams(_TrainParams):
-    net: NetParams
-    diffusion: DiffusionParams
-    regression: RegressionParams
-
-
-class AugmentParams(_Section):
-    """The DPM's training-time augmentation (data.datasets.PerceptionAugment; the training split only)."""
-
-    rotate_z: bool = Field(..., description="turn cloud and mesh about z, within the range the template's "
-                                         "symmetry and simulate.yaw_range_deg allow")
-    jitter_m: float = Field(..., ge=0.0, le=0.05, description="Gaussian noise on the points")
-    resample: bool = Field(..., description="draw the points with replacement from the stored cloud")
-
-
-class DPMParams(_ModelTrainParams):
-    augment: AugmentParams
-
-
-class DDMParams(_ModelTrainParams):
-    history: int = Field(..., ge=1, le=32)
-    history_noise_m: float = Field(..., ge=0.0, le=0.1, description="training noise on the history positions")
-    future: int = Field(..., ge=1, le=64)
-    commit: int = Field(..., ge=1, le=64, description="steps committed per autoregressive rollout step")
-
-    @model_validator(mode="after")
-    def _commit_fits(self):
-        if self.commit > self.future:
-            raise ValueError(f"commit = {self.commit} must be <= future = {self.future}")
-        return self
-
-
-class DynamicsPriorParams(_Section):
-    """What every dynamics model (DDM, regression Transformer, GNN) is told (data.datasets.DynamicsPrior)."""
-
-    velocity: bool = Field(..., description="each vertex's last per-step displacement")
-    vertex_action: bool = Field(..., description="the action on the grasped vertices of each future frame")
-    height: bool = Field(..., description="absolute height above the table (positions centred in x-y only)")
-    pin_grasp: bool = Field(..., description="grasped vertices follow the action exactly")
-    residual_velocity: bool = Field(..., description="predict the change from the last per-step displacement")
-
-
-class GNNParams(_TrainParams):
-    """AdaptiGraph-style particle GNN dynamics baseline."""
-
-    particles: int = Field(..., ge=4, le=10_000, description="FPS particles of the template")
-    radius_m: float = Field(..., gt=0.0, le=2.0, description="edge radius between particles")
-    topk: int = Field(..., ge=1, le=64, description="incoming edges per particle (nearest within the radius)")
-    hidden: int = Field(..., ge=8, le=4096)
-    message_steps: int = Field(..., ge=1, le=32, description="propagation steps per prediction")
-    history: int = Field(..., ge=2, le=32, description="frames of history (relative-position features)")
-    rollout_steps: int = Field(..., ge=1, le=64, description="steps of the multi-step training rollout")
-
-
-class TemplateFitParams(_TrainParams):
-    """TRTM-style template-fit perception baseline: a mesh-graph network regressing vertices from a cloud."""
-
-    hidden: int = Field(..., ge=8, le=4096)
-    layers: int = Field(..., ge=1, le=64, description="graph convolutions over the template's edges")
-    groups: int = Field(..., ge=4, le=4096, description="FPS groups of the point-cloud encoder")
-    group_size: int = Field(..., ge=2, le=1024)
-
-
-class EvaluateParams(_Section):
+class EvaluateParams(Section):
     horizon: dict[str, int] = Field(..., description="rollout steps per garment (capped by the test episodes)")
     emd_points: int = Field(..., ge=8, le=100_000, description="vertices kept for exact EMD (same indices)")
     max_items: int = Field(..., ge=0, le=1_000_000, description="test items evaluated per table (0: all)")
@@ -344,7 +228,7 @@ class EvaluateParams(_Section):
 _TASKS = Literal["lift", "fold_corner", "fold_half", "sleeves_in", "rotate", "pull"]
 
 
-class PlanParams(_Section):
+class PlanParams(Section):
     """Closed-loop MPC trials in the simulator (the plan stage)."""
 
     tasks: dict[str, list[_TASKS]] = Field(..., description="tasks per garment (Table 2)")
@@ -383,7 +267,7 @@ class PlanParams(_Section):
         return self
 
 
-class DeployParams(_Section):
+class DeployParams(Section):
     """The deploy stage's bundle and the planning service (`uniclothdiff serve`): request limits,
     the robot's workspace and table height in its base frame, planner budget caps, alignment."""
 
@@ -426,7 +310,7 @@ class DeployParams(_Section):
 TRAINED_SECTIONS = ("dpm", "ddm", "gnn", "template_fit")
 
 
-class Params(_Section):
+class Params(Section):
     seed: int = Field(..., ge=0, le=2**31 - 1)
     garments: list[str] = Field(..., min_length=1)
     train_subset: float = Field(..., gt=0.0, le=1.0, description="share of the training episodes and perception "
