@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from uniclothdiff.metrics import (
+    chamfer_many_m,
     chamfer_mm,
     emd_mm,
     mean_ci95,
@@ -69,6 +70,19 @@ def test_chamfer_matches_bruteforce_and_is_symmetric():
     a = _grid()
     s = _shift(rng)
     assert chamfer_mm(a, a + s) == pytest.approx(3.0, rel=1e-9)  # NOT squared: 3 mm, not 9 mm^2
+
+
+def test_chamfer_many_is_each_sets_chamfer_and_rejects_bad_shapes():
+    """The planner's batched Chamfer (m): set by set the brute force, whatever the other sets are."""
+    rng = np.random.default_rng(5)
+    sets, target = rng.uniform(size=(4, 6, 3)), rng.uniform(size=(9, 3))
+    many = chamfer_many_m(sets, target)
+    assert many.shape == (4,)
+    for s, d in zip(sets, many):
+        assert d * 1e3 == pytest.approx(_chamfer_ref(s, target), rel=1e-9)
+    assert chamfer_many_m(sets[2:3], target)[0] == many[2]
+    with pytest.raises(ValueError, match=r"\(N, V, 3\)"):
+        chamfer_many_m(sets[0], target)
 
 
 @pytest.mark.parametrize("n", [1, 3, 6])

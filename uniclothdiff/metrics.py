@@ -38,10 +38,19 @@ def vertex_mse_mm2(pred, truth) -> float:
 
 def chamfer_mm(a, b) -> float:
     """Symmetric Euclidean Chamfer distance (see module docstring) of (N,3) and (M,3), in mm."""
-    a, b = _points(a), _points(b)
-    d_ab = cKDTree(b).query(a)[0]
-    d_ba = cKDTree(a).query(b)[0]
-    return float(0.5 * (d_ab.mean() + d_ba.mean()) * _MM)
+    return float(chamfer_many_m(_points(a)[None], b)[0] * _MM)
+
+
+def chamfer_many_m(sets, target) -> np.ndarray:
+    """Symmetric Euclidean Chamfer distance (m) of each of N point sets (N, V, 3) to one target (M, 3):
+    (N,). One KD-tree of the target answers every set's queries; each set's own tree answers the
+    target's. Exact nearest-neighbour distances, at a fraction of a dense (N, V, M) distance matrix's cost."""
+    sets, target = np.asarray(sets, dtype=np.float64), _points(target)
+    if sets.ndim != 3 or sets.shape[-1] != 3:
+        raise ValueError(f"expected point sets of shape (N, V, 3), got {sets.shape}")
+    to_target = cKDTree(target).query(sets.reshape(-1, 3))[0].reshape(sets.shape[:2]).mean(axis=1)
+    from_target = np.array([cKDTree(s).query(target)[0].mean() for s in sets])
+    return 0.5 * (to_target + from_target)
 
 
 def emd_mm(a, b, max_points: int | None = None, seed: int = 0) -> float:

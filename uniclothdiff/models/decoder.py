@@ -3,9 +3,8 @@ from __future__ import annotations
 
 import torch
 import torch.nn as nn
-import torch.nn.functional as F
 
-from .embeddings import mlp
+from .embeddings import gelu_inplace, mlp
 from .tokenizer import as_tensor
 
 
@@ -45,11 +44,29 @@ class VertexDecoder(nn.Module):
         return self.mlp(torch.cat([self.interpolate(tokens), vertex_feats], dim=-1))
 
     def forward_blend_last(self, tokens: torch.Tensor, vertex_feats: torch.Tensor) -> torch.Tensor:
-        """forward with the first layer's token part applied to the P tokens before the blend (blend
-        weights sum to 1, so the same function), instead of to the V interpolated vertices."""
+        """forward with the first layer's token part (and its bias) applied to the P tokens before the
+        blend (blend weights sum to 1, so the same function), instead of to the V interpolated vertices.
+
+        The skip part is a plain matmul and the blend is added to it in place (baddbmm_): no (B, V, hidden)
+        tensor is copied, neither the bias broadcast that a linear's addmm starts from nor the input that
+        an out-of-place baddbmm copies into its result."""
         first, d = self.mlp[0], tokens.shape[-1]
-        projected = tokens @ first.weight[:, :d].T  # (B, P, hidden)
-        blend = self.blend.to(tokens.dtype).expand(tokens.shape[0], -1, -1)
-        # The blend added to the skip part in one pass (baddbmm), not a matmul and then an add.
-        h = torch.baddbmm(F.linear(vertex_feats, first.weight[:, d:], first.bias), blend, projected)
-        return self.mlp[1:](h)
+        projected = torch.addmm(first.bias, tokens.flatten(0, 1), first.weight[:, :d].T)  # (B * P, hidden)
+        h = torch.matmul(vertex_feats, first.weight[:, d:].T)
+        h.baddbmm_(self.blend.to(tokens.dtype).expand(tokens.shape[0], -1, -1), projected.view(*tokens.shape[:-1], -1))
+        return self._tail(h)
+
+    def _tail(self, h: torch.Tensor) -> torch.Tensor:
+        """The MLP after its first linear layer, on pre-activations h (B, V, hidden) that nothing else holds:
+        activations in place, and a narrow output layer as (out, in) @ h^T, a wide matmul rather than a
+        tall one with few columns (its result a transposed view: same values, other strides)."""
+        layers = list(self.mlp[1:])
+        for i, layer in enumerate(layers):
+            if isinstance(layer, nn.GELU) and layer.approximate == "none":
+                h = gelu_inplace(h)
+            elif isinstance(layer, nn.Linear) and i == len(layers) - 1 and layer.out_features < 8:
+                flat = h.flatten(0, -2)
+                h = torch.addmm(layer.bias[:, None], layer.weight, flat.T).T.view(*h.shape[:-1], -1)
+            else:
+                h = layer(h)
+        return h

@@ -34,6 +34,12 @@ def sincos_3d(xyz: torch.Tensor, dim: int, max_freq: float = 100.0) -> torch.Ten
     return emb
 
 
+def gelu_inplace(x: torch.Tensor) -> torch.Tensor:
+    """nn.GELU() (exact, erf) of x, written into x: for inference on a tensor nothing else holds, where it
+    saves the allocation and a pass over memory of the out-of-place op (same values)."""
+    return torch.ops.aten.gelu_(x)
+
+
 def mlp(sizes: list[int], act=nn.GELU) -> nn.Sequential:
     """Linear layers through `sizes` with `act` between them (none after the last)."""
     layers: list[nn.Module] = []

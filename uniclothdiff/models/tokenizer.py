@@ -5,7 +5,7 @@ import numpy as np
 import torch
 import torch.nn as nn
 
-from .embeddings import mlp, sincos_3d
+from .embeddings import gelu_inplace, mlp, sincos_3d
 
 
 def as_tensor(a, dtype) -> torch.Tensor:
@@ -50,18 +50,23 @@ class MeshTokenizer(nn.Module):
         return self._pool(self.point_mlp(torch.cat([features, offset], dim=-1)))  # (B, V, hidden)
 
     def first_layer_fixed(self, features: torch.Tensor, varying: slice) -> torch.Tensor:
-        """The point MLP's first linear layer (B, V, hidden) on features whose `varying` columns are set
-        to zero, with the offsets: made once, then forward_varying adds what the varying columns give."""
-        features = features.clone()
-        features[..., varying] = 0
-        b, v, _ = features.shape
-        return self.point_mlp[0][0](torch.cat([features, self.offset.to(features.dtype).expand(b, v, 3)], dim=-1))
+        """The point MLP's first linear layer (B, V, hidden) on features whose `varying` columns are taken
+        as zero, with the offsets: made once, then forward_varying adds what the varying columns give.
+        The varying columns' weights are zeroed instead of the features, and the offsets' part (the same
+        for every item) is one (V, hidden) term broadcast over the batch: no copy of the features."""
+        first, n = self.point_mlp[0][0], features.shape[-1]
+        weight = first.weight[:, :n].clone()
+        weight[:, varying] = 0
+        per_vertex = torch.addmm(first.bias, self.offset.to(features.dtype), first.weight[:, n:].T)  # (V, hidden)
+        return torch.matmul(features, weight.T).add_(per_vertex)
 
     def forward_varying(self, fixed: torch.Tensor, values: torch.Tensor, varying: slice):
-        """forward of the features that first_layer_fixed made `fixed` of, with `values` in the varying columns."""
-        first = self.point_mlp[0][0]
-        h = torch.addmm(fixed.flatten(0, 1), values.flatten(0, 1), first.weight[:, varying].T).view_as(fixed)
-        return self._pool(self.point_mlp[1](self.point_mlp[0][2](self.point_mlp[0][1](h))), gather=True)
+        """forward of the features that first_layer_fixed made `fixed` of, with `values` in the varying columns.
+        Inference only: the activations run in place on the tensors this call made (gelu_inplace)."""
+        first, second = self.point_mlp[0][0], self.point_mlp[0][2]
+        h = torch.addmm(fixed.flatten(0, 1), values.flatten(0, 1), first.weight[:, varying].T)
+        h = gelu_inplace(torch.addmm(second.bias, gelu_inplace(h), second.weight.T))
+        return self._pool(h.view(*fixed.shape[:-1], -1), gather=True)
 
     def _pool(self, h: torch.Tensor, gather: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
         """Patch tokens from per-vertex features h (B, V, hidden) and h. gather: the max over each patch's

@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from ..metrics import chamfer_many_m
+
 
 @dataclass(frozen=True)
 class CostWeights:
@@ -14,12 +16,6 @@ class CostWeights:
     chamfer: float
     smoothness: float
     spread: float  # uncertainty-aware planning: penalise sample spread of the final state (m^2); 0: off
-
-
-def chamfer_m(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    """Batched symmetric Chamfer (mean of the two directed means, Euclidean, m): (N, V, 3), (V, 3) -> (N,)."""
-    d = torch.cdist(a, b[None].expand(a.shape[0], -1, -1))
-    return 0.5 * (d.min(dim=2).values.mean(dim=1) + d.min(dim=1).values.mean(dim=1))
 
 
 def plan_costs(final_samples: np.ndarray, goal: np.ndarray, actions: np.ndarray, weights: CostWeights,
@@ -30,7 +26,7 @@ def plan_costs(final_samples: np.ndarray, goal: np.ndarray, actions: np.ndarray,
     mean = x.mean(dim=0)
     w = torch.ones(g.shape[0], dtype=x.dtype) if vertex_weights is None else torch.as_tensor(vertex_weights, dtype=x.dtype)
     mse = (((mean - g) ** 2).sum(-1) * w).sum(-1) / w.sum()
-    cost = weights.mse * mse + weights.chamfer * chamfer_m(mean, g)
+    cost = weights.mse * mse + weights.chamfer * torch.from_numpy(chamfer_many_m(mean.numpy(), goal))
     a = torch.from_numpy(np.asarray(actions, dtype=np.float64))
     if a.shape[1] > 1:
         cost = cost + weights.smoothness * ((a[:, 1:] - a[:, :-1]) ** 2).sum(dim=(1, 2))
