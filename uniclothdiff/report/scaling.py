@@ -134,7 +134,9 @@ def render(collected: dict, command: str) -> str:
     lines = ["# Data scaling", "",
              "Held-out MSE (mm², mean ± Student-t 95% CI over held-out items) against training-set size; each "
              "size is one DVC experiment (`train_subset`), the held-out sets are the default study's. Fits: "
-             "least squares in log-log, the exponent ± its standard error.", "",
+             "least squares in log-log, the exponent ± its standard error. Only the data changes: every size "
+             "trains for the params' own steps and batch (the same compute), so a flat curve says the model "
+             "is limited by its training budget or its size at this scale, not by its data.", "",
              f"Regenerate: `{command}`", ""]
     for g, families in collected.items():
         for family, _, methods, _, _, axis in FAMILIES:
@@ -167,7 +169,7 @@ def figure(collected: dict, path: Path) -> Path:
     from .figures import COLORS, figure as styled
 
     garments = list(collected)
-    with styled(path, figsize=(4.2 * len(FAMILIES), 3.2 * len(garments))) as fig:
+    with styled(path, figsize=(4.8 * len(FAMILIES), 3.6 * len(garments)), layout="constrained") as fig:
         axes = fig.subplots(len(garments), len(FAMILIES), squeeze=False)
         for i, g in enumerate(garments):
             for j, (family, _, methods, _, _, axis) in enumerate(FAMILIES):
@@ -185,13 +187,13 @@ def figure(collected: dict, path: Path) -> Path:
                     if fit:
                         grid = np.geomspace(n.min(), n.max(), 50)
                         ax.plot(grid, fit["a"] * grid ** fit["b"], color=COLORS[m], lw=1,
-                                label=f"{LABELS[m]} fit: n^{fit['b']:.2f}")
+                                label=f"{LABELS[m]} ~ n^{fit['b']:.2f}")
                 ax.set_xscale("log")
                 ax.set_yscale("log")
                 ax.set_xlabel(axis)
                 ax.set_ylabel("held-out MSE (mm²)")
                 ax.set_title(f"{g}: {family}")
-                ax.legend()
+                ax.legend(fontsize=7, ncols=2)
     return path
 
 
