@@ -105,6 +105,27 @@ def test_the_default_and_paper_params_are_valid():
     assert (paper.simulate.steps_min, paper.simulate.steps_max) == (15, 35)
 
 
+def test_the_repro_profile_meets_the_reproduction_floors_and_keeps_the_default_models():
+    from uniclothdiff.sim.dataset import test_indices
+
+    default, repro = load_params(ROOT / "params.yaml"), load_params(ROOT / "params" / "repro.yaml")
+    sim = repro.simulate
+    assert len(test_indices(sim.episodes, sim.test_fraction)) >= 50  # held-out episodes per garment
+    assert len(test_indices(sim.perception_states, sim.test_fraction)) >= 100  # held-out observations
+    for g in ("cloth", "tshirt"):  # the horizon fits the shortest episode after the history frames
+        assert repro.evaluate.horizon[g] >= 15
+        assert sim.steps_min - (repro.ddm.history - 1) >= repro.evaluate.horizon[g]
+    train_eps = lambda s: s.episodes - len(test_indices(s.episodes, s.test_fraction))  # noqa: E731
+    mean_steps = lambda s: (s.steps_min + s.steps_max) / 2  # noqa: E731
+    ratio = train_eps(sim) * mean_steps(sim) / (train_eps(default.simulate) * mean_steps(default.simulate))
+    assert ratio >= 5  # of the order of 10x the default's training transitions
+    assert repro.plan.variant_trials >= 10
+    assert (repro.assets, repro.dpm.net, repro.ddm.net) == (default.assets, default.dpm.net, default.ddm.net)
+    sensor = lambda p: p.fuse.model_dump(exclude={"observations_per_shard"})  # noqa: E731 (sharding only)
+    assert sensor(repro) == sensor(default)
+    assert repro.garments == default.garments
+
+
 def test_every_section_rejects_unknown_keys():
     for section in ("compute", "assets", "simulate", "fuse"):
         d = default_params_dict()
@@ -138,7 +159,7 @@ def test_params_files_are_the_one_source_of_values_the_schema_has_no_defaults():
 def test_the_training_block_is_written_once_and_every_model_merges_it():
     text = (ROOT / "params.yaml").read_text()
     assert text.count("\n  <<: *train\n") == len(TRAINED_SECTIONS) and "\ntraining: &train" in text
-    for f in ("params.yaml", "params/paper.yaml"):
+    for f in ("params.yaml", "params/paper.yaml", "params/repro.yaml"):
         p = load_params(ROOT / f)
         for kind in TRAINED_SECTIONS:  # a section holds the shared keys it does not override
             assert set(TrainingParams.model_fields) <= set(type(getattr(p, kind)).model_fields)

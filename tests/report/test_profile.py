@@ -28,6 +28,15 @@ def test_a_profile_run_is_published_whole_with_its_commit_and_wall_time(tmp_path
         assert (dst / p).is_file()
 
 
+def test_links_to_what_the_copy_lacks_point_one_level_up(tmp_path):
+    run = _run(tmp_path / "run")
+    (run / "reports" / "tables.md").write_text("How to read it: [README.md](README.md); [t](timings.md), "
+                                               "[x](figures/results/x.png), [w](https://dvc.org), [s](#table-1)\n")
+    text = (publish(run, tmp_path / "reports" / "repro", "c", "p.yaml", 60.0) / "tables.md").read_text()
+    assert ("[README.md](../README.md); [t](timings.md), [x](figures/results/x.png), [w](https://dvc.org), "
+            "[s](#table-1)") in text
+
+
 def test_an_incomplete_run_leaves_the_previous_results_in_place(tmp_path, capsys):
     dst = publish(_run(tmp_path / "old", "old"), tmp_path / "repro", "c1", "p.yaml", 60.0)
     broken = _run(tmp_path / "broken")

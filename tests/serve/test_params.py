@@ -33,7 +33,7 @@ def test_the_shipped_params_hold_a_valid_deploy_section():
 
     from uniclothdiff.config import load_params
 
-    for f in ("params.yaml", "params/paper.yaml"):
+    for f in ("params.yaml", "params/paper.yaml", "params/repro.yaml"):
         d = load_params(ROOT / f).deploy
         assert d.max_points >= 10_000 and d.workspace_min_m[2] <= d.floor_m
 
