@@ -32,6 +32,17 @@ from .colliders import Collider
 from .self_collision import SelfCollision
 
 
+def _rigid_planes(n_vertices: int, contacts) -> tuple:
+    """Per-vertex rigid-contact half-spaces (point, outward normal, has one) for kernels.limit_strain; a vertex
+    touching two colliders keeps the last one's (the projection after the limiting enforces every one)."""
+    point, normal = np.zeros((n_vertices, 3)), np.zeros((n_vertices, 3))
+    has = np.zeros(n_vertices, dtype=np.bool_)
+    for c in contacts:
+        if len(c.idx):
+            point[c.idx], normal[c.idx], has[c.idx] = c.surface, c.n, True
+    return point, normal, has
+
+
 @dataclass(frozen=True)
 class ClothParams:
     """Physical and numerical parameters of the cloth (SI units)."""
@@ -54,8 +65,8 @@ class ClothParams:
 
 
 PROJECTION_ROUNDS = 3  # Gauss-Seidel rounds of strain limit, self-collision and rigid contact after the solve
-ZONE_ROUNDS = 3        # strain limiting and CCD again after impact zones, at most this often
-STRAIN_SWEEPS = 16     # most Gauss-Seidel sweeps of the final strain limiting (it stops once within the limit)
+ZONE_ROUNDS = 10       # strain limiting and CCD again after impact zones, at most this often
+STRAIN_SWEEPS = 64     # most Gauss-Seidel sweeps of the final strain limiting (it stops once within the limit)
 
 
 def triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -282,10 +293,13 @@ class ClothSolver:
                 c.project(xk, self.M_h2)
             pushed[:] += xk - before
 
+        no_planes = _rigid_planes(len(xk), [])
+        planes = _rigid_planes(len(xk), contacts)  # rigid contacts kept inside the final strain limiting
+
         for _ in range(PROJECTION_ROUNDS if pairs is not None else 0):
-            kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, 2)
+            kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, 2, *no_planes)
             project_contacts()
-        kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, STRAIN_SWEEPS)
+        kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, STRAIN_SWEEPS, *planes)
         pairs_kept, pairs = pairs, None  # the last round: rigid contact only
         project_contacts()
         pairs = pairs_kept
@@ -301,7 +315,7 @@ class ClothSolver:
             for _ in range(ZONE_ROUNDS):  # zones moved rigidly against their neighbours: limit strain again
                 if not zone_vertices:
                     break
-                kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, STRAIN_SWEEPS)
+                kernels.limit_strain(xk, self.faces, self.G, self.Dm, inv_mass, p.max_stretch, STRAIN_SWEEPS, *planes)
                 for c in contacts:
                     c.project(xk, self.M_h2)
                 xk, zone_vertices = self.self_collision.resolve(x0, xk, pinned, broad)

@@ -80,12 +80,15 @@ def stretch_rhs(x, faces, G, weight, base, out):
 
 
 @njit(cache=True)
-def limit_strain(x, faces, G, Dm, inv_mass, max_stretch, sweeps):
+def limit_strain(x, faces, G, Dm, inv_mass, max_stretch, sweeps, plane_p, plane_n, has_plane):
     """Gauss-Seidel strain limiting: no triangle's principal stretch above 1 + max_stretch (in place).
 
     Each violating triangle is reshaped to its clamped deformation gradient, the correction
-    shared by inverse mass (a pinned vertex, inverse mass 0, does not move). Returns the
-    largest principal stretch found in the last sweep.
+    shared by inverse mass (a pinned vertex, inverse mass 0, does not move). A vertex with a rigid
+    contact (has_plane: its half-space through plane_p with outward normal plane_n) is put back on
+    it at once, inside the same loop, so that limiting and contact do not undo each other at a
+    table's edge. Stops once within the limit; returns the largest principal stretch found in the
+    last sweep.
     """
     F = np.empty((3, 2))
     U = np.empty((3, 2))
@@ -127,6 +130,15 @@ def limit_strain(x, faces, G, Dm, inv_mass, max_stretch, sweeps):
                 for k in range(3):
                     if inv_mass[faces[t, k]] > 0.0:
                         x[faces[t, k], c] = q[k, c] + shift
+            for k in range(3):
+                i = faces[t, k]
+                if has_plane[i] and inv_mass[i] > 0.0:
+                    gap = 0.0
+                    for c in range(3):
+                        gap += (x[i, c] - plane_p[i, c]) * plane_n[i, c]
+                    if gap < 0.0:
+                        for c in range(3):
+                            x[i, c] -= gap * plane_n[i, c]
         if worst <= smax:
             break
     return worst
