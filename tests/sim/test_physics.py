@@ -29,6 +29,22 @@ def test_a_dropped_cloth_comes_to_rest_above_the_table(cloth_template, sim_param
     assert scene.x[:, 2].max() < 0.03  # lies on the table rather than floating
 
 
+def test_a_tshirt_sliding_off_the_tables_edge_stays_within_the_strain_rejection_limit(tshirt_template, sim_params):
+    # 40% of the shirt lies beyond the table's edge (y = 0.4 m) and drapes over it. The rigid contact at
+    # the edge and the strain limit used to undo each other there (13% edges); the limiter now keeps
+    # the contacts inside its loop.
+    solver = _solver(tshirt_template, sim_params)
+    x = _flat(tshirt_template, 1e-3)
+    x[:, 1] += 0.4 - 0.6 * x[:, 1].max()
+    scene = ClothScene(solver, x)
+    worst = 0.0
+    for _ in range(50):
+        scene.step()
+        worst = max(worst, float(solver.edge_strain(scene.x).max()))
+    assert (scene.x[:, 2] < -0.01).mean() > 0.2, "part of the shirt should hang over the edge"
+    assert worst < sim_params.max_strain
+
+
 def test_after_a_vertex_pair_fold_far_apart_vertices_stay_apart(cloth_template, sim_params):
     solver = _solver(cloth_template, sim_params)
     scene = ClothScene(solver, _flat(cloth_template, 1e-3))
