@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import os
 import time
+from collections import Counter
 from concurrent.futures import ProcessPoolExecutor
 
 for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
@@ -51,9 +52,14 @@ def main() -> None:
     ap.add_argument("--params", default="params/paper.yaml")
     ap.add_argument("--items", type=int, default=20, help="episodes and perception states per garment")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--garments", nargs="+", help="a subset of the params' garments (default: all of them)")
     args = ap.parse_args()
     params = load_params(args.params)
-    jobs = [(args.params, g, kind, i) for g in params.garments for kind in ("episode", "perception")
+    garments = args.garments or params.garments
+    unknown = sorted(set(garments) - set(params.garments))
+    if unknown:
+        raise SystemExit(f"--garments: {', '.join(unknown)} not among the params' garments {params.garments}")
+    jobs = [(args.params, g, kind, i) for g in garments for kind in ("episode", "perception")
             for i in range(args.items)]
     t0 = time.perf_counter()
     results = []
@@ -64,15 +70,15 @@ def main() -> None:
                   f"crossing frames {r.get('crossing_frames')}, strain {r.get('max_strain', float('nan')):.3f}, "
                   f"{r['wall_s']:.1f} s", flush=True)
     print(f"{len(jobs)} items in {time.perf_counter() - t0:.0f} s on {args.workers} worker(s)")
-    for g in params.garments:
+    for g in garments:
         for kind in ("episode", "perception"):
             rs = [r for r in results if r["garment"] == g and r["kind"] == kind]
             kept = [r for r in rs if not r["given_up"]]
             first = sum(r["attempt"] == 0 and not r["given_up"] for r in rs)
-            reasons = [reason.split(": ", 1)[-1].split(" (")[0] for r in rs for reason in r["reasons"]]
+            reasons = Counter(reason.split(": ", 1)[-1].split(" (")[0] for r in rs for reason in r["reasons"])
             print(f"{g} ({rs[0]['vertices']} vertices) {kind}: {first}/{len(rs)} first attempts accepted, "
                   f"{len(rs) - len(kept)} given up, {sum(len(r['reasons']) for r in rs)} rejected attempts "
-                  f"{dict(zip(*np.unique(reasons, return_counts=True))) if reasons else {}}; "
+                  f"{dict(reasons)}; "
                   f"crossing frames {sum(r['crossing_frames'] for r in kept)} of {sum(r['frames'] for r in kept)}; "
                   f"largest saved edge strain {max((r['max_strain'] for r in kept), default=float('nan')):.3f}; "
                   f"{np.mean([r['wall_s'] for r in rs]):.1f} s per item")

@@ -58,6 +58,12 @@ def box_pairs(amin, amax, bmin, bmax, same):
             keys[b] = -1  # kept out of the grid: sorted first, never in a scanned range
     order = np.argsort(keys)
     skeys = keys[order]
+    sbmin = np.empty((nb, 3))  # B's boxes in key order: the scan below reads them contiguously
+    sbmax = np.empty((nb, 3))
+    for k in range(nb):
+        for c in range(3):
+            sbmin[k, c] = bmin[order[k], c]
+            sbmax[k, c] = bmax[order[k], c]
     n_big = 0
     while n_big < nb and skeys[n_big] < 0:
         n_big += 1
@@ -74,6 +80,8 @@ def box_pairs(amin, amax, bmin, bmax, same):
     c0 = np.empty(3, dtype=np.int64)
     c1 = np.empty(3, dtype=np.int64)
     for a in range(na):
+        a0, a1, a2 = amin[a, 0], amin[a, 1], amin[a, 2]
+        a3, a4, a5 = amax[a, 0], amax[a, 1], amax[a, 2]
         for c in range(3):
             c0[c] = max(np.int64((amin[a, c] - lo[c]) / size) - 1, 0)
             c1[c] = np.int64((amax[a, c] - lo[c]) / size)
@@ -94,10 +102,11 @@ def box_pairs(amin, amax, bmin, bmax, same):
                     k = lo_
                 while k < nb and skeys[k] <= last:
                     b = order[k]
+                    j = k
                     k += 1
-                    if (same and b <= a) or amin[a, 0] > bmax[b, 0] or amax[a, 0] < bmin[b, 0] \
-                            or amin[a, 1] > bmax[b, 1] or amax[a, 1] < bmin[b, 1] \
-                            or amin[a, 2] > bmax[b, 2] or amax[a, 2] < bmin[b, 2]:
+                    if (same and b <= a) or a0 > sbmax[j, 0] or a3 < sbmin[j, 0] \
+                            or a1 > sbmax[j, 1] or a4 < sbmin[j, 1] \
+                            or a2 > sbmax[j, 2] or a5 < sbmin[j, 2]:
                         continue
                     if m == out.shape[0]:
                         out = _grown(out)
@@ -119,6 +128,21 @@ def box_pairs(amin, amax, bmin, bmax, same):
 
 
 @njit(cache=True)
+def unshared_pairs(pairs, a_cells, b_cells):
+    """The pairs (a, b) whose cells (rows of vertex ids: a vertex as a 1-column row, an edge, a face)
+    share no vertex, in their order."""
+    keep = np.empty(pairs.shape[0], dtype=np.bool_)
+    for k in range(pairs.shape[0]):
+        ok = True
+        for i in range(a_cells.shape[1]):
+            for j in range(b_cells.shape[1]):
+                if a_cells[pairs[k, 0], i] == b_cells[pairs[k, 1], j]:
+                    ok = False
+        keep[k] = ok
+    return pairs[keep]
+
+
+@njit(cache=True)
 def _grown(out):
     grown = np.empty((2 * out.shape[0], 2), dtype=np.int64)
     grown[:out.shape[0]] = out
@@ -126,32 +150,28 @@ def _grown(out):
 
 
 @njit(cache=True)
-def _dot(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-@njit(cache=True)
 def point_triangle_weights(p, a, b, c):
-    """Barycentric weights (u, v, w) of the point of triangle abc closest to p."""
-    ab = b - a
-    ac = c - a
-    ap = p - a
-    d1 = _dot(ab, ap)
-    d2 = _dot(ac, ap)
+    """Barycentric weights (u, v, w) of the point of triangle abc closest to p (scalar arithmetic:
+    no temporary arrays in the hot loops of the pair queries)."""
+    ab0, ab1, ab2 = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    ac0, ac1, ac2 = c[0] - a[0], c[1] - a[1], c[2] - a[2]
+    ap0, ap1, ap2 = p[0] - a[0], p[1] - a[1], p[2] - a[2]
+    d1 = ab0 * ap0 + ab1 * ap1 + ab2 * ap2
+    d2 = ac0 * ap0 + ac1 * ap1 + ac2 * ap2
     if d1 <= 0.0 and d2 <= 0.0:
         return 1.0, 0.0, 0.0
-    bp = p - b
-    d3 = _dot(ab, bp)
-    d4 = _dot(ac, bp)
+    bp0, bp1, bp2 = p[0] - b[0], p[1] - b[1], p[2] - b[2]
+    d3 = ab0 * bp0 + ab1 * bp1 + ab2 * bp2
+    d4 = ac0 * bp0 + ac1 * bp1 + ac2 * bp2
     if d3 >= 0.0 and d4 <= d3:
         return 0.0, 1.0, 0.0
     vc = d1 * d4 - d3 * d2
     if vc <= 0.0 and d1 >= 0.0 and d3 <= 0.0:
         v = d1 / (d1 - d3)
         return 1.0 - v, v, 0.0
-    cp = p - c
-    d5 = _dot(ab, cp)
-    d6 = _dot(ac, cp)
+    cp0, cp1, cp2 = p[0] - c[0], p[1] - c[1], p[2] - c[2]
+    d5 = ab0 * cp0 + ab1 * cp1 + ab2 * cp2
+    d6 = ac0 * cp0 + ac1 * cp1 + ac2 * cp2
     if d6 >= 0.0 and d5 <= d6:
         return 0.0, 0.0, 1.0
     vb = d5 * d2 - d1 * d6
@@ -171,21 +191,21 @@ def point_triangle_weights(p, a, b, c):
 @njit(cache=True)
 def segment_segment_params(p1, q1, p2, q2):
     """Parameters (s, t) of the closest points p1 + s (q1 - p1) and p2 + t (q2 - p2)."""
-    d1 = q1 - p1
-    d2 = q2 - p2
-    r = p1 - p2
-    a = _dot(d1, d1)
-    e = _dot(d2, d2)
-    f = _dot(d2, r)
+    d10, d11, d12 = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
+    d20, d21, d22 = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
+    r0, r1, r2 = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
+    a = d10 * d10 + d11 * d11 + d12 * d12
+    e = d20 * d20 + d21 * d21 + d22 * d22
+    f = d20 * r0 + d21 * r1 + d22 * r2
     eps = 1e-20
     if a <= eps and e <= eps:
         return 0.0, 0.0
     if a <= eps:
         return 0.0, min(max(f / e, 0.0), 1.0)
-    c = _dot(d1, r)
+    c = d10 * r0 + d11 * r1 + d12 * r2
     if e <= eps:
         return min(max(-c / a, 0.0), 1.0), 0.0
-    b = _dot(d1, d2)
+    b = d10 * d20 + d11 * d21 + d12 * d22
     denom = a * e - b * b
     s = min(max((b * f - c * e) / denom, 0.0), 1.0) if denom > 1e-14 * a * e else 0.0
     t = (b * s + f) / e
@@ -400,14 +420,15 @@ def accd(x0, x1, idx, is_vt, separations, max_iterations):
     xs = np.empty((4, 3))
     dx = np.empty((4, 3))
     st = np.arange(4)
+    mean = np.empty(3)
+    nrm = np.empty(4)
     for k in range(n):
-        mean = np.zeros(3)
+        mean[:] = 0.0
         for j in range(4):
             for c in range(3):
                 xs[j, c] = x0[idx[k, j], c]
                 dx[j, c] = x1[idx[k, j], c] - x0[idx[k, j], c]
                 mean[c] += 0.25 * dx[j, c]
-        nrm = np.empty(4)
         for j in range(4):
             s = 0.0
             for c in range(3):

@@ -33,6 +33,7 @@ class SelfCollision:
         self.edges = np.ascontiguousarray(edges, dtype=np.int64)
         self.n_vertices = n = len(rest_vertices)
         self.thickness = thickness_m
+        self.vertex_ids = np.arange(n, dtype=np.int64)[:, None]  # vertices as one-column cells
         ring = sp.csr_matrix((np.ones(2 * len(self.edges)), (np.r_[self.edges[:, 0], self.edges[:, 1]],
                                                            np.r_[self.edges[:, 1], self.edges[:, 0]])), shape=(n, n))
         ring.sort_indices()
@@ -69,12 +70,9 @@ class SelfCollision:
         vmax = np.ascontiguousarray(np.maximum(xa, xb) + pad)
         fmin, fmax = geometry.element_boxes(vmin, vmax, self.faces)
         emin, emax = geometry.element_boxes(vmin, vmax, self.edges)
-        vt = geometry.box_pairs(vmin, vmax, fmin, fmax, False)
-        vt = vt[(self.faces[vt[:, 1]] != vt[:, :1]).all(axis=1)]
-        ee = geometry.box_pairs(emin, emax, emin, emax, True)
-        e1, e2 = self.edges[ee[:, 0]], self.edges[ee[:, 1]]
-        ee = ee[(e1[:, :1] != e2).all(axis=1) & (e1[:, 1:] != e2).all(axis=1)]
-        return np.ascontiguousarray(vt), np.ascontiguousarray(ee)
+        vt = geometry.unshared_pairs(geometry.box_pairs(vmin, vmax, fmin, fmax, False), self.vertex_ids, self.faces)
+        ee = geometry.unshared_pairs(geometry.box_pairs(emin, emax, emin, emax, True), self.edges, self.edges)
+        return vt, ee
 
     def _stencils(self, vt, ee) -> tuple[np.ndarray, np.ndarray]:
         """(P,4) vertex ids and kinds of the VT and EE candidate pairs."""
