@@ -74,6 +74,24 @@ def test_a_state_with_a_sheet_through_another_is_rejected(sim_params):
     assert rejection_reason(scene, sim_params.max_strain) is None
 
 
+def test_a_state_that_crosses_only_once_rounded_to_float32_as_saved_is_rejected(sim_params):
+    # A tilted triangle with float32-exact corners, and a vertical sheet whose lowest vertex is a few
+    # tenths of a nanometre above its plane: clear in float64, through it once rounded to float32.
+    tri = np.array([[-0.05, -0.05, 0.05], [0.05, -0.05, 0.05], [0.0, 0.05, 0.04]], dtype=np.float32)
+    xy = np.array([0.0, -0.025])
+    u = (xy[1] - tri[0, 1]) / (tri[2, 1] - tri[0, 1])  # barycentric weight of the third corner
+    plane = (1 - u) * float(tri[0, 2]) + u * float(tri[2, 2])
+    below = float(np.float32(plane))
+    below = below if below < plane else float(np.nextafter(np.float32(plane), np.float32(0)))
+    z = plane + 0.25 * (plane - below)  # above the plane, and nearer to `below` than to the next float32 up
+    assert np.float32(z) == np.float32(below)
+    wall = np.array([[xy[0], xy[1], z], [xy[0] - 0.01, xy[1], z + 0.02], [xy[0] + 0.01, xy[1], z + 0.02]])
+    V, F, E, mass = _sheets((tri.astype(np.float64), np.array([[0, 1, 2]])), (wall, np.array([[0, 1, 2]])))
+    scene = ClothScene(_solver(V, F, E, mass, sim_params), V + 0.0)
+    assert crossings(scene.x, F, E) == 0 and crossings(scene.x.astype(np.float32), F, E) > 0
+    assert rejection_reason(scene, sim_params.max_strain).startswith("self-intersecting")
+
+
 # -- self-collision ------------------------------------------------------------------------------
 def test_two_layers_offset_by_half_a_cell_pressed_together_stay_apart(sim_params):
     v, f = square_cloth(11, 0.2)

@@ -71,7 +71,10 @@ def rejection_reason(scene: ClothScene, max_strain: float) -> str | None:
     strain = float(scene.solver.edge_strain(x).max())
     if strain > max_strain:
         return f"overstretched (edge strain {strain:.2f} > {max_strain})"
-    n_cross = crossings(x, scene.solver.faces, scene.solver.edges)
+    # The state as saved (float32) too: a vertex resting nanometres from a triangle can round through it.
+    saved = x.astype(np.float32).astype(np.float64)
+    n_cross = max(crossings(x, scene.solver.faces, scene.solver.edges),
+                  crossings(saved, scene.solver.faces, scene.solver.edges))
     if n_cross:
         return f"self-intersecting ({n_cross} edge-triangle crossings)"
     for k, c in enumerate(scene.world.colliders()):
