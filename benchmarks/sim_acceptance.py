@@ -51,6 +51,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--params", default="params/paper.yaml")
     ap.add_argument("--items", type=int, default=20, help="episodes and perception states per garment")
+    ap.add_argument("--first", type=int, default=0, help="index of the first item (to run a long check in parts)")
     ap.add_argument("--workers", type=int, default=1)
     ap.add_argument("--garments", nargs="+", help="a subset of the params' garments (default: all of them)")
     args = ap.parse_args()
@@ -60,7 +61,7 @@ def main() -> None:
     if unknown:
         raise SystemExit(f"--garments: {', '.join(unknown)} not among the params' garments {params.garments}")
     jobs = [(args.params, g, kind, i) for g in garments for kind in ("episode", "perception")
-            for i in range(args.items)]
+            for i in range(args.first, args.first + args.items)]
     t0 = time.perf_counter()
     results = []
     with ProcessPoolExecutor(args.workers) as pool:
