@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from . import geometry
+from . import broad_phase, geometry
 
 
 def _boxes(x, cells):
@@ -22,7 +22,7 @@ def crossings(positions, faces, edges) -> int:
     edges = np.ascontiguousarray(edges, dtype=np.int64)
     emin, emax = _boxes(x, edges)
     fmin, fmax = _boxes(x, faces)
-    pairs = geometry.box_pairs(emin, emax, fmin, fmax, False)
+    pairs = broad_phase.box_pairs(emin, emax, fmin, fmax, False)
     return int(geometry.crossing_count(x, faces, edges, pairs))
 
 

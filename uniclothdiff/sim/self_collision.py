@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import scipy.sparse as sp
 
-from . import geometry, kernels
+from . import broad_phase, geometry, kernels
 
 
 NEIGHBOUR_THICKNESS = 0.25  # share of the thickness kept by stencils of one-ring neighbours
@@ -68,10 +68,11 @@ class SelfCollision:
         xa to xb (per-vertex bounds, elementwise), padded by pad, overlap."""
         vmin = np.ascontiguousarray(np.minimum(xa, xb) - pad)
         vmax = np.ascontiguousarray(np.maximum(xa, xb) + pad)
-        fmin, fmax = geometry.element_boxes(vmin, vmax, self.faces)
-        emin, emax = geometry.element_boxes(vmin, vmax, self.edges)
-        vt = geometry.unshared_pairs(geometry.box_pairs(vmin, vmax, fmin, fmax, False), self.vertex_ids, self.faces)
-        ee = geometry.unshared_pairs(geometry.box_pairs(emin, emax, emin, emax, True), self.edges, self.edges)
+        fmin, fmax = broad_phase.element_boxes(vmin, vmax, self.faces)
+        emin, emax = broad_phase.element_boxes(vmin, vmax, self.edges)
+        bp = broad_phase
+        vt = bp.unshared_pairs(bp.box_pairs(vmin, vmax, fmin, fmax, False), self.vertex_ids, self.faces)
+        ee = bp.unshared_pairs(bp.box_pairs(emin, emax, emin, emax, True), self.edges, self.edges)
         return vt, ee
 
     def _stencils(self, vt, ee) -> tuple[np.ndarray, np.ndarray]:
