@@ -35,6 +35,7 @@ simulate:
   max_stretch: 0.05        # strain limit on every triangle
   warm_start: false        # true: contact forces carried across steps (not Markov in positions)
   self_collision: true
+  max_subdivisions: 3      # a step beyond 2x the strain limit or into a body is redone as two halves
   embodiment: gripper
   hand_radius_m: 0.02
   episodes: 20000        # x ~25 steps: the paper's 500K transitions

@@ -37,6 +37,7 @@ simulate:
   max_stretch: 0.05        # strain limit on every triangle
   warm_start: false        # true: contact forces carried across steps (not Markov in positions)
   self_collision: true
+  max_subdivisions: 3      # a step beyond 2x the strain limit or into a body is redone as two halves
   embodiment: gripper
   hand_radius_m: 0.02
   episodes: 200            # repro: 50 held out (test_fraction 0.25), 150 x ~18 steps to train (5.7x the default)

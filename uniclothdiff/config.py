@@ -103,6 +103,8 @@ class SimulateParams(Section):
                                                 "and velocities, which the models and the analytical "
                                                 "baseline cannot see)")
     self_collision: bool
+    max_subdivisions: int = Field(..., ge=0, le=6, description="a time step that overstretches or penetrates "
+                                                               "is redone as two half steps, this deep at most")
     # Embodiment.
     embodiment: Literal["gripper", "hand"]
     hand_radius_m: float = Field(..., gt=0.0, le=0.2)

@@ -75,6 +75,15 @@ def test_episodes_read_back_with_the_documented_shapes(one_worker, tiny_template
     assert len(states) == 2 and states[0].positions.shape == (t.n_vertices, 3)
 
 
+def test_the_manifest_counts_the_time_steps_and_those_halved(one_worker, tiny_template):
+    p = _params().simulate
+    c = read_manifest(one_worker)["counts"]
+    settle = int(round(0.1 / p.dt_s))
+    episode_steps = sum(settle + ep.n_steps * p.substeps for ep in read_episodes(one_worker))
+    assert c["time_steps"] > episode_steps  # the perception states' steps come on top
+    assert 0 <= c["time_steps_halved"] <= c["time_steps"]
+
+
 def test_a_changed_shard_is_caught_by_the_manifest(one_worker, tmp_path):
     import shutil
 

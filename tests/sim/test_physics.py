@@ -1,9 +1,11 @@
 """Physics invariants of the cloth simulator (the paper's PD cloth in a SAPIEN rigid world)."""
+import dataclasses
+
 import numpy as np
 import pytest
 
 from uniclothdiff.sim.cloth import ClothSolver
-from uniclothdiff.sim.colliders import Collider
+from uniclothdiff.sim.colliders import Collider, quat_to_matrix
 from uniclothdiff.sim.scene import ClothScene, cloth_params
 
 
@@ -161,3 +163,35 @@ def test_collider_signed_distance_is_zero_on_the_surface(kind):
     phi, n, closest = c.signed_distance(pts)
     assert abs(phi[0]) < 1e-12 and phi[1] < 0
     np.testing.assert_allclose(n[0], [0, 0, 1], atol=1e-12)
+
+
+def test_a_collider_advanced_moves_and_turns_by_its_velocity():
+    c = Collider("box", np.array([0.1, 0.0, 0.0]), half_size=np.array([0.1, 0.2, 0.05]),
+                 linear_velocity=np.array([0.0, 0.4, 0.0]), angular_velocity=np.array([0.0, 0.0, np.pi]))
+    later = c.advanced(0.5)
+    np.testing.assert_allclose(later.position, [0.1, 0.2, 0.0])
+    quarter_turn = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    np.testing.assert_allclose(quat_to_matrix(later.quaternion), quarter_turn, atol=1e-12)
+    np.testing.assert_allclose(c.position, [0.1, 0.0, 0.0])  # the original is left as it was
+
+
+def test_a_failed_step_is_redone_as_two_half_steps(cloth_template, sim_params):
+    params = dataclasses.replace(cloth_params(sim_params), max_subdivisions=1)
+    solver = ClothSolver(cloth_template.vertices, cloth_template.faces, cloth_template.edges, cloth_template.mass,
+                         params)
+    half = ClothSolver(cloth_template.vertices, cloth_template.faces, cloth_template.edges, cloth_template.mass,
+                       dataclasses.replace(params, dt_s=0.5 * params.dt_s, max_subdivisions=0))
+    box = Collider("box", np.array([0.0, 0.0, -0.02]), half_size=np.array([0.6, 0.4, 0.02]),
+                   linear_velocity=np.array([0.05, 0.0, 0.0]))
+    x, v = _flat(cloth_template, 2e-3), np.zeros((cloth_template.n_vertices, 3))
+    pinned, target = np.array([0]), x[[0]] + [0.0, 0.0, 0.03]
+    solver._failed = lambda *_: True  # only the whole step fails; its halves are checked as usual
+    x1, v1, wrenches = solver.step(x.copy(), v.copy(), [box], pinned, target)
+    xm, vm, w1 = half.step(x.copy(), v.copy(), [box], pinned, 0.5 * (x[[0]] + target))
+    x2, v2, w2 = half.step(xm, vm, [box.advanced(0.5 * params.dt_s)], pinned, target)
+    assert solver.last_subdivisions == 1
+    np.testing.assert_allclose(x1, x2)
+    np.testing.assert_allclose(v1, v2)
+    np.testing.assert_allclose(x1[0], target[0])
+    np.testing.assert_allclose(wrenches[0][0], 0.5 * (w1[0][0] + w2[0][0]))  # the step's mean force
+    assert wrenches[0][0][2] > 0  # what the cloth receives: the table holds it up

@@ -21,7 +21,7 @@ zones (`self_collision.py`) guarantees that the cloth never passes through itsel
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sp
@@ -62,6 +62,7 @@ class ClothParams:
     max_stretch: float = 0.05       # strain limit: no triangle stretched more than this
     warm_start: bool = False        # carry contact forces from step to step (hidden state: see docs)
     self_collision: bool = True
+    max_subdivisions: int = 3       # a step that fails its checks is redone as two half steps, this deep at most
 
 
 PROJECTION_ROUNDS = 3  # Gauss-Seidel rounds of strain limit, self-collision and rigid contact after the solve
@@ -191,6 +192,8 @@ class ClothSolver:
         self.last_zone_vertices = 0
         self.last_iterations = 0
         self.last_contacts: list = []
+        self._half: ClothSolver | None = None
+        self.last_subdivisions = 0  # how many half steps the last step took beyond one (0: none)
 
     # -- pins -------------------------------------------------------------------------------
     def _pin_operator(self, pinned: np.ndarray):
@@ -209,11 +212,55 @@ class ClothSolver:
     def step(self, x, v, colliders: list[Collider] = (), pinned=None, pin_targets=None, warm: dict | None = None):
         """Advance positions and velocities by one time step.
 
+        A step whose end state overstretches an edge beyond twice the strain limit or leaves a vertex
+        deeper in a collider than the margin is redone as two half steps (the pins moving halfway, the
+        colliders moving on by their velocity), at most max_subdivisions deep.
+
         warm: the contact forces of the previous step of the same cloth (a dict this call reads and
         refills; a scene keeps its own); None starts every contact from zero.
         Returns (x_new, v_new, wrenches) where wrenches[c] = (force, torque about the collider's
         position) is what the cloth receives from collider c this step (N, N m).
         """
+        p = self.params
+        carried = dict(warm) if warm is not None else None
+        out = self._step(x, v, colliders, pinned, pin_targets, warm)
+        self.last_subdivisions = 0
+        if p.max_subdivisions <= 0 or not self._failed(out[0], colliders):
+            return out
+        half = self._half_solver()
+        if warm is not None:
+            warm.clear()
+            warm.update(carried)
+        h = 0.5 * p.dt_s
+        mid = None if pinned is None or not len(pinned) else 0.5 * (x[pinned] + np.asarray(pin_targets))
+        xm, vm, w1 = half.step(x, v, colliders, pinned, mid, warm)
+        n1 = half.last_subdivisions
+        later = [c.advanced(h) for c in colliders]
+        x1, v1, w2 = half.step(xm, vm, later, pinned, pin_targets, warm)
+        self.last_subdivisions = 1 + n1 + half.last_subdivisions
+        for attr in ("last_iterations", "last_contacts", "last_zone_vertices"):
+            setattr(self, attr, getattr(half, attr))
+        wrenches = []
+        for (f1, t1), (f2, t2), c in zip(w1, w2, later):  # the second half's torque was about the moved centre
+            shift = np.asarray(c.position, dtype=np.float64) - np.asarray(colliders[len(wrenches)].position)
+            wrenches.append((0.5 * (f1 + f2), 0.5 * (t1 + t2 + np.cross(shift, f2))))
+        return x1, v1, wrenches
+
+    def _failed(self, x, colliders) -> bool:
+        """Whether an end state breaks what a step must keep: strain within twice the limit, no collider
+        penetrated deeper than the collision margin."""
+        if not np.all(np.isfinite(x)) or self.edge_strain(x).max() > 2.0 * self.params.max_stretch:
+            return True
+        return any(c.signed_distance(x)[0].min() < -self.params.collision_margin_m for c in colliders)
+
+    def _half_solver(self) -> "ClothSolver":
+        if self._half is None:
+            p = self.params
+            self._half = ClothSolver(self.rest, self.faces, self.edges, self.mass,
+                                     replace(p, dt_s=0.5 * p.dt_s, max_subdivisions=p.max_subdivisions - 1))
+        return self._half
+
+    def _step(self, x, v, colliders, pinned, pin_targets, warm):
         p = self.params
         h = p.dt_s
         x0 = x

@@ -6,7 +6,7 @@ per-node forces that satisfy non-penetration and Coulomb friction.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -51,6 +51,18 @@ class Collider:
         """Rigid velocity (m/s) of the collider at world points."""
         r = points - np.asarray(self.position, dtype=np.float64)
         return np.asarray(self.linear_velocity) + np.cross(np.asarray(self.angular_velocity), r)
+
+    def advanced(self, t_s: float) -> "Collider":
+        """The collider moved on by its rigid velocity for t_s seconds."""
+        w = np.asarray(self.angular_velocity, dtype=np.float64)
+        angle = float(np.linalg.norm(w)) * t_s
+        q = np.asarray(self.quaternion, dtype=np.float64)
+        if angle > 0:
+            axis = w / np.linalg.norm(w)
+            r = np.r_[np.cos(0.5 * angle), np.sin(0.5 * angle) * axis]  # r (x) q: turned in the world frame
+            q = np.array([r[0] * q[0] - r[1:] @ q[1:], *(r[0] * q[1:] + q[0] * r[1:] + np.cross(r[1:], q[1:]))])
+        return replace(self, position=np.asarray(self.position, dtype=np.float64) + t_s * np.asarray(self.linear_velocity),
+                       quaternion=q)
 
     def detect(self, x0: np.ndarray, slack_m: float, dt_s: float, held=None) -> "Contacts":
         """Nodes that may touch this collider during the step, with their linearised surface.

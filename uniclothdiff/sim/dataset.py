@@ -70,9 +70,11 @@ def simulate_garment(params, garment: str, template, template_path: Path, out_di
                 "seed_rule": "SeedSequence([seed, crc32(garment), kind (1 episode, 2 perception), index, attempt])",
                 "n_vertices": template.n_vertices, "episode_shards": [], "perception_shards": [], "sha256": {},
                 "rejected": [], "failed": [], "counts": {}}
-    n_ep = n_pc = steps = first_ok = 0
+    n_ep = n_pc = steps = first_ok = time_steps = halved = 0
     for job, items in zip(jobs, results):
         first_ok += sum(1 for it in items if it.arrays is not None and it.attempt == 0)
+        time_steps += sum(it.time_steps for it in items)
+        halved += sum(it.steps_halved for it in items)
         manifest["rejected"] += [r for it in items for r in it.rejected]
         manifest["failed"] += [it.index for it in items if it.arrays is None]
         good = [it for it in items if it.arrays is not None]
@@ -94,7 +96,8 @@ def simulate_garment(params, garment: str, template, template_path: Path, out_di
                           "test_episodes": len([i for i in held_out if i not in manifest["failed"]]),
                           "rejected_attempts": len(manifest["rejected"]),
                           "rejected_by_reason": rejection_counts(manifest["rejected"]),
-                          "accepted_first_attempt": first_ok, "given_up": len(manifest["failed"])}
+                          "accepted_first_attempt": first_ok, "given_up": len(manifest["failed"]),
+                          "time_steps": time_steps, "time_steps_halved": halved}
     manifest["shapes"] = {"positions": ["T+1", template.n_vertices, 3], "actions": ["T", 3], "grasp": ["T"]}
     write_json(tmp / "manifest.json", manifest)
     shutil.rmtree(out_dir, ignore_errors=True)
@@ -108,4 +111,5 @@ def summary(garment: str, m: dict) -> str:
     c = m["counts"]
     return (f"simulate {garment}: {c['episodes']} episodes ({c['transitions']} transitions, {c['test_episodes']} held "
             f"out), {c['perception_states']} perception states, {c['rejected_attempts']} rejected attempts, "
-            f"{len(m['failed'])} given up, {m['wall_s']:.1f} s")
+            f"{len(m['failed'])} given up, {c['time_steps_halved']} of {c['time_steps']} time steps halved, "
+            f"{m['wall_s']:.1f} s")

@@ -93,6 +93,8 @@ class Item:
     seed: int
     arrays: dict | None
     rejected: list
+    time_steps: int = 0    # of the kept attempt
+    steps_halved: int = 0  # of those, redone as half steps
 
 
 def _new_scene(template, sim, rng):
@@ -117,13 +119,13 @@ def _episode_once(template, sim, rng):
         scene.apply_action(grasp[t], actions[t], sim.substeps)
         reason = rejection_reason(scene, sim.max_strain)
         if reason:
-            return None, f"step {t + 1}: {reason}"
+            return None, f"step {t + 1}: {reason}", scene
         frames.append(scene.x.copy())
         ee.append(scene.ee_position)
         geometry.append(scene.world.geometry())
     return {"positions": np.stack(frames).astype(np.float32), "actions": actions.astype(np.float32),
             "grasp": grasp, "ee_positions": np.stack(ee).astype(np.float32),
-            "rigid_geometry": np.stack(geometry), "strategy": name}, None
+            "rigid_geometry": np.stack(geometry), "strategy": name}, None, scene
 
 
 def _perception_once(template, sim, rng):
@@ -143,8 +145,8 @@ def _perception_once(template, sim, rng):
     scene.settle(sim.settle_s, sim.rest_speed_m_s)
     reason = rejection_reason(scene, sim.max_strain)
     if reason:
-        return None, reason
-    return {"positions": scene.x.astype(np.float32), "rigid_geometry": scene.world.geometry()}, None
+        return None, reason, scene
+    return {"positions": scene.x.astype(np.float32), "rigid_geometry": scene.world.geometry()}, None, scene
 
 
 def simulate_item(template, sim, seed: int, garment: str, kind: str, index: int) -> Item:
@@ -155,8 +157,8 @@ def simulate_item(template, sim, seed: int, garment: str, kind: str, index: int)
         rng = item_rng(seed, garment, kind, index, attempt)
         item_seed = int(rng.bit_generator.seed_seq.generate_state(1)[0])
         with np.errstate(all="ignore"):
-            arrays, reason = run(template, sim, rng)
+            arrays, reason, scene = run(template, sim, rng)
         if arrays is not None:
-            return Item(index, attempt, item_seed, arrays, rejected)
+            return Item(index, attempt, item_seed, arrays, rejected, scene.steps_taken, scene.steps_halved)
         rejected.append({"index": index, "attempt": attempt, "reason": reason})
     return Item(index, sim.max_attempts, -1, None, rejected)

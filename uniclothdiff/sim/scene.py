@@ -19,7 +19,7 @@ def cloth_params(sim) -> ClothParams:
                        collision_thickness_m=sim.collision_thickness_m, max_stretch=sim.max_stretch,
                        pd_max_iterations=sim.pd_max_iterations, pd_tolerance_m=sim.pd_tolerance_m,
                        warm_start=sim.warm_start,
-                       self_collision=sim.self_collision)
+                       self_collision=sim.self_collision, max_subdivisions=sim.max_subdivisions)
 
 
 class ClothScene:
@@ -37,6 +37,8 @@ class ClothScene:
         self.grasp_vertex: int = -1  # the vertex the end effector closed on (-1: open)
         self._offsets = None
         self.time_s = 0.0
+        self.steps_taken = 0
+        self.steps_halved = 0  # time steps the solver redid as half steps (ClothSolver.step)
         self.warm: dict = {}  # contact forces carried from one step to the next
 
     @property
@@ -73,6 +75,8 @@ class ClothScene:
         self.world.apply_cloth_forces(wrenches)
         self.world.step()
         self.time_s += self.solver.params.dt_s
+        self.steps_taken += 1
+        self.steps_halved += self.solver.last_subdivisions > 0
 
     def move(self, displacement_m, substeps: int) -> None:
         """Move the end effector by a displacement in a straight line over substeps time steps."""
