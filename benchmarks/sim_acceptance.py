@@ -35,7 +35,8 @@ def run_item(args):
     item = simulate_item(t, params.simulate, params.seed, garment, kind, index)
     wall = time.perf_counter() - t0
     out = {"garment": garment, "kind": kind, "index": index, "attempt": item.attempt, "given_up": item.arrays is None,
-           "reasons": [r["reason"] for r in item.rejected], "wall_s": wall, "vertices": t.n_vertices}
+           "reasons": [r["reason"] for r in item.rejected], "wall_s": wall, "vertices": t.n_vertices,
+           "time_steps": item.time_steps, "steps_halved": item.steps_halved}
     if item.arrays is not None:
         frames = item.arrays["positions"]
         frames = frames if frames.ndim == 3 else frames[None]
@@ -69,7 +70,7 @@ def main() -> None:
             results.append(r)
             print(f"  {r['garment']} {r['kind']} {r['index']}: attempt {r['attempt']}, given up {r['given_up']}, "
                   f"crossing frames {r.get('crossing_frames')}, strain {r.get('max_strain', float('nan')):.3f}, "
-                  f"{r['wall_s']:.1f} s", flush=True)
+                  f"{r['steps_halved']} of {r['time_steps']} time steps halved, {r['wall_s']:.1f} s", flush=True)
     print(f"{len(jobs)} items in {time.perf_counter() - t0:.0f} s on {args.workers} worker(s)")
     for g in garments:
         for kind in ("episode", "perception"):
@@ -82,6 +83,7 @@ def main() -> None:
                   f"{dict(reasons)}; "
                   f"crossing frames {sum(r['crossing_frames'] for r in kept)} of {sum(r['frames'] for r in kept)}; "
                   f"largest saved edge strain {max((r['max_strain'] for r in kept), default=float('nan')):.3f}; "
+                  f"{sum(r['steps_halved'] for r in kept)} of {sum(r['time_steps'] for r in kept)} time steps halved; "
                   f"{np.mean([r['wall_s'] for r in rs]):.1f} s per item")
 
 
