@@ -17,17 +17,21 @@ def _overlap(amin, amax, bmin, bmax):
     return np.all((amin[:, None] <= bmax[None]) & (amax[:, None] >= bmin[None]), axis=2)
 
 
+@pytest.mark.parametrize("sparse", [False, True])
 @pytest.mark.parametrize("same", [False, True])
-def test_box_pairs_finds_exactly_the_overlapping_boxes(same):
+def test_box_pairs_finds_exactly_the_overlapping_boxes(same, sparse):
     rng = np.random.default_rng(3)
     amin, amax = _boxes(rng, 300, big=3)
     bmin, bmax = (amin, amax) if same else _boxes(rng, 400, big=5)
+    if sparse:  # one box far away: too many grid cells for a start table, the cells are binary searched
+        bmin[-1], bmax[-1] = bmin[-1] + 40.0, bmax[-1] + 40.0
     got = broad_phase.box_pairs(amin, amax, bmin, bmax, same)
     want = _overlap(amin, amax, bmin, bmax)
     if same:
         want = np.triu(want, 1)
     assert len(got) == want.sum() > 0
     assert set(map(tuple, got)) == set(zip(*np.nonzero(want)))
+    assert (np.diff(got[:, 0]) >= 0).all()  # grouped by the A box
 
 
 def test_unshared_pairs_drops_the_pairs_sharing_a_vertex_and_keeps_the_order():

@@ -35,7 +35,8 @@ def box_pairs(amin, amax, bmin, bmax, same):
     B's boxes are binned by their lower corner on a grid whose cell is the 99th percentile of
     their extents, so a query box scans the cells from its lower corner minus one cell to its
     upper corner; the few B boxes larger than a cell (fast-moving parts) are tested against
-    every A box instead.
+    every A box instead. Pairs come ordered by a, then by b's place in the grid (cell key, the
+    large boxes last).
     """
     nb = bmin.shape[0]
     na = amin.shape[0]
@@ -68,12 +69,11 @@ def box_pairs(amin, amax, bmin, bmax, same):
             keys[b] = -1  # kept out of the grid: sorted first, never in a scanned range
     order = np.argsort(keys)
     skeys = keys[order]
-    sbmin = np.empty((nb, 3))  # B's boxes in key order: the scan below reads them contiguously
-    sbmax = np.empty((nb, 3))
+    sbox = np.empty((nb, 6))  # B's boxes in key order (lower, upper corner): scans read them contiguously
     for k in range(nb):
         for c in range(3):
-            sbmin[k, c] = bmin[order[k], c]
-            sbmax[k, c] = bmax[order[k], c]
+            sbox[k, c] = bmin[order[k], c]
+            sbox[k, 3 + c] = bmax[order[k], c]
     n_big = 0
     while n_big < nb and skeys[n_big] < 0:
         n_big += 1
@@ -86,55 +86,44 @@ def box_pairs(amin, amax, bmin, bmax, same):
         start[0] = n_big
         for c in range(n_cells):
             start[c + 1] += start[c]
+    d1, d2 = dims[1], dims[2]
     m = 0
-    c0 = np.empty(3, dtype=np.int64)
-    c1 = np.empty(3, dtype=np.int64)
     for a in range(na):
-        a0, a1, a2 = amin[a, 0], amin[a, 1], amin[a, 2]
-        a3, a4, a5 = amax[a, 0], amax[a, 1], amax[a, 2]
-        for c in range(3):
-            c0[c] = max(np.int64((amin[a, c] - lo[c]) / size) - 1, 0)
-            c1[c] = np.int64((amax[a, c] - lo[c]) / size)
-        for cx in range(c0[0], c1[0] + 1):
-            for cy in range(c0[1], c1[1] + 1):
-                first = (cx * dims[1] + cy) * dims[2] + c0[2]
-                last = (cx * dims[1] + cy) * dims[2] + c1[2]
+        q0, q1, q2, q3, q4, q5 = amin[a, 0], amin[a, 1], amin[a, 2], amax[a, 0], amax[a, 1], amax[a, 2]
+        x0, x1 = max(np.int64((q0 - lo[0]) / size) - 1, 0), np.int64((q3 - lo[0]) / size)
+        y0, y1 = max(np.int64((q1 - lo[1]) / size) - 1, 0), np.int64((q4 - lo[1]) / size)
+        z0, z1 = max(np.int64((q2 - lo[2]) / size) - 1, 0), np.int64((q5 - lo[2]) / size)
+        first_b = a + 1 if same else 0
+        ny = y1 - y0 + 1
+        n_col = (x1 - x0 + 1) * ny
+        for col in range(n_col + 1):  # the grid's columns (x, y) over the box, then the large boxes
+            if col < n_col:
+                row = ((x0 + col // ny) * d1 + y0 + col % ny) * d2
                 if dense:
-                    k = start[first]
+                    k0, k1 = start[row + z0], start[row + z1 + 1]
                 else:
-                    lo_, hi_ = n_big, nb
-                    while lo_ < hi_:
-                        mid = (lo_ + hi_) // 2
-                        if skeys[mid] < first:
-                            lo_ = mid + 1
-                        else:
-                            hi_ = mid
-                    k = lo_
-                while k < nb and skeys[k] <= last:
-                    b = order[k]
-                    j = k
-                    k += 1
-                    if (same and b <= a) or a0 > sbmax[j, 0] or a3 < sbmin[j, 0] \
-                            or a1 > sbmax[j, 1] or a4 < sbmin[j, 1] \
-                            or a2 > sbmax[j, 2] or a5 < sbmin[j, 2]:
-                        continue
-                    if m == out.shape[0]:
-                        out = _grown(out)
-                    out[m, 0] = a
-                    out[m, 1] = b
-                    m += 1
-        for k in range(n_big):
-            b = order[k]
-            if (same and b <= a) or amin[a, 0] > bmax[b, 0] or amax[a, 0] < bmin[b, 0] \
-                    or amin[a, 1] > bmax[b, 1] or amax[a, 1] < bmin[b, 1] \
-                    or amin[a, 2] > bmax[b, 2] or amax[a, 2] < bmin[b, 2]:
-                continue
-            if m == out.shape[0]:
-                out = _grown(out)
-            out[m, 0] = a
-            out[m, 1] = b
-            m += 1
+                    k0, k1 = np.searchsorted(skeys, row + z0), np.searchsorted(skeys, row + z1 + 1)
+            else:
+                k0, k1 = 0, n_big
+            out = _reserved(out, m, k1 - k0)
+            for k in range(k0, k1):  # branch-free: every k writes a row, only a hit keeps it
+                b = order[k]
+                hit = (b >= first_b) & (q0 <= sbox[k, 3]) & (q3 >= sbox[k, 0]) & (q1 <= sbox[k, 4]) \
+                    & (q4 >= sbox[k, 1]) & (q2 <= sbox[k, 5]) & (q5 >= sbox[k, 2])
+                out[m, 0] = a
+                out[m, 1] = b
+                m += hit
     return out[:m].copy()
+
+
+@njit(cache=True)
+def _reserved(out, m, extra):
+    """out, or a copy of its first m rows with room for at least m + extra."""
+    if m + extra <= out.shape[0]:
+        return out
+    grown = np.empty((2 * (m + extra), 2), dtype=np.int64)
+    grown[:m] = out[:m]
+    return grown
 
 
 @njit(cache=True)
@@ -150,10 +139,3 @@ def unshared_pairs(pairs, a_cells, b_cells):
                     ok = False
         keep[k] = ok
     return pairs[keep]
-
-
-@njit(cache=True)
-def _grown(out):
-    grown = np.empty((2 * out.shape[0], 2), dtype=np.int64)
-    grown[:out.shape[0]] = out
-    return grown

@@ -241,8 +241,8 @@ class ClothSolver:
         for attr in ("last_iterations", "last_contacts", "last_zone_vertices"):
             setattr(self, attr, getattr(half, attr))
         wrenches = []
-        for (f1, t1), (f2, t2), c in zip(w1, w2, later):  # the second half's torque was about the moved centre
-            shift = np.asarray(c.position, dtype=np.float64) - np.asarray(colliders[len(wrenches)].position)
+        for (f1, t1), (f2, t2), c, c2 in zip(w1, w2, colliders, later):  # the second torque is about c2's centre
+            shift = np.asarray(c2.position, dtype=np.float64) - np.asarray(c.position)
             wrenches.append((0.5 * (f1 + f2), 0.5 * (t1 + t2 + np.cross(shift, f2))))
         return x1, v1, wrenches
 

@@ -6,10 +6,15 @@ weights w (summing to zero), so that r = sum_k w_k x_k is the vector from the cl
 point of one primitive to that of the other; forces, friction and CCD then use one code
 path for both kinds.
 
-- `vt_stencil` / `ee_stencil`: closest points (Ericson, Real-Time Collision Detection 5.1).
+- `point_triangle_weights` / `segment_segment_params`: closest points (Ericson, Real-Time
+  Collision Detection 5.1); `pair_stencils`: the stencils of a broad phase's VT and EE pairs.
 - `accd`: additive continuous collision detection (Li, Kaufman, Jiang 2021, "Codimensional
   IPC", section 5): a conservative time of impact under linear motion, with no root solve.
 - `segment_crosses_triangle`: exact-sign test of an edge passing through a triangle.
+
+The small helpers are inlined into the per-pair loops (`inline="always"`) and read mesh
+positions as tuples: a call with array arguments, or a row view, costs more than the
+arithmetic it does there.
 """
 from __future__ import annotations
 
@@ -17,7 +22,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def point_triangle_weights(p, a, b, c):
     """Barycentric weights (u, v, w) of the point of triangle abc closest to p (scalar arithmetic:
     no temporary arrays in the hot loops of the pair queries)."""
@@ -56,7 +61,7 @@ def point_triangle_weights(p, a, b, c):
     return 1.0 - v - w, v, w
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def segment_segment_params(p1, q1, p2, q2):
     """Parameters (s, t) of the closest points p1 + s (q1 - p1) and p2 + t (q2 - p2)."""
     d10, d11, d12 = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
@@ -86,18 +91,25 @@ def segment_segment_params(p1, q1, p2, q2):
     return s, t
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
+def _row(x, i):
+    """Row i of x (N,3) as a tuple: a row view would cost a reference count, in the hottest loops."""
+    return x[i, 0], x[i, 1], x[i, 2]
+
+
+@njit(cache=True, inline="always")
 def stencil_weights(x, idx, is_vt, w):
     """Fill w (4,) with the closest-point weights of the stencil idx (4,) at positions x."""
+    p0, p1, p2, p3 = _row(x, idx[0]), _row(x, idx[1]), _row(x, idx[2]), _row(x, idx[3])
     if is_vt:
-        u, v, t = point_triangle_weights(x[idx[0]], x[idx[1]], x[idx[2]], x[idx[3]])
+        u, v, t = point_triangle_weights(p0, p1, p2, p3)
         w[0], w[1], w[2], w[3] = 1.0, -u, -v, -t
     else:
-        s, t = segment_segment_params(x[idx[0]], x[idx[1]], x[idx[2]], x[idx[3]])
+        s, t = segment_segment_params(p0, p1, p2, p3)
         w[0], w[1], w[2], w[3] = 1.0 - s, s, t - 1.0, -t
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _stencil_distance(x, idx, is_vt, w):
     stencil_weights(x, idx, is_vt, w)
     r0 = r1 = r2 = 0.0
@@ -108,7 +120,7 @@ def _stencil_distance(x, idx, is_vt, w):
     return np.sqrt(r0 * r0 + r1 * r1 + r2 * r2)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _adjacent(ring_ptr, ring_idx, i, j):
     """Whether j is in i's sorted one-ring (CSR rows)."""
     lo, hi = ring_ptr[i], ring_ptr[i + 1]
@@ -124,7 +136,7 @@ def _adjacent(ring_ptr, ring_idx, i, j):
     return False
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _ring_stencil(ring_ptr, ring_idx, st, is_vt):
     """Whether a stencil joins one-ring neighbours: the VT vertex and a triangle corner, or an end of
     one EE edge and an end of the other."""
@@ -148,7 +160,7 @@ def stencil_separations(idx, is_vt, ring_ptr, ring_idx, separation, neighbour_se
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _edge_slot(edge_keys, a, b):
     """Position of the edge (a < b) in the sorted keys a * V + b (V = len(vertex ids) bound)."""
     key = a * edge_keys[-1] + b
@@ -162,10 +174,32 @@ def _edge_slot(edge_keys, a, b):
     return lo
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def pair_key(a, b, n_b, is_vt):
     """One integer per VT (vertex a, face b of n_b) or EE (edge a, edge b of n_b) pair; VT keys are even."""
     return 2 * (a * n_b + b) + (0 if is_vt else 1)
+
+
+@njit(cache=True, inline="always")
+def pair_stencil(vt, ee, faces, edges, k):
+    """(is VT, four vertex ids) of candidate k of the VT pairs (vertex, face) followed by the EE
+    pairs (edge, edge)."""
+    if k < vt.shape[0]:
+        f = vt[k, 1]
+        return True, vt[k, 0], faces[f, 0], faces[f, 1], faces[f, 2]
+    e1, e2 = ee[k - vt.shape[0], 0], ee[k - vt.shape[0], 1]
+    return False, edges[e1, 0], edges[e1, 1], edges[e2, 0], edges[e2, 1]
+
+
+@njit(cache=True)
+def pair_stencils(vt, ee, faces, edges):
+    """(P,4) vertex ids and (P,) kinds (True: VT) of the VT pairs followed by the EE pairs."""
+    n = vt.shape[0] + ee.shape[0]
+    idx = np.empty((n, 4), dtype=np.int64)
+    is_vt = np.empty(n, dtype=np.bool_)
+    for k in range(n):
+        is_vt[k], idx[k, 0], idx[k, 1], idx[k, 2], idx[k, 3] = pair_stencil(vt, ee, faces, edges, k)
+    return idx, is_vt
 
 
 @njit(cache=True)
@@ -195,14 +229,8 @@ def proximity_stencils(x, faces, edges, vt, ee, distance, rest_near, ring_ptr, r
     st = np.empty(4, dtype=np.int64)
     m = 0
     for k in range(n):
-        if k < vt.shape[0]:
-            v, f = vt[k, 0], vt[k, 1]
-            st[0], st[1], st[2], st[3] = v, faces[f, 0], faces[f, 1], faces[f, 2]
-            is_vt = True
-        else:
-            e1, e2 = ee[k - vt.shape[0], 0], ee[k - vt.shape[0], 1]
-            st[0], st[1], st[2], st[3] = edges[e1, 0], edges[e1, 1], edges[e2, 0], edges[e2, 1]
-            is_vt = False
+        is_vt, st[0], st[1], st[2], st[3] = pair_stencil(vt, ee, faces, edges, k)
+        f = vt[k, 1] if is_vt else -1
         d = _stencil_distance(x, st, is_vt, w)
         if d >= distance or d <= 1e-12:
             continue
@@ -316,6 +344,8 @@ def accd(x0, x1, idx, is_vt, separations, max_iterations):
         g = separation * d
         t = 0.0
         tl = (1.0 - separation) * d / lp
+        if tl >= 1.0 and max_iterations > 1:
+            continue  # the motion cannot close (1 - separation) of the distance: the loop's first step ends it
         it = 0
         while True:
             for j in range(4):
@@ -333,7 +363,7 @@ def accd(x0, x1, idx, is_vt, separations, max_iterations):
     return toi
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _orient(a, b, c, d):
     """Sign of the volume of tetrahedron abcd (positive, negative or zero)."""
     ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
@@ -343,7 +373,7 @@ def _orient(a, b, c, d):
     return det
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def segment_crosses_triangle(p, q, a, b, c):
     """Whether segment pq passes through the interior of triangle abc (touching does not count)."""
     s1 = _orient(a, b, c, p)
@@ -366,6 +396,6 @@ def crossing_count(x, faces, edges, pairs):
         a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
         if i == a or i == b or i == c or j == a or j == b or j == c:
             continue
-        if segment_crosses_triangle(x[i], x[j], x[a], x[b], x[c]):
+        if segment_crosses_triangle(_row(x, i), _row(x, j), _row(x, a), _row(x, b), _row(x, c)):
             count += 1
     return count

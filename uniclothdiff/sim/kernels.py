@@ -13,7 +13,7 @@ from numba import njit
 OVER_RELAX = 1.6
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _polar_2(F, out_u, out_s, out_v):
     """Thin SVD of a 3x2 matrix F = U diag(s) V^T (s descending), from the 2x2 eigenproblem of F^T F."""
     a = F[0, 0] * F[0, 0] + F[1, 0] * F[1, 0] + F[2, 0] * F[2, 0]
@@ -53,7 +53,7 @@ def _polar_2(F, out_u, out_s, out_v):
             out_u[c, 1] = e[c] / ne
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _deformation(x, f, G, t, F):
     for c in range(3):
         for m in range(2):

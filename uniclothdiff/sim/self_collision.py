@@ -77,9 +77,7 @@ class SelfCollision:
 
     def _stencils(self, vt, ee) -> tuple[np.ndarray, np.ndarray]:
         """(P,4) vertex ids and kinds of the VT and EE candidate pairs."""
-        idx = np.concatenate([np.column_stack([vt[:, 0], self.faces[vt[:, 1]]]),
-                              np.column_stack([self.edges[ee[:, 0]], self.edges[ee[:, 1]]])]).astype(np.int64)
-        return np.ascontiguousarray(idx), np.r_[np.ones(len(vt), bool), np.zeros(len(ee), bool)]
+        return geometry.pair_stencils(vt, ee, self.faces, self.edges)
 
     def _separations(self, idx, is_vt, separation: float) -> np.ndarray:
         """CCD separation of each stencil: one-ring neighbours (a seam or crease folded flat, which
