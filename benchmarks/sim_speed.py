@@ -63,8 +63,9 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--episodes", type=int, default=8)
-    ap.add_argument("--repeats", type=int, default=3)
-    ap.add_argument("--mujoco-repeats", type=int, nargs=2, default=(3, 1), metavar=("N25", "N50"),
+    # Best of 5 on both sides: on this shared VM a run's rate moves by 5-10%, and best of 3 still drifts.
+    ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--mujoco-repeats", type=int, nargs=2, default=(5, 1), metavar=("N25", "N50"),
                     help="MuJoCo repeats at 25x25 and 50x50 (one 50x50 MuJoCo run takes minutes)")
     args = ap.parse_args()
     params = load_params(args.params)
