@@ -185,8 +185,9 @@ def test_a_failed_step_is_redone_as_two_half_steps(cloth_template, sim_params):
                    linear_velocity=np.array([0.05, 0.0, 0.0]))
     x, v = _flat(cloth_template, 2e-3), np.zeros((cloth_template.n_vertices, 3))
     pinned, target = np.array([0]), x[[0]] + [0.0, 0.0, 0.03]
-    solver._failed = lambda *_: True  # only the whole step fails; its halves are checked as usual
-    x1, v1, wrenches = solver.step(x.copy(), v.copy(), [box], pinned, target)
+    solver._failed = lambda y, _: y is not start  # only the whole step fails; its halves are checked as usual
+    start = x.copy()
+    x1, v1, wrenches = solver.step(start, v.copy(), [box], pinned, target)
     xm, vm, w1 = half.step(x.copy(), v.copy(), [box], pinned, 0.5 * (x[[0]] + target))
     x2, v2, w2 = half.step(xm, vm, [box.advanced(0.5 * params.dt_s)], pinned, target)
     assert solver.last_subdivisions == 1
@@ -195,3 +196,16 @@ def test_a_failed_step_is_redone_as_two_half_steps(cloth_template, sim_params):
     np.testing.assert_allclose(x1[0], target[0])
     np.testing.assert_allclose(wrenches[0][0], 0.5 * (w1[0][0] + w2[0][0]))  # the step's mean force
     assert wrenches[0][0][2] > 0  # what the cloth receives: the table holds it up
+
+
+def test_a_step_from_a_state_that_already_fails_is_not_halved(cloth_template, sim_params):
+    solver = ClothSolver(cloth_template.vertices, cloth_template.faces, cloth_template.edges, cloth_template.mass,
+                         cloth_params(sim_params))
+    x, v = _flat(cloth_template, 2e-3), np.zeros((cloth_template.n_vertices, 3))
+    far = x[[0]] + [0.5, 0.0, 0.0]  # a pinned corner half a metre out: no step size lets the cloth follow
+    assert solver.params.max_subdivisions > 0
+    x1, v1, _ = solver.step(x, v, [], np.array([0]), 0.5 * (x[[0]] + far))
+    assert solver.last_subdivisions > 0 and solver._failed(x1, [])  # this step caused the failure: halved
+    x2, _, _ = solver.step(x1, v1, [], np.array([0]), far)
+    assert solver.last_subdivisions == 0 and solver._failed(x2, [])  # this one inherited it: taken whole
+    np.testing.assert_allclose(x2[0], far[0])

@@ -214,7 +214,9 @@ class ClothSolver:
 
         A step whose end state overstretches an edge beyond twice the strain limit or leaves a vertex
         deeper in a collider than the margin is redone as two half steps (the pins moving halfway, the
-        colliders moving on by their velocity), at most max_subdivisions deep.
+        colliders moving on by their velocity), at most max_subdivisions deep. A step that starts from a
+        state that already fails these checks is taken whole: halving cannot undo a failure the step did
+        not cause (a pin dragged where the cloth cannot follow), and would only repeat it 15 times over.
 
         warm: the contact forces of the previous step of the same cloth (a dict this call reads and
         refills; a scene keeps its own); None starts every contact from zero.
@@ -225,7 +227,7 @@ class ClothSolver:
         carried = dict(warm) if warm is not None else None
         out = self._step(x, v, colliders, pinned, pin_targets, warm)
         self.last_subdivisions = 0
-        if p.max_subdivisions <= 0 or not self._failed(out[0], colliders):
+        if p.max_subdivisions <= 0 or not self._failed(out[0], colliders) or self._failed(x, colliders):
             return out
         half = self._half_solver()
         if warm is not None:
