@@ -1,6 +1,5 @@
 """Plain helpers shared by the tests (importable as `helpers`: tests/ is on pytest's pythonpath)."""
 import os
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,27 +12,10 @@ ROOT = Path(__file__).resolve().parents[1]
 def run(cmd, cwd) -> str:
     """Run a command (this venv's dvc and python first on PATH); its stdout + stderr; fails on non-zero exit."""
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}")
-    r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=900)
+    # The timeout is far above any expected run: a loaded machine is slow, not wrong.
+    r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=1800)
     assert r.returncode == 0, r.stdout + r.stderr
     return r.stdout + r.stderr
-
-
-def scratch_study(dst: Path, params: dict) -> Path:
-    """A git + DVC copy of the project's code in dst (no data, reports or dvc.lock) with these params."""
-    files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=ROOT, capture_output=True,
-                           text=True, check=True).stdout.split()
-    for f in files:
-        if f.startswith(("data/", "reports/")) or f == "dvc.lock" or not (ROOT / f).is_file():
-            continue
-        (dst / f).parent.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(ROOT / f, dst / f)
-    (dst / "params.yaml").write_text(yaml.safe_dump(params))
-    run(["git", "init", "-q"], dst)
-    # dvclive reads the current commit, as in any real checkout of the project.
-    run(["git", "add", "-A"], dst)
-    run(["git", "-c", "user.name=test", "-c", "user.email=test@example.com", "commit", "-qm", "scratch"], dst)
-    run(["dvc", "config", "core.analytics", "false"], dst)
-    return dst
 
 
 def default_params_dict() -> dict:

@@ -22,7 +22,14 @@ def _set(d, dotted, value):
         d[last] = value
 
 
-_DELETE = object()
+class _Delete:
+    """Marks a key to delete; its repr is the same in every process (pytest-xdist compares test ids)."""
+
+    def __repr__(self):
+        return "<deleted>"
+
+
+_DELETE = _Delete()
 
 BAD = [
     ("simulate.episodes", -3, "greater than or equal to 1"),

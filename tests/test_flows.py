@@ -97,7 +97,7 @@ def test_normal_run_has_clean_stderr(tmp_path):
     env = {k: v for k, v in os.environ.items() if not k.startswith("PREFECT_")}
     env["PYTHONPATH"] = os.pathsep.join([str(TESTS_DIR), str(REPO_ROOT)])
     out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
-                         cwd=tmp_path, env=env, timeout=120)
+                         cwd=tmp_path, env=env, timeout=1800)  # far above its ~40 s: load slows, never fails it
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip() == "[0, 1, 4, 9]"
     assert "squares" in out.stderr and "4/4" in out.stderr

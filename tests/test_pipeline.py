@@ -1,54 +1,44 @@
-"""A tiny end-to-end `dvc repro` in a scratch copy of the project."""
+"""The tiny study end to end (tests/study.py: built once per run by `dvc repro`, shared by these tests), and
+what a change to it reruns (in a clone of it that shares its DVC cache)."""
 import json
+import shutil
 
-import pytest
 import yaml
-from helpers import run, scratch_study, tiny_params_dict
+from helpers import run
+from study import GARMENTS, LONG_SLEEVE, STEPS, set_params, stages_run
 
 from uniclothdiff.data import read_episodes, read_observations
 
 
-@pytest.fixture(scope="module")
-def project(tmp_path_factory):
-    d = tiny_params_dict()
-    d["garments"] = ["cloth"]
-    return scratch_study(tmp_path_factory.mktemp("study"), d)
-
-
-def test_dvc_repro_runs_the_study_and_a_second_repro_is_a_no_op(project):
-    out = run(["dvc", "repro"], project)
+def test_dvc_repro_runs_the_study_and_a_second_repro_is_a_no_op(finished_study):
+    out, project = finished_study.first_repro, finished_study.root
     assert "Traceback" not in out and "ERROR" not in out
     episodes = list(read_episodes(project / "data" / "simulate" / "cloth"))
     assert len(episodes) == 4
     # Two perception states, plus the first two frames of the one held-out episode.
     assert len(list(read_observations(project / "data" / "fuse" / "cloth"))) == 2 + 2
-    again = run(["dvc", "repro"], project)
-    assert "Running stage" not in again
+    assert "Running stage" not in finished_study.second_repro
 
 
-def test_changing_the_episode_count_reruns_only_simulate(project):
-    p = yaml.safe_load((project / "params.yaml").read_text())
-    p["simulate"]["episodes"] = 5
-    (project / "params.yaml").write_text(yaml.safe_dump(p))
-    out = run(["dvc", "repro"], project)
-    assert "Running stage 'simulate@cloth'" in out
-    assert "Running stage 'assets'" not in out
-    assert len(list(read_episodes(project / "data" / "simulate" / "cloth"))) == 5
+def test_a_long_sleeve_garment_runs_from_assets_to_the_report(finished_study):
+    """A garment whose key holds a hyphen: every stage of it ran, and the report has its rows."""
+    project, g = finished_study.root, LONG_SLEEVE
+    ran = stages_run(finished_study.first_repro)
+    for stage in ("assets", f"simulate@{g}", f"fuse@{g}", f"train_dpm@{g}-diffusion", f"train_dpm@{g}-regression",
+                  f"train_ddm@{g}-diffusion", f"train_ddm@{g}-regression", f"train_gnn@{g}",
+                  f"train_template_fit@{g}", f"evaluate@{g}", f"plan@{g}", "deploy", "report"):
+        assert stage in ran, stage
+    metrics = project / "reports" / "metrics" / g
+    assert json.loads((metrics / "dynamics_gt.json").read_text())["horizon"] >= 1
+    assert (metrics / "plan.json").exists()
+    assert f"| {g} |" in (project / "reports" / "tables.md").read_text()
+    bundle = json.loads((project / "models" / "bundle" / "manifest.json").read_text())
+    assert list(bundle["garments"]) == list(GARMENTS)
+    assert {f"{g}/{kind}/model.safetensors" for g in GARMENTS for kind in ("dpm", "ddm")} <= set(bundle["files"])
 
 
-def test_changing_a_camera_parameter_reruns_fuse_and_not_simulate(project):
-    p = yaml.safe_load((project / "params.yaml").read_text())
-    p["fuse"]["cameras"] = 2
-    (project / "params.yaml").write_text(yaml.safe_dump(p))
-    out = run(["dvc", "repro"], project)
-    assert "Running stage 'fuse@cloth'" in out
-    assert "Running stage 'simulate@cloth'" not in out and "Running stage 'assets'" not in out
-    obs = list(read_observations(project / "data" / "fuse" / "cloth"))
-    assert obs and all(o.cameras.shape[0] == 2 for o in obs)
-    assert (project / "reports" / "figures" / "fuse_cloth.png").stat().st_size > 0
-
-
-def test_all_four_models_are_trained_with_ema_weights_and_dvclive_curves(project):
+def test_all_four_models_are_trained_with_ema_weights_and_dvclive_curves(finished_study):
+    project = finished_study.root
     for kind in ("dpm", "ddm"):
         for variant in ("diffusion", "regression"):
             model = project / "models" / kind / f"cloth-{variant}"
@@ -56,10 +46,11 @@ def test_all_four_models_are_trained_with_ema_weights_and_dvclive_curves(project
             live = project / "reports" / "live" / f"train_{kind}-cloth-{variant}" / "plots" / "metrics"
             assert (live / "train" / "loss.tsv").exists()
             metrics = json.loads((project / "reports" / "metrics" / f"train_{kind}-cloth-{variant}.json").read_text())
-            assert metrics["steps"] == 4
+            assert metrics["steps"] == STEPS
 
 
-def test_baselines_are_trained_and_evaluate_writes_every_table(project):
+def test_baselines_are_trained_and_evaluate_writes_every_table(finished_study):
+    project = finished_study.root
     for kind in ("gnn", "template_fit"):
         assert (project / "models" / kind / "cloth" / "model.safetensors").exists()
     metrics = project / "reports" / "metrics" / "cloth"
@@ -86,7 +77,8 @@ def test_baselines_are_trained_and_evaluate_writes_every_table(project):
     assert "dynamics_gt_cloth" in plots["data"] and "dynamics_perceived_cloth" in plots["data"]
 
 
-def test_plan_writes_the_manipulation_tables_and_curves(project):
+def test_plan_writes_the_manipulation_tables_and_curves(finished_study):
+    project = finished_study.root
     plan = json.loads((project / "reports" / "metrics" / "cloth" / "plan.json").read_text())
     assert plan["table2_task_occlusion"]["pull"]["self"]["trials"] == 1  # tiny: 1 trial per task
     assert set(plan["table3_variants"]) == {f"{d}+{p}" for d in ("ddm", "transformer", "gnn")
@@ -103,7 +95,8 @@ def test_plan_writes_the_manipulation_tables_and_curves(project):
     assert rates[0] == "threshold_mm,success_rate" and len(rates) == 1 + len(plan["success_vs_threshold"])
 
 
-def test_report_writes_every_table_and_figure_from_therun(project):
+def test_report_writes_every_table_and_figure_from_therun(finished_study, tmp_path):
+    project = finished_study.root
     md = (project / "reports" / "tables.md").read_text()
     for heading in ("## Table 1", "## Table 2", "## Table 3", "## Table 4", "## Table 5", "## Ratios"):
         assert heading in md
@@ -111,8 +104,9 @@ def test_report_writes_every_table_and_figure_from_therun(project):
     lock = yaml.safe_load((project / "dvc.lock").read_text())["stages"]
     paths = [e["path"] for s in lock.values() for key in ("deps", "outs") for e in s.get(key, [])]
     assert "reports/tables.md" in paths and not any(p.startswith("reports/timings") for p in paths)
-    run(["python", "-m", "uniclothdiff.cli", "timings", "--reports", "reports"], project)
-    timings = (project / "reports" / "timings.md").read_text()
+    shutil.copytree(project / "reports" / "timings", tmp_path / "timings")  # (the verb writes beside them)
+    run(["python", "-m", "uniclothdiff.cli", "timings", "--reports", str(tmp_path)], project)
+    timings = (tmp_path / "timings.md").read_text()
     assert "| simulate@cloth |" in timings and "| train_dpm@cloth-diffusion |" in timings and "| report |" in timings
     assert "| simulate@cloth |" not in md and "(timings.md)" in md and "wall_s" not in md
     t4 = md.split("## Table 4")[1].split("## Table 5")[0]
@@ -124,55 +118,6 @@ def test_report_writes_every_table_and_figure_from_therun(project):
         assert f"figures/results/{name}.png" in md
     plots = json.JSONDecoder().raw_decode(run(["dvc", "plots", "show", "--json"], project))[0]
     assert any("figures/results/planning.png" in key for key in plots["data"])
-
-
-def test_changing_the_ddm_learning_rate_retrains_only_the_ddms(project):
-    p = yaml.safe_load((project / "params.yaml").read_text())
-    p["ddm"]["lr"] = 5e-4
-    (project / "params.yaml").write_text(yaml.safe_dump(p))
-    out = run(["dvc", "repro"], project)
-    assert "Running stage 'train_ddm@cloth-diffusion'" in out and "Running stage 'train_ddm@cloth-regression'" in out
-    assert "Running stage 'train_dpm" not in out and "Running stage 'fuse" not in out
-    assert "Running stage 'train_gnn" not in out and "Running stage 'train_template_fit" not in out
-    assert "Running stage 'evaluate@cloth'" in out and "Running stage 'plan@cloth'" in out
-
-
-def _stages_run(out: str) -> set[str]:
-    return {line.split("'")[1] for line in out.splitlines() if line.startswith("Running stage '")}
-
-
-def test_an_inference_knob_reruns_only_evaluation_planning_and_what_follows(project):
-    out = run(["dvc", "exp", "run", "-S", "ddm.commit=1"], project)
-    assert {"evaluate@cloth", "plan@cloth"} <= _stages_run(out) <= {"evaluate@cloth", "plan@cloth", "deploy", "report"}
-
-
-def test_a_diffusion_recipe_change_retrains_no_regression_model(project):
-    out = run(["dvc", "exp", "run", "-S", "dpm.diffusion.schedule=cosine"], project)
-    ran = _stages_run(out)
-    assert "train_dpm@cloth-diffusion" in ran
-    assert not any(s.startswith(("train_dpm@cloth-regression", "train_ddm", "train_gnn", "train_template_fit"))
-                   for s in ran)
-
-
-def test_metrics_are_study_numbers_without_timings_or_strings(project):
-    shown = json.JSONDecoder().raw_decode(run(["dvc", "metrics", "show", "--json"], project))[0]
-    files = {f: v["data"] for rev in shown.values() for f, v in rev["data"].items()}
-    assert files and not any(f.startswith("reports/timings") for f in files)
-
-    def leaves(x, key=""):
-        if isinstance(x, dict):
-            for k, v in x.items():
-                yield from leaves(v, k)
-        elif isinstance(x, list):
-            for v in x:
-                yield from leaves(v, key)
-        else:
-            yield key, x
-
-    for f, data in files.items():
-        for key, value in leaves(data):
-            assert not isinstance(value, str), (f, key, value)
-            assert "wall" not in key and not key.endswith("_s"), (f, key)
 
 
 def _exp_revs(shown) -> dict[str, dict]:
@@ -192,11 +137,14 @@ def _exp_revs(shown) -> dict[str, dict]:
     return out
 
 
-def test_queued_experiments_run_their_own_code_and_params(project):
-    """`dvc exp run --queue` runs each experiment in a copy of the repository: it must import the copy's
+def test_queued_experiments_run_their_own_code_and_params(study_copy):
+    """(The longest of the clone tests: first of them, for the two workers' balance.)
+
+    `dvc exp run --queue` runs each experiment in a copy of the repository: it must import the copy's
     package (the code DVC hashed), not the installed one (tests run with an editable install elsewhere)."""
     import time
 
+    project = study_copy
     stage = project / "uniclothdiff" / "report" / "stage.py"
     original = stage.read_text()
     title = "# Results of this run, next to the paper's"
@@ -206,9 +154,12 @@ def test_queued_experiments_run_their_own_code_and_params(project):
     stage.write_text(original)
     run(["dvc", "exp", "run", "--queue", "--name", "params", "-S", "evaluate.emd_points=32", "report"], project)
     run(["dvc", "queue", "start", "--jobs", "1"], project)
-    deadline = time.time() + 600
-    while any(w in run(["dvc", "queue", "status"], project) for w in ("Queued", "Running")):
-        assert time.time() < deadline, run(["dvc", "queue", "status"], project)
+    deadline = time.time() + 1800  # far above the minute or two it takes
+    while any(w in (status := run(["dvc", "queue", "status"], project)) for w in ("Queued", "Running")):
+        assert time.time() < deadline, status
+        if "Running" not in status and "Worker status: 0 active" in status:
+            # DVC's worker can exit on a status check that finds no task while one is still queued.
+            run(["dvc", "queue", "start", "--jobs", "1"], project)
         time.sleep(2)
     status = run(["dvc", "queue", "status"], project)
     assert "Failed" not in status, status + run(["dvc", "queue", "logs", "code"], project)
@@ -221,3 +172,66 @@ def test_queued_experiments_run_their_own_code_and_params(project):
     params = {name: exps[name]["data"]["params"]["params.yaml"]["data"]["evaluate"]["emd_points"]
               for name in ("code", "params")}
     assert params["params"] == 32 and params["code"] != 32
+
+
+def test_changing_the_episode_count_reruns_only_simulate(study_copy):
+    set_params(study_copy, lambda p: p["simulate"].update(episodes=5))
+    out = run(["dvc", "repro", "simulate@cloth"], study_copy)
+    assert stages_run(out) == {"simulate@cloth"}  # not assets, nor the other garment's
+    assert len(list(read_episodes(study_copy / "data" / "simulate" / "cloth"))) == 5
+
+
+def test_changing_a_camera_parameter_reruns_fuse_and_not_simulate(study_copy):
+    set_params(study_copy, lambda p: p["fuse"].update(cameras=2))
+    (study_copy / "reports" / "figures" / "fuse_cloth.png").unlink()
+    out = run(["dvc", "repro", "fuse@cloth"], study_copy)
+    assert stages_run(out) == {"fuse@cloth"}
+    obs = list(read_observations(study_copy / "data" / "fuse" / "cloth"))
+    assert obs and all(o.cameras.shape[0] == 2 for o in obs)
+    assert (study_copy / "reports" / "figures" / "fuse_cloth.png").stat().st_size > 0
+
+
+# The change tests below reproduce evaluate and plan of the cloth, the stages that read every model of a
+# garment: every train stage the change reaches runs before them, and none other does.
+TARGETS = ["evaluate@cloth", "plan@cloth"]
+
+
+def test_changing_the_ddm_learning_rate_retrains_only_the_ddms(study_copy):
+    set_params(study_copy, lambda p: p["ddm"].update(lr=5e-4))
+    ran = stages_run(run(["dvc", "repro", *TARGETS], study_copy))
+    assert ran == {"train_ddm@cloth-diffusion", "train_ddm@cloth-regression", *TARGETS}
+    # ... and the rest of what follows is out of date (deploy and the report read the DDMs too).
+    status = run(["dvc", "status"], study_copy)
+    assert "deploy:" in status and "report:" in status and "train_ddm@long-sleeve-diffusion:" in status
+
+
+def test_an_inference_knob_reruns_only_evaluation_planning_and_what_follows(study_copy):
+    out = run(["dvc", "exp", "run", "-S", "ddm.commit=1", *TARGETS], study_copy)
+    assert stages_run(out) == set(TARGETS)
+
+
+def test_a_diffusion_recipe_change_retrains_no_regression_model(study_copy):
+    out = run(["dvc", "exp", "run", "-S", "dpm.diffusion.schedule=cosine", "evaluate@cloth"], study_copy)
+    assert stages_run(out) == {"train_dpm@cloth-diffusion", "evaluate@cloth"}
+
+
+def test_metrics_are_study_numbers_without_timings_or_strings(finished_study):
+    project = finished_study.root
+    shown = json.JSONDecoder().raw_decode(run(["dvc", "metrics", "show", "--json"], project))[0]
+    files = {f: v["data"] for rev in shown.values() for f, v in rev["data"].items()}
+    assert files and not any(f.startswith("reports/timings") for f in files)
+
+    def leaves(x, key=""):
+        if isinstance(x, dict):
+            for k, v in x.items():
+                yield from leaves(v, k)
+        elif isinstance(x, list):
+            for v in x:
+                yield from leaves(v, key)
+        else:
+            yield key, x
+
+    for f, data in files.items():
+        for key, value in leaves(data):
+            assert not isinstance(value, str), (f, key, value)
+            assert "wall" not in key and not key.endswith("_s"), (f, key)

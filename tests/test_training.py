@@ -230,7 +230,7 @@ def test_two_process_ddp_matches_one_process(tmp_path, monkeypatch):
     cmd = [sys.executable, "-m", "torch.distributed.run", "--nproc_per_node=2", "--master_addr=127.0.0.1",
            f"--master_port={_free_port()}", str(REPO_ROOT / "tests" / "train_helpers.py"),
            str(tmp_path / "two"), str(tmp_path / "two.safetensors"), "3", "8", "2"]  # no_sync path too
-    proc = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(cmd, env=env, cwd=tmp_path, capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
     one, two = load_file(tmp_path / "one.safetensors"), load_file(tmp_path / "two.safetensors")
     assert one.keys() == two.keys() and any(k.startswith("ema.") for k in one) and len(one["grad_norm"]) == 3

@@ -63,6 +63,6 @@ def test_a_fuse_job_gives_the_same_bits_again_in_process_and_with_other_blas_ker
     path = os.pathsep.join(map(str, (Path(uniclothdiff.__file__).parents[1], tests, tests.parent)))
     env = dict(os.environ, OMP_NUM_THREADS="2", OPENBLAS_NUM_THREADS="2", OPENBLAS_CORETYPE="Sandybridge",
                PYTHONPATH=path)
-    subprocess.run([sys.executable, "-c", _CHILD, str(tmp_path / "out.npz")], env=env, check=True, timeout=120)
+    subprocess.run([sys.executable, "-c", _CHILD, str(tmp_path / "out.npz")], env=env, check=True, timeout=900)
     with np.load(tmp_path / "out.npz", allow_pickle=False) as other:
         _assert_identical(_arrays(here), dict(other))

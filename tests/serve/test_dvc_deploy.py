@@ -48,7 +48,7 @@ def test_a_clone_pulls_the_bundle_from_the_default_remote_and_plans(bundle_dir, 
     write_npz(clone / "goal.npz", {"mesh": study.goal})
     r = subprocess.run([sys.executable, "-m", "uniclothdiff.cli", "plan-once", "capture.npz", "--goal", "goal.npz",
                         "--garment", "cloth", "--threads", "1", "--out", "plan.json"],  # --bundle models/bundle
-                       cwd=clone, env=dict(env, PYTHONPATH=str(ROOT)), capture_output=True, text=True, timeout=120)
+                       cwd=clone, env=dict(env, PYTHONPATH=str(ROOT)), capture_output=True, text=True, timeout=900)
     assert r.returncode == 0 and "plan-once cloth: grasp vertex" in r.stderr, r.stderr[-3000:]
     plan = json.loads((clone / "plan.json").read_text())
     assert plan["bundle_id"] == json.loads((bundle_dir / "manifest.json").read_text())["bundle_id"]

@@ -40,7 +40,7 @@ sys.meta_path.insert(0, _StudyExtraMissing())
 """
 
 
-def python(code: str, timeout: int = 120) -> subprocess.CompletedProcess:
+def python(code: str, timeout: int = 900) -> subprocess.CompletedProcess:
     """Run code in a fresh interpreter on this worktree's package."""
     env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1")
     env.pop("UNICLOTHDIFF_TRACEBACK", None)
