@@ -3,14 +3,36 @@ stages:
   assets:
     cmd: python stages/assets.py --params params.yaml --out data/assets --timing reports/timings/assets.json
     deps:
-      - stages/assets.py
       - stages/_run.py
+      - stages/assets.py
       - uniclothdiff/__init__.py
-      - uniclothdiff/cli.py
-      - uniclothdiff/config.py
-      - uniclothdiff/config_models.py
       - uniclothdiff/assets
-      - uniclothdiff/data
+      - uniclothdiff/cli.py
+      - uniclothdiff/cli_options.py
+      - uniclothdiff/config.py
+      - uniclothdiff/data/__init__.py
+      - uniclothdiff/data/config.py
+      - uniclothdiff/data/episodes.py
+      - uniclothdiff/data/npz.py
+      - uniclothdiff/data/observations.py
+      - uniclothdiff/evaluation/__init__.py
+      - uniclothdiff/evaluation/config.py
+      - uniclothdiff/kinds/__init__.py
+      - uniclothdiff/kinds/config.py
+      - uniclothdiff/models/__init__.py
+      - uniclothdiff/models/config.py
+      - uniclothdiff/perception/__init__.py
+      - uniclothdiff/perception/config.py
+      - uniclothdiff/planning/__init__.py
+      - uniclothdiff/planning/config.py
+      - uniclothdiff/registry.py
+      - uniclothdiff/section.py
+      - uniclothdiff/serve/__init__.py
+      - uniclothdiff/serve/config.py
+      - uniclothdiff/sim/__init__.py
+      - uniclothdiff/sim/config.py
+      - uniclothdiff/train/__init__.py
+      - uniclothdiff/train/config.py
     params:
       - seed
       - garments
@@ -25,17 +47,42 @@ stages:
         python stages/simulate.py --garment ${item} --assets data/assets --out data/simulate
         --timing reports/timings/simulate-${item}.json
       deps:
-        - stages/simulate.py
         - stages/_run.py
+        - stages/simulate.py
         - uniclothdiff/__init__.py
+        - uniclothdiff/assets/__init__.py
+        - uniclothdiff/assets/config.py
+        - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/template.py
         - uniclothdiff/cli.py
+        - uniclothdiff/cli_options.py
         - uniclothdiff/config.py
-        - uniclothdiff/config_models.py
-        - uniclothdiff/assets
-        - uniclothdiff/data
+        - uniclothdiff/data/__init__.py
+        - uniclothdiff/data/config.py
+        - uniclothdiff/data/episodes.py
+        - uniclothdiff/data/npz.py
+        - uniclothdiff/data/observations.py
+        - uniclothdiff/evaluation/__init__.py
+        - uniclothdiff/evaluation/config.py
         - uniclothdiff/flows.py
+        - uniclothdiff/kinds/__init__.py
+        - uniclothdiff/kinds/config.py
+        - uniclothdiff/models/__init__.py
+        - uniclothdiff/models/config.py
+        - uniclothdiff/perception/__init__.py
+        - uniclothdiff/perception/config.py
+        - uniclothdiff/planning/__init__.py
+        - uniclothdiff/planning/config.py
+        - uniclothdiff/registry.py
+        - uniclothdiff/section.py
         - uniclothdiff/seeds.py
+        - uniclothdiff/serve/__init__.py
+        - uniclothdiff/serve/config.py
         - uniclothdiff/sim
+        - uniclothdiff/train/__init__.py
+        - uniclothdiff/train/config.py
         - data/assets/${item}.npz
       params:
         - seed
@@ -50,17 +97,51 @@ stages:
         python stages/fuse.py --garment ${item} --assets data/assets --simulate data/simulate
         --out data/fuse --figure reports/figures/fuse_${item}.png --timing reports/timings/fuse-${item}.json
       deps:
-        - stages/fuse.py
         - stages/_run.py
+        - stages/fuse.py
         - uniclothdiff/__init__.py
+        - uniclothdiff/assets/__init__.py
+        - uniclothdiff/assets/config.py
+        - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/template.py
         - uniclothdiff/cli.py
+        - uniclothdiff/cli_options.py
         - uniclothdiff/config.py
-        - uniclothdiff/config_models.py
-        - uniclothdiff/assets
-        - uniclothdiff/data
+        - uniclothdiff/data/__init__.py
+        - uniclothdiff/data/config.py
+        - uniclothdiff/data/episodes.py
+        - uniclothdiff/data/npz.py
+        - uniclothdiff/data/observations.py
+        - uniclothdiff/evaluation/__init__.py
+        - uniclothdiff/evaluation/config.py
         - uniclothdiff/flows.py
-        - uniclothdiff/perception
+        - uniclothdiff/kinds/__init__.py
+        - uniclothdiff/kinds/config.py
+        - uniclothdiff/models/__init__.py
+        - uniclothdiff/models/config.py
+        - uniclothdiff/perception/__init__.py
+        - uniclothdiff/perception/cameras.py
+        - uniclothdiff/perception/config.py
+        - uniclothdiff/perception/dataset.py
+        - uniclothdiff/perception/exact.py
+        - uniclothdiff/perception/figure.py
+        - uniclothdiff/perception/fusion.py
+        - uniclothdiff/perception/occluders.py
+        - uniclothdiff/perception/raycast.py
+        - uniclothdiff/perception/sensor.py
+        - uniclothdiff/planning/__init__.py
+        - uniclothdiff/planning/config.py
+        - uniclothdiff/registry.py
+        - uniclothdiff/section.py
         - uniclothdiff/seeds.py
+        - uniclothdiff/serve/__init__.py
+        - uniclothdiff/serve/config.py
+        - uniclothdiff/sim/__init__.py
+        - uniclothdiff/sim/config.py
+        - uniclothdiff/train/__init__.py
+        - uniclothdiff/train/config.py
         - data/assets/${item}.npz
         - data/simulate/${item}
       params:
@@ -82,23 +163,46 @@ stages:
       --live reports/live/train_dpm-${item.garment}-${item.variant}
       --timing reports/timings/train_dpm-${item.garment}-${item.variant}.json
     deps:
-      - stages/train_dpm.py
       - stages/_run.py
+      - stages/train_dpm.py
       - uniclothdiff/__init__.py
+      - uniclothdiff/assets/__init__.py
+      - uniclothdiff/assets/config.py
+      - uniclothdiff/assets/garments.py
+      - uniclothdiff/assets/mesh_import.py
+      - uniclothdiff/assets/patches.py
+      - uniclothdiff/assets/template.py
       - uniclothdiff/cli.py
+      - uniclothdiff/cli_options.py
       - uniclothdiff/config.py
-      - uniclothdiff/config_models.py
-      - uniclothdiff/assets
-      - uniclothdiff/baselines/__init__.py
-      - uniclothdiff/baselines/gnn.py
-      - uniclothdiff/baselines/template_fit.py
-      - uniclothdiff/checkpoint.py
       - uniclothdiff/data
-      - uniclothdiff/fitting.py
-      - uniclothdiff/models
+      - uniclothdiff/evaluation/__init__.py
+      - uniclothdiff/evaluation/config.py
+      - uniclothdiff/kinds/__init__.py
+      - uniclothdiff/kinds/config.py
+      - uniclothdiff/kinds/dpm.py
+      - uniclothdiff/models/__init__.py
+      - uniclothdiff/models/blocks.py
+      - uniclothdiff/models/config.py
+      - uniclothdiff/models/decoder.py
+      - uniclothdiff/models/diffusion.py
+      - uniclothdiff/models/embeddings.py
+      - uniclothdiff/models/networks.py
+      - uniclothdiff/models/point_encoder.py
+      - uniclothdiff/models/predictors.py
+      - uniclothdiff/models/tokenizer.py
+      - uniclothdiff/perception/__init__.py
+      - uniclothdiff/perception/config.py
+      - uniclothdiff/planning/__init__.py
+      - uniclothdiff/planning/config.py
       - uniclothdiff/registry.py
+      - uniclothdiff/section.py
       - uniclothdiff/seeds.py
-      - uniclothdiff/training.py
+      - uniclothdiff/serve/__init__.py
+      - uniclothdiff/serve/config.py
+      - uniclothdiff/sim/__init__.py
+      - uniclothdiff/sim/config.py
+      - uniclothdiff/train
       - data/assets/${item.garment}.npz
       - data/fuse/${item.garment}
     params:
@@ -140,23 +244,46 @@ stages:
       --live reports/live/train_ddm-${item.garment}-${item.variant}
       --timing reports/timings/train_ddm-${item.garment}-${item.variant}.json
     deps:
-      - stages/train_ddm.py
       - stages/_run.py
+      - stages/train_ddm.py
       - uniclothdiff/__init__.py
+      - uniclothdiff/assets/__init__.py
+      - uniclothdiff/assets/config.py
+      - uniclothdiff/assets/garments.py
+      - uniclothdiff/assets/mesh_import.py
+      - uniclothdiff/assets/patches.py
+      - uniclothdiff/assets/template.py
       - uniclothdiff/cli.py
+      - uniclothdiff/cli_options.py
       - uniclothdiff/config.py
-      - uniclothdiff/config_models.py
-      - uniclothdiff/assets
-      - uniclothdiff/baselines/__init__.py
-      - uniclothdiff/baselines/gnn.py
-      - uniclothdiff/baselines/template_fit.py
-      - uniclothdiff/checkpoint.py
       - uniclothdiff/data
-      - uniclothdiff/fitting.py
-      - uniclothdiff/models
+      - uniclothdiff/evaluation/__init__.py
+      - uniclothdiff/evaluation/config.py
+      - uniclothdiff/kinds/__init__.py
+      - uniclothdiff/kinds/config.py
+      - uniclothdiff/kinds/ddm.py
+      - uniclothdiff/models/__init__.py
+      - uniclothdiff/models/blocks.py
+      - uniclothdiff/models/config.py
+      - uniclothdiff/models/decoder.py
+      - uniclothdiff/models/diffusion.py
+      - uniclothdiff/models/embeddings.py
+      - uniclothdiff/models/networks.py
+      - uniclothdiff/models/point_encoder.py
+      - uniclothdiff/models/predictors.py
+      - uniclothdiff/models/tokenizer.py
+      - uniclothdiff/perception/__init__.py
+      - uniclothdiff/perception/config.py
+      - uniclothdiff/planning/__init__.py
+      - uniclothdiff/planning/config.py
       - uniclothdiff/registry.py
+      - uniclothdiff/section.py
       - uniclothdiff/seeds.py
-      - uniclothdiff/training.py
+      - uniclothdiff/serve/__init__.py
+      - uniclothdiff/serve/config.py
+      - uniclothdiff/sim/__init__.py
+      - uniclothdiff/sim/config.py
+      - uniclothdiff/train
       - data/assets/${item.garment}.npz
       - data/simulate/${item.garment}
     params:
@@ -199,23 +326,44 @@ stages:
         --metrics reports/metrics/train_gnn-${item}.json --live reports/live/train_gnn-${item}
         --timing reports/timings/train_gnn-${item}.json
       deps:
-        - stages/train_gnn.py
         - stages/_run.py
+        - stages/train_gnn.py
         - uniclothdiff/__init__.py
-        - uniclothdiff/cli.py
-        - uniclothdiff/config.py
-        - uniclothdiff/config_models.py
-        - uniclothdiff/assets
+        - uniclothdiff/assets/__init__.py
+        - uniclothdiff/assets/config.py
+        - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/template.py
         - uniclothdiff/baselines/__init__.py
         - uniclothdiff/baselines/gnn.py
-        - uniclothdiff/baselines/template_fit.py
-        - uniclothdiff/checkpoint.py
+        - uniclothdiff/cli.py
+        - uniclothdiff/cli_options.py
+        - uniclothdiff/config.py
         - uniclothdiff/data
-        - uniclothdiff/fitting.py
-        - uniclothdiff/models
+        - uniclothdiff/evaluation/__init__.py
+        - uniclothdiff/evaluation/config.py
+        - uniclothdiff/kinds/__init__.py
+        - uniclothdiff/kinds/config.py
+        - uniclothdiff/kinds/gnn.py
+        - uniclothdiff/models/__init__.py
+        - uniclothdiff/models/config.py
+        - uniclothdiff/models/decoder.py
+        - uniclothdiff/models/embeddings.py
+        - uniclothdiff/models/point_encoder.py
+        - uniclothdiff/models/tokenizer.py
+        - uniclothdiff/perception/__init__.py
+        - uniclothdiff/perception/config.py
+        - uniclothdiff/planning/__init__.py
+        - uniclothdiff/planning/config.py
         - uniclothdiff/registry.py
+        - uniclothdiff/section.py
         - uniclothdiff/seeds.py
-        - uniclothdiff/training.py
+        - uniclothdiff/serve/__init__.py
+        - uniclothdiff/serve/config.py
+        - uniclothdiff/sim/__init__.py
+        - uniclothdiff/sim/config.py
+        - uniclothdiff/train
         - data/assets/${item}.npz
         - data/simulate/${item}
       params:
@@ -242,23 +390,43 @@ stages:
         --metrics reports/metrics/train_template_fit-${item}.json --live reports/live/train_template_fit-${item}
         --timing reports/timings/train_template_fit-${item}.json
       deps:
-        - stages/train_template_fit.py
         - stages/_run.py
+        - stages/train_template_fit.py
         - uniclothdiff/__init__.py
-        - uniclothdiff/cli.py
-        - uniclothdiff/config.py
-        - uniclothdiff/config_models.py
-        - uniclothdiff/assets
+        - uniclothdiff/assets/__init__.py
+        - uniclothdiff/assets/config.py
+        - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/template.py
         - uniclothdiff/baselines/__init__.py
-        - uniclothdiff/baselines/gnn.py
         - uniclothdiff/baselines/template_fit.py
-        - uniclothdiff/checkpoint.py
+        - uniclothdiff/cli.py
+        - uniclothdiff/cli_options.py
+        - uniclothdiff/config.py
         - uniclothdiff/data
-        - uniclothdiff/fitting.py
-        - uniclothdiff/models
+        - uniclothdiff/evaluation/__init__.py
+        - uniclothdiff/evaluation/config.py
+        - uniclothdiff/kinds/__init__.py
+        - uniclothdiff/kinds/config.py
+        - uniclothdiff/kinds/template_fit.py
+        - uniclothdiff/models/__init__.py
+        - uniclothdiff/models/config.py
+        - uniclothdiff/models/embeddings.py
+        - uniclothdiff/models/point_encoder.py
+        - uniclothdiff/models/tokenizer.py
+        - uniclothdiff/perception/__init__.py
+        - uniclothdiff/perception/config.py
+        - uniclothdiff/planning/__init__.py
+        - uniclothdiff/planning/config.py
         - uniclothdiff/registry.py
+        - uniclothdiff/section.py
         - uniclothdiff/seeds.py
-        - uniclothdiff/training.py
+        - uniclothdiff/serve/__init__.py
+        - uniclothdiff/serve/config.py
+        - uniclothdiff/sim/__init__.py
+        - uniclothdiff/sim/config.py
+        - uniclothdiff/train
         - data/assets/${item}.npz
         - data/fuse/${item}
       params:
@@ -280,23 +448,50 @@ stages:
         python stages/evaluate.py --garment ${item} --metrics reports/metrics --plots reports/plots
         --timing reports/timings/evaluate-${item}.json
       deps:
-        - stages/evaluate.py
         - stages/_run.py
+        - stages/evaluate.py
         - uniclothdiff/__init__.py
-        - uniclothdiff/cli.py
-        - uniclothdiff/config.py
-        - uniclothdiff/config_models.py
-        - uniclothdiff/assets
+        - uniclothdiff/assets/__init__.py
+        - uniclothdiff/assets/config.py
+        - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/template.py
         - uniclothdiff/baselines
-        - uniclothdiff/checkpoint.py
+        - uniclothdiff/cli.py
+        - uniclothdiff/cli_options.py
+        - uniclothdiff/config.py
         - uniclothdiff/data
         - uniclothdiff/evaluation
+        - uniclothdiff/kinds
         - uniclothdiff/metrics.py
         - uniclothdiff/models
+        - uniclothdiff/perception/__init__.py
+        - uniclothdiff/perception/config.py
+        - uniclothdiff/planning/__init__.py
+        - uniclothdiff/planning/config.py
         - uniclothdiff/registry.py
-        - uniclothdiff/rollouts.py
+        - uniclothdiff/section.py
         - uniclothdiff/seeds.py
-        - uniclothdiff/sim
+        - uniclothdiff/serve/__init__.py
+        - uniclothdiff/serve/config.py
+        - uniclothdiff/sim/__init__.py
+        - uniclothdiff/sim/broad_phase.py
+        - uniclothdiff/sim/cloth.py
+        - uniclothdiff/sim/colliders.py
+        - uniclothdiff/sim/config.py
+        - uniclothdiff/sim/episodes.py
+        - uniclothdiff/sim/geometry.py
+        - uniclothdiff/sim/intersection.py
+        - uniclothdiff/sim/kernels.py
+        - uniclothdiff/sim/rigid.py
+        - uniclothdiff/sim/scene.py
+        - uniclothdiff/sim/self_collision.py
+        - uniclothdiff/sim/strategies.py
+        - uniclothdiff/train/__init__.py
+        - uniclothdiff/train/checkpoint.py
+        - uniclothdiff/train/config.py
+        - uniclothdiff/train/saved.py
         - data/assets/${item}.npz
         - data/simulate/${item}
         - data/fuse/${item}
@@ -332,25 +527,60 @@ stages:
         python stages/plan.py --garment ${item} --metrics reports/metrics --plots reports/plots
         --timing reports/timings/plan-${item}.json
       deps:
-        - stages/plan.py
         - stages/_run.py
+        - stages/plan.py
         - uniclothdiff/__init__.py
+        - uniclothdiff/assets/__init__.py
+        - uniclothdiff/assets/config.py
+        - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/template.py
+        - uniclothdiff/baselines/__init__.py
+        - uniclothdiff/baselines/gnn.py
+        - uniclothdiff/baselines/template_fit.py
         - uniclothdiff/cli.py
+        - uniclothdiff/cli_options.py
         - uniclothdiff/config.py
-        - uniclothdiff/config_models.py
-        - uniclothdiff/assets
-        - uniclothdiff/baselines
-        - uniclothdiff/checkpoint.py
         - uniclothdiff/data
+        - uniclothdiff/evaluation/__init__.py
+        - uniclothdiff/evaluation/config.py
         - uniclothdiff/flows.py
+        - uniclothdiff/kinds
         - uniclothdiff/metrics.py
         - uniclothdiff/models
-        - uniclothdiff/perception
+        - uniclothdiff/perception/__init__.py
+        - uniclothdiff/perception/cameras.py
+        - uniclothdiff/perception/config.py
+        - uniclothdiff/perception/dataset.py
+        - uniclothdiff/perception/exact.py
+        - uniclothdiff/perception/fusion.py
+        - uniclothdiff/perception/occluders.py
+        - uniclothdiff/perception/raycast.py
+        - uniclothdiff/perception/sensor.py
         - uniclothdiff/planning
         - uniclothdiff/registry.py
-        - uniclothdiff/rollouts.py
+        - uniclothdiff/section.py
         - uniclothdiff/seeds.py
-        - uniclothdiff/sim
+        - uniclothdiff/serve/__init__.py
+        - uniclothdiff/serve/config.py
+        - uniclothdiff/sim/__init__.py
+        - uniclothdiff/sim/broad_phase.py
+        - uniclothdiff/sim/cloth.py
+        - uniclothdiff/sim/colliders.py
+        - uniclothdiff/sim/config.py
+        - uniclothdiff/sim/episodes.py
+        - uniclothdiff/sim/geometry.py
+        - uniclothdiff/sim/intersection.py
+        - uniclothdiff/sim/kernels.py
+        - uniclothdiff/sim/rigid.py
+        - uniclothdiff/sim/scene.py
+        - uniclothdiff/sim/self_collision.py
+        - uniclothdiff/sim/strategies.py
+        - uniclothdiff/train/__init__.py
+        - uniclothdiff/train/checkpoint.py
+        - uniclothdiff/train/config.py
+        - uniclothdiff/train/saved.py
         - data/assets/${item}.npz
         - models/dpm/${item}-diffusion
         - models/dpm/${item}-regression
@@ -383,8 +613,8 @@ stages:
       --out models/bundle --metrics reports/deploy.json --provenance reports/bundle.json
       --timing reports/timings/deploy.json
     deps:
-      - stages/deploy.py
       - stages/_run.py
+      - stages/deploy.py
       - uniclothdiff
       - data/assets
       - data/fuse
@@ -411,8 +641,8 @@ stages:
       python stages/report.py --params params.yaml --reports reports --data data
       --timing reports/timings/report.json
     deps:
-      - stages/report.py
       - stages/_run.py
+      - stages/report.py
       - uniclothdiff
       - data/assets
       - data/simulate

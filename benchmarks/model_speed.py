@@ -19,9 +19,9 @@ from torch.utils.flop_counter import FlopCounterMode
 
 from uniclothdiff.assets import load_template
 from uniclothdiff.config import load_params
-from uniclothdiff.data.datasets import dynamics_splits, perception_splits
-from uniclothdiff.fitting import dynamics_prior, vertex_mse_m2
-from uniclothdiff.models.saved import build_net, load_predictor, make_predictor
+from uniclothdiff.registry import KINDS, kind_module
+from uniclothdiff.train.fitting import vertex_mse_m2
+from uniclothdiff.train.saved import load_predictor, make_net, make_predictor, model_config
 
 
 def matmul_peak_flops(n: int = 1024, repeats: int = 20) -> float:
@@ -73,19 +73,16 @@ def main() -> None:
     print(f"matmul peak ({torch.get_num_threads()} threads, fp32): {peak / 1e9:.1f} GFLOP/s")
     for kind in ("dpm", "ddm"):
         mp = getattr(params, kind)
-        if kind == "dpm":
-            ds = perception_splits(Path("data/fuse") / g, mp.val_fraction)[0]
-            extra = {}
-        else:
-            ds = dynamics_splits(Path("data/simulate") / g, mp.history, mp.future, mp.val_fraction)[0]
-            extra = {"n_history": mp.history, "n_future": mp.future}
+        data = Path(f"data/{KINDS[kind].input_stage}") / g
+        ds = kind_module(kind).training_data(params, data, template, 0.0)[0]
         batch = torch.utils.data.default_collate([ds[i % len(ds)] for i in range(mp.batch_size)])
         presets = args.presets.split(",") if args.presets else [mp.net.preset]
         for preset in presets:
-            net_params = mp.net.model_copy(update={"preset": preset, "overrides": {}}) if args.presets else mp.net
-            net = build_net(kind, net_params, template, extra)
-            pred = make_predictor(kind, net, "diffusion", ds.stats, diffusion=mp.diffusion, regression=None,
-                                  hand_radius_m=0.0, prior=dynamics_prior(params), history_noise_m=0.0)
+            config = model_config(params, kind, g, "diffusion", template, 0.0)
+            if args.presets:
+                config["net"] = {**config["net"], "preset": preset, "overrides": {}}
+            net = make_net(kind, config["net"], template, ds.stats, 0)
+            pred = make_predictor(net, ds.stats, config)
             rate, flops = training_step_rate(pred, net, batch)
             print(f"train {kind} ({preset}, {sum(p.numel() for p in net.parameters()) / 1e6:.2f}M parameters, "
                   f"batch {mp.batch_size}): {rate:.1f} samples/s, {flops / 1e9:.2f} GFLOP/s achieved, "
@@ -96,7 +93,7 @@ def main() -> None:
         print(f"sampling comparison skipped: {model_dir} not trained (run `dvc repro train_ddm@{g}-diffusion`)")
         return
     ddm = load_predictor(model_dir, template)
-    test = dynamics_splits(Path("data/simulate") / g, ddm.history, ddm.future, params.ddm.val_fraction)[2]
+    test = kind_module("ddm").training_data(params, Path("data/simulate") / g, template, 0.0)[2]
     idx = np.linspace(0, len(test) - 1, min(args.windows, len(test))).astype(int)
     raw = [test.raw(i) for i in idx]
     hist = torch.from_numpy(np.stack([r[0] for r in raw]))
@@ -104,8 +101,8 @@ def main() -> None:
     acts = torch.from_numpy(np.stack([r[2] for r in raw]))
     grasp = [r[3] for r in raw]
     rows = []
-    eta = ddm.eta  # the model's configured DDIM stochasticity (params: ddm.diffusion.eta)
-    for name, steps, e in (("DDPM-full", ddm.schedule.steps, 1.0), (f"DDIM-5 eta {eta:g}", 5, eta),
+    eta = ddm.objective.eta  # the model's configured DDIM stochasticity (params: ddm.diffusion.eta)
+    for name, steps, e in (("DDPM-full", ddm.objective.schedule.steps, 1.0), (f"DDIM-5 eta {eta:g}", 5, eta),
                            (f"DDIM-10 eta {eta:g}", 10, eta), (f"DDIM-20 eta {eta:g}", 20, eta)):
         t0 = time.perf_counter()
         out = ddm.predict(hist, grasp, acts, generator=torch.Generator().manual_seed(0), sample_steps=steps, eta=e)

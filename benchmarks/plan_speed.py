@@ -21,9 +21,9 @@ import torch
 from uniclothdiff.assets import load_template
 from uniclothdiff.config import load_params
 from uniclothdiff.data.episodes import read_episodes
-from uniclothdiff.models.saved import load_predictor
+from uniclothdiff.train.saved import load_predictor
 from uniclothdiff.planning.planner import TABLE_TOP_M, Planner, PlannerConfig, planner_config
-from uniclothdiff.rollouts import LearnedDynamics
+from uniclothdiff.models.rollouts import LearnedDynamics
 
 
 def timed_plan(planner: Planner, history, goal, seed: int) -> tuple[float, float]:
@@ -95,9 +95,9 @@ def main() -> None:
     default = planner()
     print(f"{g}: DDM {sum(p.numel() for p in ddm.net.parameters()) / 1e6:.2f}M parameters, "
           f"{template.n_vertices} vertices, {args.threads} threads")
-    m = cache_seconds(ddm, paper, history, goal, ddm.sample_steps, args.repeats)
+    m = cache_seconds(ddm, paper, history, goal, ddm.objective.sample_steps, args.repeats)
     (t, cpu), (before, before_cpu), (kept, kept_cpu) = m["after"], m["before"], m["old_kept"]
-    print(f"paper planner (5 it x 16 samples, horizon 5, DDIM-{ddm.sample_steps}), median of {args.repeats}: "
+    print(f"paper planner (5 it x 16 samples, horizon 5, DDIM-{ddm.objective.sample_steps}), median of {args.repeats}: "
           f"{t:.2f} s per replan (target <= 2 s; CPU {cpu:.2f} s); before (every frame at every step, default "
           f"allocator) {before:.2f} s (CPU {before_cpu:.2f} s): {before / t:.2f}x wall, {before_cpu / cpu:.2f}x "
           f"CPU; the old path taking turns with the new, both keeping freed memory: {kept:.2f} s (CPU "
@@ -112,10 +112,10 @@ def main() -> None:
           f"DDIM-{pp.sample_steps}): {t:.2f} s per replan")
     for n in (8, 16, 32):
         cfg = planner(iterations=5, samples=n, horizon=5, elites=min(4, n))
-        print(f"  samples {n:>2}, horizon 5: {replan_seconds(ddm, cfg, history, goal, ddm.sample_steps):.2f} s")
+        print(f"  samples {n:>2}, horizon 5: {replan_seconds(ddm, cfg, history, goal, ddm.objective.sample_steps):.2f} s")
     for h in (1, 5, 10):
         cfg = planner(iterations=5, samples=16, horizon=h, elites=4)
-        print(f"  samples 16, horizon {h:>2}: {replan_seconds(ddm, cfg, history, goal, ddm.sample_steps):.2f} s")
+        print(f"  samples 16, horizon {h:>2}: {replan_seconds(ddm, cfg, history, goal, ddm.objective.sample_steps):.2f} s")
 
 
 if __name__ == "__main__":

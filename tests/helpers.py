@@ -9,6 +9,16 @@ import yaml
 ROOT = Path(__file__).resolve().parents[1]
 
 
+def _plain_prior():
+    from uniclothdiff.data.datasets import DynamicsPrior
+
+    return DynamicsPrior(velocity=True, vertex_action=True, height=True, pin_grasp=True, residual_velocity=False)
+
+
+# The dynamics prior of the tests' hand-built models unless they say otherwise (no residual velocity).
+PLAIN_PRIOR = _plain_prior()
+
+
 def run(cmd, cwd) -> str:
     """Run a command (this venv's dvc and python first on PATH); its stdout + stderr; fails on non-zero exit."""
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}")

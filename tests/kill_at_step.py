@@ -9,7 +9,7 @@ import signal
 import sys
 from pathlib import Path
 
-import uniclothdiff.training as training
+import uniclothdiff.train.loop as training
 
 
 def main(argv: list[str]) -> None:

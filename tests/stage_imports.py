@@ -6,7 +6,9 @@ the `uniclothdiff` verb X. Of `uniclothdiff/cli.py` only what that verb runs cou
 module-level imports, `main`, `build_parser`, `_write_timing`, the verb's `cmd_*` function and
 the module functions they call (not the other verbs' `cmd_*`, which `build_parser` only names).
 Every other module counts whole: each import statement in it, also one inside a function, and the
-`__init__.py` of every package on the way.
+`__init__.py` of every package on the way. A model kind's module is imported on use
+(`registry.kind_module`): a train verb `train_K` loads kind K's module only, any other verb that calls
+kind_module may load every kind's (registry.KINDS).
 """
 from __future__ import annotations
 
@@ -65,6 +67,8 @@ def _cli_imports(root: Path, verb: str) -> set[str]:
     tree = ast.parse(path.read_text())
     funcs = {n.name: n for n in tree.body if isinstance(n, ast.FunctionDef)}
     verb_func = f"cmd_{verb.replace('-', '_')}"
+    if verb_func not in funcs and verb.startswith("train_"):
+        verb_func = "cmd_train"  # one function trains every kind (the verb's kind is in its defaults)
     todo, seen = [*CLI_ALWAYS, verb_func], set()
     while todo:
         f = todo.pop()
@@ -78,6 +82,19 @@ def _cli_imports(root: Path, verb: str) -> set[str]:
     return _imports(root, path, nodes) | {f"{PACKAGE}.cli"}
 
 
+def _calls_kind_module(tree) -> bool:
+    return any(isinstance(n, ast.Call) and getattr(n.func, "id", getattr(n.func, "attr", None)) == "kind_module"
+               for n in ast.walk(tree))
+
+
+def _kind_modules(verb: str) -> set[str]:
+    """The kind modules kind_module may load in `uniclothdiff VERB`."""
+    from uniclothdiff.registry import KINDS
+
+    mine = [k for k in KINDS.values() if verb == f"train_{k.name}"]
+    return {k.module_name for k in (mine or KINDS.values())}
+
+
 def package_modules(root: Path, verb: str) -> set[Path]:
     """Files (relative to root) of every package module that `uniclothdiff VERB` imports."""
     todo, seen = list(_with_parents(_cli_imports(root, verb))), set()
@@ -89,7 +106,10 @@ def package_modules(root: Path, verb: str) -> set[Path]:
         if m == f"{PACKAGE}.cli":
             continue  # counted by the verb only
         path = _module_path(root, m)
-        todo += list(_with_parents(_imports(root, path, ast.walk(ast.parse(path.read_text())))))
+        tree = ast.parse(path.read_text())
+        todo += list(_with_parents(_imports(root, path, ast.walk(tree))))
+        if _calls_kind_module(tree):
+            todo += list(_with_parents(_kind_modules(verb)))
     return {_module_path(root, m).relative_to(root) for m in seen}
 
 
@@ -139,3 +159,23 @@ def unused(root: Path, stages: dict[str, tuple[str, list[str]]]) -> dict[str, li
         if stale:
             out[name] = stale
     return out
+
+
+def code_deps(root: Path, cmd: str) -> list[str]:
+    """The code deps a stage command should list: its files, a package folder in place of its files where it
+    imports every module of that folder (and of the folders below it). What dvc.yaml's deps should say."""
+    _, files = stage_files(root, cmd)
+    files = {Path(f) for f in files}
+
+    def whole(folder: Path) -> bool:
+        return all(p.relative_to(root) in files for p in (root / folder).rglob("*.py"))
+
+    out = set()
+    for f in files:
+        top = f
+        for parent in f.parents:
+            if parent.parts[:1] != (PACKAGE,) or parent == Path(PACKAGE) or not whole(parent):
+                break
+            top = parent
+        out.add(top)
+    return sorted(str(p) for p in out)

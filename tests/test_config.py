@@ -7,7 +7,8 @@ import yaml
 from uniclothdiff.cli import main
 from pydantic import BaseModel
 
-from uniclothdiff.config import TRAINED_SECTIONS, ConfigError, Params, TrainingParams, load_params, parse_params
+from uniclothdiff.config import ConfigError, Params, TrainingParams, load_params, parse_params
+from uniclothdiff.registry import KINDS
 
 from helpers import ROOT, default_params_dict
 
@@ -165,12 +166,12 @@ def test_params_files_are_the_one_source_of_values_the_schema_has_no_defaults():
 
 def test_the_training_block_is_written_once_and_every_model_merges_it():
     text = (ROOT / "params.yaml").read_text()
-    assert text.count("\n  <<: *train\n") == len(TRAINED_SECTIONS) and "\ntraining: &train" in text
+    assert text.count("\n  <<: *train\n") == len(KINDS) and "\ntraining: &train" in text
     for f in ("params.yaml", "params/paper.yaml", "params/repro.yaml"):
         p = load_params(ROOT / f)
-        for kind in TRAINED_SECTIONS:  # a section holds the shared keys it does not override
+        for kind in KINDS:  # a section holds the shared keys it does not override
             assert set(TrainingParams.model_fields) <= set(type(getattr(p, kind)).model_fields)
     default = load_params(ROOT / "params.yaml")
-    assert all(getattr(default, kind).lr == default.training.lr for kind in TRAINED_SECTIONS)
+    assert all(getattr(default, kind).lr == default.training.lr for kind in KINDS)
     paper = load_params(ROOT / "params" / "paper.yaml")
     assert (paper.ddm.grad_accum, paper.gnn.grad_accum, paper.gnn.lr) == (8, 1, 1e-4)  # per-model overrides

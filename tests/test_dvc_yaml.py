@@ -28,10 +28,17 @@ def test_every_stage_lists_the_code_its_verb_imports():
 def test_import_graph_follows_the_verb_only():
     sim = package_modules(ROOT, "simulate")
     assert Path("uniclothdiff/sim/self_collision.py") in sim and Path("uniclothdiff/config.py") in sim
-    assert not any(p.parts[1] in ("models", "evaluation", "serve") for p in sim)  # other verbs' code
+    # Other verbs' code: only their params sections (config.py validates the whole file) and package inits.
+    schema = ("config.py", "__init__.py")
+    assert not any(p.parts[1] in ("models", "evaluation", "serve", "kinds", "train") and p.name not in schema
+                   for p in sim)
     gnn = package_modules(ROOT, "train_gnn")
-    assert Path("uniclothdiff/baselines/gnn.py") in gnn
-    assert not any(p.parts[1] == "sim" for p in gnn)  # training a model never loads the simulator
+    assert Path("uniclothdiff/baselines/gnn.py") in gnn and Path("uniclothdiff/kinds/gnn.py") in gnn
+    assert not any(p.parts[1] == "sim" and p.name not in schema for p in gnn)  # training never loads the simulator
+    # A train stage loads its own kind's module only: the DPM's does not depend on the GNN's code.
+    dpm = package_modules(ROOT, "train_dpm")
+    assert Path("uniclothdiff/kinds/dpm.py") in dpm
+    assert not any(p.parts[1] == "baselines" or p.name in ("gnn.py", "ddm.py", "template_fit.py") for p in dpm)
 
 
 def test_timing_files_are_side_outputs_of_no_stage():
@@ -82,8 +89,8 @@ def _edited_copy(tmp_path: Path, edit) -> dict:
 
 def test_a_removed_dependency_is_reported(tmp_path):
     def edit(stages):
-        stages["evaluate"]["do"]["deps"].remove("uniclothdiff/sim")
-        stages["train_ddm"]["deps"].remove("uniclothdiff/models")
+        stages["evaluate"]["do"]["deps"].remove("uniclothdiff/sim/cloth.py")
+        stages["train_ddm"]["deps"].remove("uniclothdiff/models/predictors.py")
 
     missing = uncovered(ROOT, _edited_copy(tmp_path, edit))
     assert set(missing) == {"evaluate@cloth", "evaluate@tshirt", *(f"train_ddm@{g}-{v}" for g in ("cloth", "tshirt")
@@ -93,5 +100,6 @@ def test_a_removed_dependency_is_reported(tmp_path):
 
 
 def test_a_dependency_on_code_it_does_not_import_is_reported(tmp_path):
-    stages = _edited_copy(tmp_path, lambda s: s["simulate"]["do"]["deps"].append("uniclothdiff/serve"))
-    assert unused(ROOT, stages) == {"simulate@cloth": ["uniclothdiff/serve"], "simulate@tshirt": ["uniclothdiff/serve"]}
+    stages = _edited_copy(tmp_path, lambda s: s["simulate"]["do"]["deps"].append("uniclothdiff/serve/app.py"))
+    assert unused(ROOT, stages) == {"simulate@cloth": ["uniclothdiff/serve/app.py"],
+                                    "simulate@tshirt": ["uniclothdiff/serve/app.py"]}

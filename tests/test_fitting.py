@@ -5,9 +5,11 @@ import torch
 
 from uniclothdiff.assets import build_template
 from uniclothdiff.config import NetParams, SquareSpec
+from helpers import PLAIN_PRIOR
+
 from uniclothdiff.data.datasets import DynamicsPrior, DynamicsStats, PerceptionStats
-from uniclothdiff.models.predictors import Diffusion, DynamicsPredictor, PerceptionPredictor
-from uniclothdiff.models.saved import build_net
+from uniclothdiff.models.networks import DynamicsNet, PerceptionNet, build_preset_net
+from uniclothdiff.models.predictors import Diffusion, DynamicsPredictor, PerceptionPredictor, Regression
 from uniclothdiff.registry import KINDS
 
 
@@ -21,19 +23,24 @@ def template():
 RECIPE = dict(steps=20, schedule="cosine", prediction="eps", weighting="uniform", sample_steps=4, eta=0.0)
 
 
+def _objective(variant, **recipe):
+    """The variant's objective: the test recipe, or the regression loss (mse)."""
+    return {"diffusion": lambda: Diffusion(**{**RECIPE, **recipe}), "regression": lambda: Regression("mse")}[variant]()
+
+
 def _ddm(template, variant="diffusion", **recipe):
-    torch.manual_seed(0)  # build_net draws from the global RNG
-    net = build_net("ddm", NetParams(preset="tiny", overrides={}), template, {"n_history": 3, "n_future": 5})
+    torch.manual_seed(0)  # building a network draws from the global RNG
+    net = build_preset_net(DynamicsNet, "ddm", NetParams(preset="tiny", overrides={}), template,
+                           {"n_history": 3, "n_future": 5})
     stats = DynamicsStats(np.zeros(3), np.full(3, 0.01), np.full(3, 0.02), 0.05)
-    return DynamicsPredictor(net, variant, stats, diffusion=Diffusion(**{**RECIPE, **recipe}), regression_loss="mse",
-                             hand_radius_m=0.0, prior=DynamicsPrior(), history_noise_m=0.0)
+    return DynamicsPredictor(net, _objective(variant, **recipe), stats, hand_radius_m=0.0, prior=PLAIN_PRIOR,
+                             history_noise_m=0.0)
 
 
 def _dpm(template, variant="diffusion"):
     torch.manual_seed(0)
-    net = build_net("dpm", NetParams(preset="tiny", overrides={}), template)
-    return PerceptionPredictor(net, variant, PerceptionStats(0.05), diffusion=Diffusion(**RECIPE),
-                               regression_loss="mse")
+    net = build_preset_net(PerceptionNet, "dpm", NetParams(preset="tiny", overrides={}), template)
+    return PerceptionPredictor(net, _objective(variant), PerceptionStats(0.05))
 
 
 def _ddm_batch(template, b=2):
@@ -113,10 +120,10 @@ def test_grasped_vertices_follow_the_action_and_a_release_frees_them(template):
 
 
 def test_a_residual_model_starts_from_constant_velocity(template):
-    from uniclothdiff.data.datasets import DynamicsPrior
+    import dataclasses
 
     pred = _ddm(template, "regression")  # zero output at initialisation
-    pred.prior = DynamicsPrior(residual_velocity=True)
+    pred.prior = dataclasses.replace(PLAIN_PRIOR, residual_velocity=True)
     hist = torch.rand(1, 3, template.n_vertices, 3)
     step = hist[:, -1] - hist[:, -2]
     out = pred.predict(hist, [-1], torch.zeros(1, 5, 3))[0, 0]
@@ -134,7 +141,7 @@ def test_a_window_carries_the_grasp_of_every_future_step(template):
     grasp = np.array([2, 2, 2, 2, -1, 7, 7, 7])  # released, then a regrasp inside the window
     ep = Episode(pos, np.full((steps, 3), 0.01, np.float32), grasp, pos[:, 0], np.zeros((steps + 1, 1, 11)),
                  "cloth", 0, 0, "directional", "train")
-    ds = DynamicsWindows([ep], history=3, future=5)
+    ds = DynamicsWindows([ep], history=3, future=5, prior=PLAIN_PRIOR)
     mask = ds[0]["grasp_mask"]  # steps 2..6: grasp 2, 2, -1, 7, 7
     assert mask.shape == (5, v)
     assert [int(m.argmax()) if m.any() else -1 for m in mask] == [2, 2, -1, 7, 7]
@@ -181,7 +188,7 @@ def test_unknown_size_overrides_are_one_line_errors(template):
     from uniclothdiff.config import ConfigError
 
     with pytest.raises(ConfigError, match="ddm.net.overrides.width: unknown size"):
-        build_net("ddm", NetParams(preset="tiny", overrides={"width": 3}), template)
+        build_preset_net(DynamicsNet, "ddm", NetParams(preset="tiny", overrides={"width": 3}), template)
 
 
 def _stats(kind):
@@ -194,7 +201,7 @@ def test_the_study_seed_draws_every_models_initial_weights(template, kind):
     from helpers import tiny_params_dict
 
     from uniclothdiff.config import parse_params
-    from uniclothdiff.fitting import initial_net
+    from uniclothdiff.train.fitting import initial_net
 
     def weights(seed, garment="cloth", variant="regression", before=123):
         params = parse_params({**tiny_params_dict(), "seed": seed})
@@ -218,23 +225,19 @@ def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path,
     from helpers import tiny_params_dict
 
     from uniclothdiff.config import parse_params
-    from uniclothdiff.fitting import net_config
-    from uniclothdiff.models.saved import load_predictor, make_net, make_predictor, model_prior, save_model
+    from uniclothdiff.train.saved import load_predictor, make_net, make_predictor, model_config, save_model
 
     params = parse_params(tiny_params_dict())
     stats = _stats(kind)
-    net = make_net(kind, net_config(params, kind), template, stats, init_seed=0)
+    config = model_config(params, kind, "cloth", "regression", template, 0.0)
+    net = make_net(kind, config["net"], template, stats, init_seed=0)
     with torch.no_grad():  # non-zero weights everywhere, so that a lost tensor would show
         for p in net.parameters():
             p.add_(0.01 * torch.randn_like(p))
-    mp = getattr(params, kind)
-    diffusion = getattr(mp, "diffusion", None)
-    variant = "regression"
-    before = make_predictor(kind, net, variant, stats, diffusion=diffusion, regression=getattr(mp, "regression", None),
-                            hand_radius_m=0.0, prior=model_prior(net_config(params, kind)), history_noise_m=0.0)
-    save_model(tmp_path / "m", net, kind, "cloth", variant, net_config(params, kind), stats, template, diffusion)
+    before = make_predictor(net, stats, config)
+    save_model(tmp_path / "m", net, config, stats)
     after = load_predictor(tmp_path / "m", template)
-    assert after.config["kind"] == kind
+    assert after.config == config
     if KINDS[kind].perception:
         pts = torch.rand(2, 64, 3)
         torch.testing.assert_close(after.predict(pts), before.predict(pts), rtol=0, atol=0)
@@ -248,30 +251,73 @@ def test_a_saved_model_loads_back_with_identical_predictions(template, tmp_path,
         load_predictor(tmp_path / "m", wrong)
 
 
+@pytest.mark.parametrize("kind", list(KINDS))
+def test_a_saved_model_is_rebuilt_from_its_json_alone(template, tmp_path, kind):
+    """Every field a loaded model uses comes from its saved JSON: a field missing from it is an error,
+    never a default (which could disagree with the params the model was trained with)."""
+    import json
+
+    from helpers import tiny_params_dict
+
+    from uniclothdiff.config import parse_params
+    from uniclothdiff.train.saved import load_predictor, make_net, model_config, save_model
+
+    params = parse_params(tiny_params_dict())
+    config = model_config(params, kind, "cloth", KINDS[kind].train_variants[0], template, 0.0)
+    save_model(tmp_path / "m", make_net(kind, config["net"], template, _stats(kind), 0), config, _stats(kind))
+    load_predictor(tmp_path / "m", template)
+    saved = json.loads((tmp_path / "m" / "model.json").read_text())
+
+    def paths(d, at=()):
+        for k, v in d.items():
+            yield at + (k,)
+            if isinstance(v, dict) and v:
+                yield from paths(v, at + (k,))
+
+    # Not read back: the garment (provenance), a null recipe, the variant of a kind with one objective, the
+    # grasp's hand radius of a perception model and the GNN's training rollout length (kept for the record).
+    unread = {("config", "garment"), ("config", "diffusion"), ("config", "net", "rollout_steps")}
+    unread |= {("config", "hand_radius_m")} if KINDS[kind].perception else set()
+    unread |= set() if KINDS[kind].variants else {("config", "variant")}
+    for path in paths(saved["config"], ("config",)):
+        if path in unread:
+            continue
+        cut = json.loads(json.dumps(saved))
+        node = cut
+        for k in path[:-1]:
+            node = node[k]
+        del node[path[-1]]
+        (tmp_path / "m" / "model.json").write_text(json.dumps(cut))
+        with pytest.raises((KeyError, TypeError, ValueError)):
+            load_predictor(tmp_path / "m", template)
+            pytest.fail(f"loaded without {'.'.join(path)}")
+    (tmp_path / "m" / "model.json").write_text(json.dumps(saved))
+
+
 @pytest.mark.parametrize("kind", ["dpm", "ddm"])
 def test_the_regression_variant_reads_its_own_loss_and_saves_no_diffusion_recipe(template, tmp_path, kind):
     from helpers import tiny_params_dict
 
-    from uniclothdiff.config import RegressionParams, parse_params
-    from uniclothdiff.fitting import net_config
-    from uniclothdiff.models.saved import load_predictor, make_predictor, model_prior, save_model
+    from uniclothdiff.config import parse_params
+    from uniclothdiff.models.predictors import objective_of
+    from uniclothdiff.train.saved import load_predictor, make_predictor, model_config, save_model
 
     params = parse_params(tiny_params_dict())
     pred = (_dpm if kind == "dpm" else _ddm)(template, "regression")
-    pred.prior = model_prior(net_config(params, kind))  # the prior the saved model will carry
+    config = model_config(params, kind, "cloth", "regression", template, 0.0)
+    config["net"].update({"n_history": 3, "n_future": 5} if kind == "ddm" else {})  # as _ddm's network
+    if kind == "ddm":
+        pred.prior = DynamicsPrior.from_section(config["net"]["prior"])  # the prior the saved model will carry
     batch = (_dpm_batch if kind == "dpm" else _ddm_batch)(template)
-    mse, l1 = (make_predictor(kind, pred.net, "regression", pred.stats, diffusion=getattr(params, kind).diffusion,
-                              regression=RegressionParams(loss=name), hand_radius_m=0.0, prior=pred.prior,
-                              history_noise_m=0.0) for name in ("mse", "l1"))
+    mse, l1 = (make_predictor(pred.net, pred.stats, {**config, "regression": {"loss": name}}) for name in ("mse", "l1"))
     out = pred.loss(pred.net, batch)  # the regression output for zero input noise, against the target
     assert torch.isclose(mse.loss(pred.net, batch), out)
     assert not torch.isclose(l1.loss(pred.net, batch), out)
-    cfg = {**net_config(params, kind), **({"n_history": 3, "n_future": 5} if kind == "ddm" else {})}  # as _ddm's
-    save_model(tmp_path / "m", pred.net, kind, "cloth", "regression", cfg, pred.stats, template, None, 0.0,
-               RegressionParams(loss="l1"))
+    save_model(tmp_path / "m", pred.net, {**config, "regression": {"loss": "l1"}}, pred.stats)
     loaded = load_predictor(tmp_path / "m", template)
     assert loaded.config["diffusion"] is None and loaded.config["regression"] == {"loss": "l1"}
     assert torch.isclose(loaded.loss(loaded.net, batch), l1.loss(pred.net, batch))
-    extra = {} if kind == "dpm" else {"hand_radius_m": 0.0, "prior": pred.prior, "history_noise_m": 0.0}
     with pytest.raises(ValueError, match="regression loss = 'huber'"):
-        type(pred)(pred.net, "regression", pred.stats, diffusion=None, regression_loss="huber", **extra)
+        Regression("huber")
+    with pytest.raises(ValueError, match="variant = 'ema'"):
+        objective_of({**config, "variant": "ema"})

@@ -7,7 +7,7 @@ import yaml
 from uniclothdiff.assets import build_template
 from uniclothdiff.config import ConfigError, SquareSpec, parse_params
 from uniclothdiff.data.datasets import PerceptionAugment, augment_rotation_deg, z_symmetry_order
-from uniclothdiff.fitting import perception_augment
+from uniclothdiff.kinds.dpm import augment as perception_augment
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]
 
@@ -38,7 +38,7 @@ def test_the_same_seed_draws_the_same_augmentation_and_another_seed_another():
 
 def test_a_rotation_turns_cloud_and_mesh_together_about_the_cloud_centroid():
     batch = _pair()
-    out = PerceptionAugment(rotate_deg=30.0)(batch, 0.05, torch.Generator().manual_seed(0))
+    out = PerceptionAugment(30.0, 0.0, False)(batch, 0.05, torch.Generator().manual_seed(0))
     assert not torch.allclose(out["points"], batch["points"], atol=1e-3)  # it did turn
     assert torch.allclose(_nearest_distance(out), _nearest_distance(batch), atol=1e-5)
     assert torch.allclose(out["points"][..., 2], batch["points"][..., 2])  # about z
@@ -59,7 +59,7 @@ def _shift(out, batch):
 
 def test_resampling_draws_stored_points_with_replacement_and_recentres_both():
     batch = _pair()
-    out = PerceptionAugment(resample=True)(batch, 0.05, torch.Generator().manual_seed(0))
+    out = PerceptionAugment(0.0, 0.0, True)(batch, 0.05, torch.Generator().manual_seed(0))
     back = out["points"] - _shift(out, batch)
     assert (back[:, :, None] - batch["points"][:, None]).norm(dim=-1).min(-1).values.max() < 1e-5
     assert len(torch.unique(out["points"][0], dim=0)) < batch["points"].shape[1]
@@ -67,7 +67,7 @@ def test_resampling_draws_stored_points_with_replacement_and_recentres_both():
 
 def test_jitter_moves_each_point_by_gaussian_noise_of_jitter_m():
     batch = _pair(n=2000)
-    out = PerceptionAugment(jitter_m=0.002)(batch, 0.05, torch.Generator().manual_seed(0))
+    out = PerceptionAugment(0.0, 0.002, False)(batch, 0.05, torch.Generator().manual_seed(0))
     noise = (out["points"] - _shift(out, batch) - batch["points"]) * 0.05  # metres
     assert abs(noise.std().item() - 0.002) < 0.0001
 
@@ -81,7 +81,7 @@ def test_a_dataset_without_augmentation_leaves_its_batches_as_they_are():
     plain = PerceptionPairs([Obs()])
     batch = _pair()
     assert not plain.augment and plain.augment_batch(batch) is batch
-    turned = PerceptionPairs([Obs()], augment=PerceptionAugment(rotate_deg=10.0))
+    turned = PerceptionPairs([Obs()], augment=PerceptionAugment(10.0, 0.0, False))
     assert not torch.equal(turned.augment_batch(batch, torch.Generator().manual_seed(0))["points"], batch["points"])
 
 
@@ -103,7 +103,7 @@ def _params(**augment):
 def test_params_give_the_augmentation_with_the_templates_range(square):
     on = perception_augment(_params(rotate_z=True, jitter_m=0.001, resample=True), square)
     assert on == PerceptionAugment(15.0, 0.001, True)
-    assert perception_augment(_params(rotate_z=False, jitter_m=0.0, resample=False), square) == PerceptionAugment()
+    assert perception_augment(_params(rotate_z=False, jitter_m=0.0, resample=False), square) == PerceptionAugment.none()
 
 
 @pytest.mark.parametrize("bad, match", [({"jitter_m": -0.001}, r"dpm\.augment\.jitter_m = -0\.001"),
@@ -119,10 +119,10 @@ def test_training_with_augmentation_resumes_bitwise_exactly(square, tmp_path, mo
     """The augmentation draws from the step's generator, so a run cut and resumed equals one straight run."""
     from uniclothdiff.config import NetParams
     from uniclothdiff.data.datasets import PerceptionPairs, PerceptionStats
+    from uniclothdiff.models.networks import PerceptionNet, build_preset_net
     from uniclothdiff.models.predictors import Diffusion, PerceptionPredictor
-    from uniclothdiff.models.saved import build_net
     import train_helpers
-    from uniclothdiff.training import train
+    from uniclothdiff.train.loop import train
 
     monkeypatch.chdir(tmp_path)
     rng = np.random.default_rng(0)
@@ -137,9 +137,9 @@ def test_training_with_augmentation_resumes_bitwise_exactly(square, tmp_path, mo
 
     def run(out, stop_after=None):
         torch.manual_seed(0)
-        net = build_net("dpm", NetParams(preset="tiny", overrides={}), square)
+        net = build_preset_net(PerceptionNet, "dpm", NetParams(preset="tiny", overrides={}), square)
         recipe = Diffusion(steps=20, schedule="cosine", prediction="eps", weighting="uniform", sample_steps=10, eta=0.0)
-        pred = PerceptionPredictor(net, "diffusion", PerceptionStats(0.05), diffusion=recipe, regression_loss=None)
+        pred = PerceptionPredictor(net, recipe, PerceptionStats(0.05))
         loss = lambda n, batch, gen: pred.loss(n, ds.augment_batch(batch, gen), gen)  # noqa: E731
         return net, train(net, ds, loss, cfg, out, stop_after=stop_after)
 

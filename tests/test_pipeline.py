@@ -152,7 +152,9 @@ def test_queued_experiments_run_their_own_code_and_params(study_copy):
     stage.write_text(original.replace(title, title + " (queued code)"))
     run(["dvc", "exp", "run", "--queue", "--name", "code", "report"], project)
     stage.write_text(original)
-    run(["dvc", "exp", "run", "--queue", "--name", "params", "-S", "evaluate.emd_points=32", "report"], project)
+    # A deploy limit: the report reads every param, and deploy is no stage the report depends on, so this
+    # experiment runs the report alone (quick) with its own params.
+    run(["dvc", "exp", "run", "--queue", "--name", "params", "-S", "deploy.max_points=4321", "report"], project)
     run(["dvc", "queue", "start", "--jobs", "1"], project)
     deadline = time.time() + 1800  # far above the minute or two it takes
     while any(w in (status := run(["dvc", "queue", "status"], project)) for w in ("Queued", "Running")):
@@ -169,9 +171,10 @@ def test_queued_experiments_run_their_own_code_and_params(study_copy):
               for name in ("code", "params")}
     assert "(queued code)" in tables["code"] and "(queued code)" not in tables["params"]
     assert "(queued code)" not in (project / "reports" / "tables.md").read_text()
-    params = {name: exps[name]["data"]["params"]["params.yaml"]["data"]["evaluate"]["emd_points"]
+    params = {name: exps[name]["data"]["params"]["params.yaml"]["data"]["deploy"]["max_points"]
               for name in ("code", "params")}
-    assert params["params"] == 32 and params["code"] != 32
+    assert params["params"] == 4321 and params["code"] != 4321
+    assert tables["params"] != tables["code"].replace(" (queued code)", "")  # its header names its params hash
 
 
 def test_changing_the_episode_count_reruns_only_simulate(study_copy):
@@ -191,28 +194,38 @@ def test_changing_a_camera_parameter_reruns_fuse_and_not_simulate(study_copy):
     assert (study_copy / "reports" / "figures" / "fuse_cloth.png").stat().st_size > 0
 
 
-# The change tests below reproduce evaluate and plan of the cloth, the stages that read every model of a
-# garment: every train stage the change reaches runs before them, and none other does.
-TARGETS = ["evaluate@cloth", "plan@cloth"]
+def _out_of_date(project) -> set[str]:
+    """The stages `dvc status` says are out of date (changed deps, params or outs)."""
+    status = run(["dvc", "status"], project)
+    return {line[:-1] for line in status.splitlines() if line.endswith(":") and not line.startswith("\t")}
+
+
+# The change tests below run the stages a change reaches first (the train stages, or evaluate), assert the
+# exact set that ran, and read the rest of what follows from `dvc status`: a stage whose params a change
+# touches is out of date before anything runs, one downstream of a new output once it exists.
+DOWNSTREAM = {"evaluate@cloth", "plan@cloth", "deploy", "report"}
 
 
 def test_changing_the_ddm_learning_rate_retrains_only_the_ddms(study_copy):
     set_params(study_copy, lambda p: p["ddm"].update(lr=5e-4))
-    ran = stages_run(run(["dvc", "repro", *TARGETS], study_copy))
-    assert ran == {"train_ddm@cloth-diffusion", "train_ddm@cloth-regression", *TARGETS}
-    # ... and the rest of what follows is out of date (deploy and the report read the DDMs too).
-    status = run(["dvc", "status"], study_copy)
-    assert "deploy:" in status and "report:" in status and "train_ddm@long-sleeve-diffusion:" in status
+    ddms = {f"train_ddm@{g}-{v}" for g in GARMENTS for v in ("diffusion", "regression")}
+    assert _out_of_date(study_copy) == ddms | {"deploy", "report"}  # deploy and the report read the ddm section
+    ran = stages_run(run(["dvc", "repro", "evaluate@cloth"], study_copy))
+    assert ran == {"train_ddm@cloth-diffusion", "train_ddm@cloth-regression", "evaluate@cloth"}
+    assert _out_of_date(study_copy) == (ddms - ran) | (DOWNSTREAM - ran)
 
 
 def test_an_inference_knob_reruns_only_evaluation_planning_and_what_follows(study_copy):
-    out = run(["dvc", "exp", "run", "-S", "ddm.commit=1", *TARGETS], study_copy)
-    assert stages_run(out) == set(TARGETS)
+    out = run(["dvc", "exp", "run", "-S", "ddm.commit=1", "evaluate@cloth"], study_copy)
+    assert stages_run(out) == {"evaluate@cloth"}
+    assert _out_of_date(study_copy) == {"evaluate@long-sleeve", "plan@cloth", "plan@long-sleeve", "deploy", "report"}
 
 
 def test_a_diffusion_recipe_change_retrains_no_regression_model(study_copy):
-    out = run(["dvc", "exp", "run", "-S", "dpm.diffusion.schedule=cosine", "evaluate@cloth"], study_copy)
-    assert stages_run(out) == {"train_dpm@cloth-diffusion", "evaluate@cloth"}
+    out = run(["dvc", "exp", "run", "-S", "dpm.diffusion.schedule=cosine", "train_dpm@cloth-diffusion"], study_copy)
+    assert stages_run(out) == {"train_dpm@cloth-diffusion"}
+    # The other garment's diffusion DPM, and what reads the new model: no regression model, no other kind.
+    assert _out_of_date(study_copy) == {"train_dpm@long-sleeve-diffusion", *DOWNSTREAM}
 
 
 def test_metrics_are_study_numbers_without_timings_or_strings(finished_study):

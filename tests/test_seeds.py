@@ -33,7 +33,7 @@ def test_the_perception_stream_is_the_one_the_data_was_made_with():
 
 def test_the_planning_capture_serving_and_training_streams_keep_their_numbers():
     from uniclothdiff.planning.trials import TrialSpec, trial_rng
-    from uniclothdiff.training import derive_seed
+    from uniclothdiff.train.loop import derive_seed
 
     assert _draw(trial_rng(7, "cloth", TrialSpec("fold", 2, "self", "ddm", "dpm"), 0)) == [3586431951395321427,
                                                                                            2985668216199660226]

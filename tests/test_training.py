@@ -1,4 +1,4 @@
-"""Tests for uniclothdiff.training (the shared training loop) and uniclothdiff.checkpoint."""
+"""Tests for uniclothdiff.train.loop (the shared training loop) and uniclothdiff.train.checkpoint."""
 
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ import torch
 from safetensors.torch import load_file
 
 import train_helpers as h
-from uniclothdiff.checkpoint import CheckpointError, find_checkpoint, read_tensors
-from uniclothdiff.training import batch_indices, ema_decay_at, load_weights, lr_factor, save_weights, train
+from uniclothdiff.train.checkpoint import CheckpointError, find_checkpoint, read_tensors
+from uniclothdiff.train.loop import batch_indices, ema_decay_at, load_weights, lr_factor, save_weights, train
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -200,12 +200,13 @@ def test_the_run_config_is_the_params_section_word_for_word(tmp_path):
     import dataclasses
 
     from helpers import default_params_dict
-    from uniclothdiff.config import TRAINED_SECTIONS, parse_params
-    from uniclothdiff.fitting import train_config
-    from uniclothdiff.training import ADAM_BETAS
+    from uniclothdiff.config import parse_params
+    from uniclothdiff.registry import KINDS
+    from uniclothdiff.train.fitting import train_config
+    from uniclothdiff.train.loop import ADAM_BETAS
 
     params = parse_params(default_params_dict())
-    for kind in TRAINED_SECTIONS:
+    for kind in KINDS:
         mp = getattr(params, kind)
         got = dataclasses.asdict(train_config(mp, 7))
         assert got.pop("betas") == ADAM_BETAS and got.pop("seed") == 7 and got.pop("val_every") == mp.checkpoint_every

@@ -68,17 +68,15 @@ def test_a_truncated_model_file_fails_evaluate_in_one_line_with_exit_code_2(tmp_
     from uniclothdiff.config import load_params
     from uniclothdiff.data.datasets import PerceptionStats
     from uniclothdiff.registry import models_of
-    from uniclothdiff.fitting import net_config
-    from uniclothdiff.models.saved import make_net, save_model
+    from uniclothdiff.train.saved import make_net, model_config, save_model
 
     monkeypatch.delenv("UNICLOTHDIFF_TRACEBACK", raising=False)
     params_path = _tiny_params(tmp_path)
     assert main(["assets", "--params", str(params_path), "--out", str(tmp_path / "assets")]) == 0
     params, template = load_params(params_path), load_template(tmp_path / "assets" / "cloth.npz")
-    cfg, stats = net_config(params, "dpm"), PerceptionStats(0.05)
+    config, stats = model_config(params, "dpm", "cloth", "diffusion", template, 0.0), PerceptionStats(0.05)
     saved = tmp_path / "saved"
-    save_model(saved, make_net("dpm", cfg, template, stats, init_seed=0), "dpm", "cloth", "diffusion", cfg, stats,
-               template, params.dpm.diffusion)
+    save_model(saved, make_net("dpm", config["net"], template, stats, init_seed=0), config, stats)
     # Every model folder evaluate needs holds a saved model whose weights file lost its second half.
     for ref in models_of("cloth"):
         folder = tmp_path / "models" / ref.folder

@@ -33,7 +33,7 @@ class Regression(torch.utils.data.Dataset):
 
 def config(**kw):
     """A TrainConfig for the toy problem: these test values, overridden by kw (TrainConfig has no defaults)."""
-    from uniclothdiff.training import ADAM_BETAS, TrainConfig
+    from uniclothdiff.train.loop import ADAM_BETAS, TrainConfig
 
     base = dict(steps=40, batch_size=8, grad_accum=1, lr=1e-2, weight_decay=0.01, betas=ADAM_BETAS, warmup_steps=5,
                 min_lr_ratio=0.1, clip_norm=1.0, ema_decay=0.999, precision="auto", checkpoint_every=10, log_every=5,
@@ -69,7 +69,7 @@ def val_mse(model):
 def main(argv: list[str]) -> None:
     from safetensors.torch import save_file
 
-    from uniclothdiff.training import train
+    from uniclothdiff.train.loop import train
 
     torch.set_num_threads(1)
     out, weights, steps, batch, accum = argv[0], argv[1], int(argv[2]), int(argv[3]), int(argv[4])

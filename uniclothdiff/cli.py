@@ -11,6 +11,7 @@ import sys
 import time
 from pathlib import Path
 
+from .cli_options import OPTIONS, train_options
 from .config import ConfigError, load_params
 
 
@@ -66,9 +67,10 @@ def cmd_fuse(args) -> int:
     """Render, fuse and augment point clouds of one garment's simulated states."""
     from .perception.dataset import fuse_garment, summary
     from .perception.figure import example_figure
+    from .registry import stage_name
 
     sim_dir = Path(args.simulate) / args.garment
-    params, template, _ = _garment_inputs(args, {str(sim_dir / "manifest.json"): f"simulate@{args.garment}"})
+    params, template, _ = _garment_inputs(args, {str(sim_dir / "manifest.json"): stage_name("simulate", args.garment)})
     out = Path(args.out) / args.garment
     m = fuse_garment(params, args.garment, template, sim_dir, out)
     if args.figure:
@@ -88,40 +90,21 @@ def cmd_ingest(args) -> int:
     return 0
 
 
-def _train(args, kind: str) -> int:
-    from .fitting import fit, summary
-    from .registry import ModelRef
+def cmd_train(args) -> int:
+    """Train one model of a kind (args.kind, registry.KINDS) for one garment (and variant)."""
+    from .registry import KINDS, ModelRef
+    from .train.fitting import fit, summary
 
-    ref = ModelRef(kind, args.garment, getattr(args, "variant", None))
+    record = KINDS[args.kind]
+    ref = ModelRef(args.kind, args.garment, getattr(args, "variant", None))
     data = Path(args.data) / args.garment
     params, template, _ = _garment_inputs(args, {str(data / "manifest.json"): ref.input_stage})
-    # A kind without variants trains a regression objective.
-    m = fit(params, kind, args.garment, ref.variant or "regression", template, data, Path(args.out) / ref.item,
-            Path(args.metrics), Path(args.live), Path(".checkpoints") / ref.checkpoint_name)
+    m = fit(params, args.kind, args.garment, ref.variant or record.train_variants[0], template, data,
+            Path(args.out) / ref.item, Path(args.metrics), Path(args.live), Path(".checkpoints") / ref.checkpoint_name)
     if m:  # rank 0
         args.stage_timings = {"train_samples_per_s": m["train_samples_per_s"]}
         print(summary(ref, m))
     return 0
-
-
-def cmd_train_dpm(args) -> int:
-    """Train the Diffusion Perception Model (or its regression ablation) for one garment."""
-    return _train(args, "dpm")
-
-
-def cmd_train_ddm(args) -> int:
-    """Train the Diffusion Dynamics Model (or its regression ablation) for one garment."""
-    return _train(args, "ddm")
-
-
-def cmd_train_gnn(args) -> int:
-    """Train the particle-GNN dynamics baseline for one garment."""
-    return _train(args, "gnn")
-
-
-def cmd_train_template_fit(args) -> int:
-    """Train the template-fit (TRTM-style) perception baseline for one garment."""
-    return _train(args, "template_fit")
 
 
 def _model_inputs(models: Path, refs) -> dict[str, str]:
@@ -183,32 +166,11 @@ def cmd_timings(args) -> int:
 
 def cmd_scaling(args) -> int:
     """The data-scaling study (reports/scaling.md, figures/scaling.png) from the experiments' metrics."""
-    import json
-    import subprocess
-
-    from .report.scaling import write_scaling
+    from .report.scaling import exp_show_json, spans, write_scaling
 
     params = load_params(args.params)
-    if args.exp_show:
-        text = Path(args.exp_show).read_text()
-    else:
-        done = subprocess.run(["dvc", "exp", "show", "--json"], capture_output=True, text=True)
-        if done.returncode != 0:
-            raise ValueError(f"dvc exp show --json failed: {done.stderr.strip().splitlines()[-1:]}")
-        text = done.stdout
-    try:
-        exp_show = json.loads(text)
-    except json.JSONDecodeError as err:
-        raise ValueError(f"--exp-show: not the JSON of `dvc exp show --json` ({err.msg}, line {err.lineno})") from None
-    if not isinstance(exp_show, list):
-        raise ValueError("--exp-show: not the JSON of `dvc exp show --json` (expected a list of revisions)")
-    c = write_scaling(exp_show, list(params.garments), Path(args.reports), "bash scripts/scaling")
-    spans = []
-    for family in ("dynamics", "perception"):
-        sizes = sorted({p.size for fam in c.values() for pts in fam[family].values() for p in pts})
-        if sizes:
-            spans.append(f"{family} {len(sizes)} training sizes ({sizes[0]:,} to {sizes[-1]:,})")
-    print(f"scaling: {'; '.join(spans)} -> {Path(args.reports) / 'scaling.md'}")
+    c = write_scaling(exp_show_json(args.exp_show), list(params.garments), Path(args.reports), "bash scripts/scaling")
+    print(f"scaling: {'; '.join(spans(c))} -> {Path(args.reports) / 'scaling.md'}")
     return 0
 
 
@@ -271,10 +233,14 @@ def cmd_plan_once(args) -> int:
 
 def _stage_name(args) -> str:
     """The DVC stage this run is: the verb, `verb@garment` (foreach) or `verb@garment-variant` (matrix)."""
-    garment, variant = getattr(args, "garment", None), getattr(args, "variant", None)
+    from .registry import ModelRef, stage_name
+
+    garment = getattr(args, "garment", None)
     if garment is None:
         return args.verb
-    return f"{args.verb}@{garment}" + (f"-{variant}" if variant else "")
+    if getattr(args, "kind", None):
+        return stage_name(args.verb, ModelRef(args.kind, garment, getattr(args, "variant", None)).item)
+    return stage_name(args.verb, garment)
 
 
 def _write_timing(args, wall_s: float) -> None:
@@ -290,6 +256,22 @@ def _write_timing(args, wall_s: float) -> None:
                       "cpu_count": os.cpu_count(), **getattr(args, "stage_timings", {})})
 
 
+def stage_table() -> list[tuple]:
+    """Every verb: (name, function, options, defaults), the options from cli_options.py. The train verbs,
+    one per kind of the model registry, sit between fuse and evaluate, as in the stage graph."""
+    from .registry import KINDS
+
+    verbs = {"assets": cmd_assets, "simulate": cmd_simulate, "fuse": cmd_fuse, "evaluate": cmd_evaluate,
+             "plan": cmd_plan, "ingest": cmd_ingest, "report": cmd_report, "timings": cmd_timings,
+             "scaling": cmd_scaling, "provenance": cmd_provenance, "deploy": cmd_deploy, "serve": cmd_serve,
+             "plan-once": cmd_plan_once}
+    trains = [(f"train_{k.name}", cmd_train, train_options(k), {"kind": k.name, "doc": f"Train {k.title} for one "
+                                                                                        "garment."})
+              for k in KINDS.values()]
+    rows = [(name, func, OPTIONS[name], {}) for name, func in verbs.items()]
+    return rows[:3] + trains + rows[3:]
+
+
 class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
     """Every option's default in --help, except where there is none (None) or the help already names it."""
 
@@ -297,22 +279,6 @@ class _DefaultsHelp(argparse.ArgumentDefaultsHelpFormatter):
         if action.default is None or "(default" in (action.help or ""):
             return action.help
         return super()._get_help_string(action)
-
-
-def _verb(sub, name: str, func):
-    """A verb whose one-line description is its function's docstring; --help shows every default."""
-    s = sub.add_parser(name, help=func.__doc__, description=func.__doc__, formatter_class=_DefaultsHelp)
-    s.set_defaults(func=func)
-    return s
-
-
-def _garment_verb(sub, name: str, func):
-    """A verb working on one garment: --garment, --params and --assets, then its own options."""
-    s = _verb(sub, name, func)
-    s.add_argument("--garment", required=True, help="garment to work on (one of params.yaml's garments)")
-    s.add_argument("--params", default="params.yaml", help="params file")
-    s.add_argument("--assets", default="data/assets", help="garment templates (assets stage output)")
-    return s
 
 
 def _version() -> str:
@@ -327,103 +293,23 @@ def _version() -> str:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The CLI from stage_table(): one subcommand per verb, its docstring as description, every default
+    in --help, and --timing on every verb."""
     p = argparse.ArgumentParser(prog="uniclothdiff", description=__doc__,
                                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
-    s = _verb(sub, "assets", cmd_assets)
-    s.add_argument("--params", default="params.yaml", help="params file")
-    s.add_argument("--out", default="data/assets", help="output folder (templates + manifest.json)")
-    s = _garment_verb(sub, "simulate", cmd_simulate)
-    s.add_argument("--out", default="data/simulate", help="writes <out>/<garment>/")
-    s = _garment_verb(sub, "fuse", cmd_fuse)
-    s.add_argument("--simulate", default="data/simulate", help="simulate stage output (reads <simulate>/<garment>)")
-    s.add_argument("--out", default="data/fuse", help="writes <out>/<garment>/")
-    s.add_argument("--figure", default=None, help="write an example figure (PNG) of one saved observation")
-    for kind, func, data in (("dpm", cmd_train_dpm, "data/fuse"), ("ddm", cmd_train_ddm, "data/simulate"),
-                             ("gnn", cmd_train_gnn, "data/simulate"),
-                             ("template_fit", cmd_train_template_fit, "data/fuse")):
-        s = _garment_verb(sub, f"train_{kind}", func)
-        if kind in ("dpm", "ddm"):
-            s.add_argument("--variant", required=True, choices=["diffusion", "regression"],
-                           help="the diffusion model or its regression ablation")
-        s.add_argument("--data", default=data, help="training data (reads <data>/<garment>)")
-        s.add_argument("--out", default=f"models/{kind}", help="writes <out>/<garment>[-<variant>]/model.*")
-        s.add_argument("--metrics", required=True, help="metrics JSON to write")
-        s.add_argument("--live", required=True, help="dvclive folder")
-    s = _garment_verb(sub, "evaluate", cmd_evaluate)
-    s.add_argument("--simulate", default="data/simulate", help="simulate stage output")
-    s.add_argument("--fuse", default="data/fuse", help="fuse stage output")
-    s.add_argument("--models", default="models", help="train stage outputs")
-    s.add_argument("--captures", default=None, help="ingest output folder of this garment's real captures")
-    s.add_argument("--metrics", default="reports/metrics", help="writes <metrics>/<garment>/*.json")
-    s.add_argument("--plots", default="reports/plots", help="writes <plots>/<garment>/*.csv")
-    s = _garment_verb(sub, "plan", cmd_plan)
-    s.add_argument("--models", default="models", help="train stage outputs")
-    s.add_argument("--metrics", default="reports/metrics", help="writes <metrics>/<garment>/plan.json")
-    s.add_argument("--plots", default="reports/plots", help="writes <plots>/<garment>/plan_*.csv")
-    s = _verb(sub, "ingest", cmd_ingest)
-    s.add_argument("paths", nargs="+", metavar="PATH", help="capture files (PLY, PCD or NPZ `points`)")
-    s.add_argument("--garment", required=True, help="template the captures show (for later stages)")
-    s.add_argument("--params", default="params.yaml", help="params file (its fuse section)")
-    s.add_argument("--out", default="data/captures", help="writes <out>/<garment>/")
-    s = _verb(sub, "report", cmd_report)
-    s.add_argument("--params", default="params.yaml", help="params file")
-    s.add_argument("--reports", default="reports", help="reads metrics/, plots/; writes tables.md, figures/")
-    s.add_argument("--data", default="data", help="reads assets/ and the simulate and fuse manifests")
-    s = _verb(sub, "timings", cmd_timings)
-    s.add_argument("--reports", default="reports", help="reads timings/*.json; writes timings.md")
-    s = _verb(sub, "scaling", cmd_scaling)
-    s.add_argument("--params", default="params.yaml", help="params file (its garments)")
-    s.add_argument("--exp-show", default=None, help="a saved `dvc exp show --json` output (else it is run)")
-    s.add_argument("--reports", default="reports", help="writes scaling.md and figures/scaling.png")
-    s = _verb(sub, "provenance", cmd_provenance)
-    s.add_argument("code_hash", nargs="?", metavar="CODE_HASH", help="a report's or a bundle's code hash")
-    s = _verb(sub, "deploy", cmd_deploy)
-    s.add_argument("--params", default="params.yaml", help="params file")
-    s.add_argument("--models", default="models", help="train stage outputs")
-    s.add_argument("--assets", default="data/assets", help="garment templates")
-    s.add_argument("--fuse", default="data/fuse", help="held-out observations for the fresh-process check")
-    s.add_argument("--out", default="models/bundle", help="the bundle folder to write")
-    s.add_argument("--metrics", default="reports/deploy.json", help="metrics JSON to write (numbers only)")
-    s.add_argument("--provenance", default="reports/bundle.json",
-                   help="JSON of the bundle id and its code and params hashes (git-tracked)")
-    s.add_argument("--threads", type=int, default=1, help="torch threads of the check (in-process and fresh)")
-    s = _verb(sub, "serve", cmd_serve)
-    s.add_argument("--bundle", default="models/bundle", help="bundle folder (verified against its manifest)")
-    s.add_argument("--host", default="127.0.0.1", help="anything but loopback needs a token")
-    s.add_argument("--port", type=int, default=8000, help="TCP port")
-    s.add_argument("--token-file", default=None, help="file whose first line is the bearer token (else "
-                                                       "$UNICLOTHDIFF_TOKEN)")
-    s.add_argument("--threads", type=int, default=None, help="torch threads (default: torch's)")
-    s.add_argument("--log-level", default="info", choices=["critical", "error", "warning", "info", "debug"],
-                   help="uvicorn's log level (info and debug log every request)")
-    s.add_argument("--self-check", action="store_true", help="before serving, repeat the bundle's check plans "
-                                                             "here and refuse to start if they differ")
-    s = _verb(sub, "plan-once", cmd_plan_once)
-    s.add_argument("capture", metavar="CAPTURE", help="PLY / PCD / NPZ `points` cloud (or NPZ `mesh`)")
-    s.add_argument("--goal", required=True, help="NPZ `mesh` (V, 3), or a cloud file like CAPTURE")
-    s.add_argument("--garment", required=True, help="a garment of the bundle")
-    where = s.add_mutually_exclusive_group()
-    where.add_argument("--bundle", default="models/bundle", help="plan in this process from a bundle (default)")
-    where.add_argument("--url", default=None, help="or ask a running service, e.g. http://127.0.0.1:8000")
-    s.add_argument("--token-file", default=None, help="with --url: bearer token file (else $UNICLOTHDIFF_TOKEN)")
-    s.add_argument("--embodiment", default="gripper", choices=["gripper", "hand"],
-                   help="must be the one the garment's DDM was trained for")
-    s.add_argument("--method", default=None, choices=["cem", "mppi"],
-                   help="planner (default: the bundle's plan params)")
-    s.add_argument("--iterations", type=int, default=None, help="planner iterations (default: the bundle's)")
-    s.add_argument("--samples", type=int, default=None, help="action sequences per iteration (default: the bundle's)")
-    s.add_argument("--horizon", type=int, default=None, help="actions per plan (default: the bundle's)")
-    s.add_argument("--seed", type=int, default=None, help="request seed (default: the bundle's seed)")
-    s.add_argument("--uncertainty", action="store_true", help="add the per-vertex spread of DDM samples")
-    s.add_argument("--states", action="store_true", help="add the predicted states")
-    s.add_argument("--threads", type=int, default=None, help="torch threads (local planning)")
-    s.add_argument("--urdf", default=None, help="also solve joint positions for the waypoints (SAPIEN Pinocchio)")
-    s.add_argument("--ee-link", default=None, help="with --urdf: the end-effector link")
-    s.add_argument("--initial-qpos", default=None, help="with --urdf: comma-separated start joint positions")
-    s.add_argument("--out", default=None, help="write the plan JSON here (default: stdout)")
-    for s in sub.choices.values():  # every stage verb can record its wall time
+    for name, func, options, defaults in stage_table():
+        doc = defaults.get("doc", func.__doc__)
+        s = sub.add_parser(name, help=doc, description=doc, formatter_class=_DefaultsHelp)
+        s.set_defaults(func=func, **defaults)
+        for flags, kw in options:
+            if flags == "where":  # a mutually exclusive pair
+                group = s.add_mutually_exclusive_group()
+                for f, k in kw:
+                    group.add_argument(*f, **k)
+            else:
+                s.add_argument(*flags, **kw)
         s.add_argument("--timing", default=None, metavar="JSON", help="write the run's wall time here")
     return p
 
@@ -431,10 +317,10 @@ def build_parser() -> argparse.ArgumentParser:
 def _expected_errors() -> tuple:
     """The errors reported as one line: bad params or inputs, a missing, corrupt or mismatched model file
     (CheckpointError) and a fanned-out item that failed. Each is looked up only if its module is loaded (a
-    CheckpointError can only come from uniclothdiff.checkpoint, a MapItemError from uniclothdiff.flows), so
+    CheckpointError can only come from uniclothdiff.train.checkpoint, a MapItemError from uniclothdiff.flows), so
     that the verbs that never import them (assets, simulate, fuse) do not load them either."""
     found = [getattr(sys.modules.get(f"{__package__}.{module}"), name, None)
-             for module, name in (("checkpoint", "CheckpointError"), ("flows", "MapItemError"))]
+             for module, name in (("train.checkpoint", "CheckpointError"), ("flows", "MapItemError"))]
     return (ConfigError, ValueError, FileNotFoundError, *(e for e in found if e is not None))
 
 

@@ -4,10 +4,14 @@ A model is named by its kind, garment and variant; everything else is derived he
 under models/, its train stage in dvc.yaml, its metrics file, its checkpoint folder and its role in the
 study's tables. Train, evaluate, plan, deploy, report and the CLI's input checks all use these names;
 none assembles or parses a stage name or folder itself, so any garment name works (`long-sleeve`
-included). This module imports nothing (the serving path loads it).
+included). This module imports only the standard library (the serving path loads it).
 
-The network, predictor, statistics and data splits of a kind are built in models/saved.py and
-fitting.py by the kind's record (`Kind.perception` chooses the perception or dynamics pieces).
+Each kind lives in one module (`Kind.module`, uniclothdiff/kinds/<name>.py): how its network is sized
+and built, how it is wrapped for training and inference, which data it trains on. Its params section is
+a class of uniclothdiff/kinds/config.py (`Kind.section`; config.py puts it under the kind's name).
+Training, saved models, evaluation, planning, the bundle and the CLI find them here: adding a kind is
+its module, one line in KINDS and its section in params.yaml. kind_module imports a kind's module on
+use, so a train stage loads its own kind only (dvc.yaml: train_dpm does not depend on the GNN).
 
 Names (garment G, variant V; `train_dpm@G-V` is the DVC matrix stage, `train_gnn@G` a foreach stage):
 
@@ -23,6 +27,7 @@ are named by their kind; the regression variant of the DPM or DDM is the `transf
 """
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -35,18 +40,41 @@ class Kind:
     """One kind of trained model."""
 
     name: str
+    section: str  # its params section's class in kinds/config.py
     input_stage: str  # the stage whose output per garment it trains on
     perception: bool  # fused cloud -> mesh (PerceptionStats, perception pairs); else history + actions -> meshes
-    variants: tuple[str, ...] = ()  # empty: one model per garment
+    title: str  # what it is, in the paper's words (the CLI's help)
+    variants: tuple[str, ...] = ()  # empty: one model per garment (it trains a regression objective)
+    module: str = ""  # its module; default uniclothdiff.kinds.<name>
 
     @property
     def params(self) -> str:
         """Its section of params.yaml."""
         return self.name
 
+    @property
+    def module_name(self) -> str:
+        return self.module or f"{__package__}.kinds.{self.name}"
 
-KINDS = {k.name: k for k in (Kind("dpm", "fuse", True, VARIANTS), Kind("ddm", "simulate", False, VARIANTS),
-                             Kind("gnn", "simulate", False), Kind("template_fit", "fuse", True))}
+    @property
+    def train_variants(self) -> tuple[str, ...]:
+        """The objectives its train stages run: its variants, or the regression objective alone."""
+        return self.variants or ("regression",)
+
+
+KINDS = {k.name: k for k in (
+    Kind("dpm", "DPMParams", "fuse", True, "the Diffusion Perception Model (or its regression ablation)", VARIANTS),
+    Kind("ddm", "DDMParams", "simulate", False, "the Diffusion Dynamics Model (or its regression ablation)", VARIANTS),
+    Kind("gnn", "GNNParams", "simulate", False, "the particle-GNN dynamics baseline"),
+    Kind("template_fit", "TemplateFitParams", "fuse", True, "the template-fit (TRTM-style) perception baseline"),
+)}
+
+
+def kind_module(kind: str):
+    """The module of a model kind (imported on first use): sizes, network, predictor, training data."""
+    if kind not in KINDS:
+        raise ValueError(f"model kind {kind!r} is not one of {tuple(KINDS)}")
+    return importlib.import_module(KINDS[kind].module_name)
 
 
 def _role(kind: str, variant: str | None) -> str:

@@ -2,12 +2,12 @@
 import numpy as np
 import pytest
 import torch
-from helpers import overfit_losses
+from helpers import PLAIN_PRIOR, overfit_losses
 
 from uniclothdiff.assets import build_template
 from uniclothdiff.baselines.gnn import GNNPredictor, GNNWindows, ParticleGNN
 from uniclothdiff.config import SquareSpec
-from uniclothdiff.data.datasets import DynamicsPrior, DynamicsStats
+from uniclothdiff.data.datasets import DynamicsStats
 
 DISP_MEAN = np.array([0.001, -0.002, 0.0005])  # m per step: nonzero, so "moves by the mean" is visible
 STATS = DynamicsStats(DISP_MEAN, np.full(3, 0.01), np.full(3, 0.02), 0.05)
@@ -22,7 +22,7 @@ def _net(template, history=3, seed=0, **kw):
     torch.manual_seed(seed)
     kw = {"n_particles": 20, "radius": 0.8, "topk": 5, "hidden": 32, "message_steps": 2, **kw}
     return ParticleGNN(template.vertices, history=history,
-                       vel_scale=np.asarray(STATS.disp_std) / STATS.pos_scale, **kw)
+                       vel_scale=np.asarray(STATS.disp_std) / STATS.pos_scale, **{"prior": PLAIN_PRIOR, **kw})
 
 
 def _world_history(template, b, h, seed=0):
@@ -47,7 +47,7 @@ def test_forward_and_rollout_shapes(template):
     out = net(hist, torch.zeros(b, n + 1), torch.tensor([True, False]), torch.randn(b, 3))
     assert out.shape == (b, n + 1, 3) and torch.isfinite(out).all()
 
-    pred = GNNPredictor(net, STATS, 0.0, DynamicsPrior())
+    pred = GNNPredictor(net, STATS, 0.0, PLAIN_PRIOR)
     for h in (1, 3, 4):  # shorter than, equal to and longer than the net's history
         world = _world_history(template, b, h)
         grasp = torch.tensor([[5] * 4, [-1, 9, 9, -1]])
@@ -96,7 +96,7 @@ def test_edges_are_topk_within_the_radius_without_self_or_inactive_tool_edges(te
 
 def test_at_initialisation_the_cloth_moves_by_the_mean_and_the_grasped_vertex_by_the_action(template):
     net = _net(template)  # zero decoder: every free particle predicts the mean displacement
-    pred = GNNPredictor(net, STATS, 0.0, DynamicsPrior())
+    pred = GNNPredictor(net, STATS, 0.0, PLAIN_PRIOR)
     b, t = 3, 4
     world = _world_history(template, b, 3)
     # Batch 0 grasps a particle vertex, batch 1 a vertex that is not a particle, batch 2 nothing.
@@ -145,7 +145,7 @@ def _learnable_batch(net, template, b=2, h=3, k=4):
 
 def test_the_gnn_overfits_one_batch(template):
     net = _net(template)
-    pred = GNNPredictor(net, STATS, 0.0, DynamicsPrior())
+    pred = GNNPredictor(net, STATS, 0.0, PLAIN_PRIOR)
     batch = _learnable_batch(net, template)
     losses = overfit_losses(lambda: pred.loss(net, batch), net.parameters(), 150)
     assert np.isfinite(losses).all()
@@ -155,7 +155,7 @@ def test_the_gnn_overfits_one_batch(template):
 def test_the_perfect_prediction_has_zero_loss(template):
     """The loss's rebuilt ground truth is the GNNWindows target summed onto the last frame."""
     net = _net(template)
-    pred = GNNPredictor(net, STATS, 0.0, DynamicsPrior())
+    pred = GNNPredictor(net, STATS, 0.0, PLAIN_PRIOR)
     batch = _learnable_batch(net, template)
     # With the zero decoder every free particle moves by the mean: a target of zero (in disp_std units)
     # everywhere but on the grasped particle, which the batch already makes consistent with the action.
@@ -175,7 +175,7 @@ def test_gnn_windows_items_agree_with_the_predictor(template):
     pos = (template.vertices[None] + np.cumsum(0.01 * rng.standard_normal((t + 1, v, 3)), 0)).astype(np.float32)
     ep = SimpleNamespace(positions=pos, actions=(0.02 * rng.standard_normal((t, 3))).astype(np.float32),
                          grasp=np.array([4, 4, 4, -1, 9, 9]), n_steps=t)
-    ds = GNNWindows([ep], history=2, future=3, stats=STATS)
+    ds = GNNWindows([ep], history=2, future=3, stats=STATS, prior=PLAIN_PRIOR)
     assert len(ds) == t - (2 - 1 + 3) + 1
     item = ds[1]  # history frames 1..2, futures 3..5, actions 2..4
     assert item["history"].shape == (2, v, 3) and item["target"].shape == (3, v, 3)
@@ -188,7 +188,7 @@ def test_gnn_windows_items_agree_with_the_predictor(template):
                                                + torch.tensor(s.disp_mean / s.pos_scale, dtype=torch.float32), 0)
     np.testing.assert_allclose(true.numpy() * s.pos_scale + centre, pos[3:6], atol=1e-5)
     # The predictor's world-frame normalisation is the dataset's.
-    hist, acts, _ = GNNPredictor(_net(template), s, 0.0, DynamicsPrior())._normalise(torch.from_numpy(pos[None, 1:3]),
+    hist, acts, _ = GNNPredictor(_net(template), s, 0.0, PLAIN_PRIOR)._normalise(torch.from_numpy(pos[None, 1:3]),
                                                                  torch.from_numpy(ep.actions[None, 2:5]))
     torch.testing.assert_close(hist[0], item["history"], atol=1e-5, rtol=0)
     torch.testing.assert_close(acts[0], item["actions"], atol=1e-5, rtol=0)
@@ -197,7 +197,7 @@ def test_gnn_windows_items_agree_with_the_predictor(template):
 def test_rollouts_are_deterministic(template):
     net = _net(template)
     _randomise_decoder(net)
-    pred = GNNPredictor(net, STATS, 0.03, DynamicsPrior())
+    pred = GNNPredictor(net, STATS, 0.03, PLAIN_PRIOR)
     world = _world_history(template, 2, 3)
     grasp = torch.tensor([[5, 5, 5], [-1, 9, 9]])
     acts = 0.02 * torch.randn(2, 3, 3, generator=torch.Generator().manual_seed(2))
@@ -207,4 +207,4 @@ def test_rollouts_are_deterministic(template):
     # ...and a freshly built net from the same seed predicts the same.
     net2 = _net(template)
     net2.load_state_dict(net.state_dict())
-    assert torch.equal(a, GNNPredictor(net2, STATS, 0.03, DynamicsPrior()).rollout(world, grasp, acts))
+    assert torch.equal(a, GNNPredictor(net2, STATS, 0.03, PLAIN_PRIOR).rollout(world, grasp, acts))

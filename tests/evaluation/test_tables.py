@@ -5,9 +5,10 @@ import torch
 
 from uniclothdiff.data.episodes import Episode
 from uniclothdiff.data.observations import Observation
-from uniclothdiff.evaluation import dynamics_table, make_cases, perception_table
+from uniclothdiff.evaluation.dynamics import dynamics_table, make_cases
+from uniclothdiff.evaluation.perception import perception_table
 from uniclothdiff.evaluation.stage import _curves_csv, perceived_histories
-from uniclothdiff.rollouts import constant_velocity, no_motion
+from uniclothdiff.models.rollouts import constant_velocity, no_motion
 
 V = 12
 
@@ -81,7 +82,7 @@ def test_constant_velocity_continues_the_last_displacement():
 class _Shifted:
     """A perception 'model' that returns the ground truth shifted by a fixed offset."""
 
-    variant = "regression"
+    variant, stochastic = "regression", False
 
     def __init__(self, lookup, shift):
         self.lookup, self.shift = lookup, shift

@@ -5,7 +5,7 @@ import time
 import torch
 from conftest import grid_template
 
-from uniclothdiff.models import PRESETS, DynamicsNet, PerceptionNet
+from uniclothdiff.models.networks import PRESETS, DynamicsNet, PerceptionNet
 
 
 def step_time(net, inputs, reps=5):

@@ -7,8 +7,10 @@ import numpy as np
 import pytest
 import torch
 
-from uniclothdiff.data.datasets import DynamicsPrior, DynamicsStats
-from uniclothdiff.models import DynamicsNet
+from helpers import PLAIN_PRIOR
+
+from uniclothdiff.data.datasets import DynamicsStats
+from uniclothdiff.models.networks import DynamicsNet
 from uniclothdiff.models.predictors import Diffusion, DynamicsPredictor
 
 H, F = 3, 5
@@ -73,8 +75,8 @@ def test_predictor_cached_and_uncached_give_the_same_samples(template, eta):
     v = len(template[0])
     stats = DynamicsStats(np.zeros(3), np.full(3, 0.01), np.full(3, 0.02), 0.05)
     recipe = Diffusion(steps=50, schedule="cosine", prediction="eps", weighting="uniform", sample_steps=10, eta=eta)
-    ddm = DynamicsPredictor(trained_like(template), "diffusion", stats, diffusion=recipe, regression_loss=None,
-                            hand_radius_m=0.0, prior=DynamicsPrior(), history_noise_m=0.0)
+    ddm = DynamicsPredictor(trained_like(template), recipe, stats, hand_radius_m=0.0, prior=PLAIN_PRIOR,
+                            history_noise_m=0.0)
     g = torch.Generator().manual_seed(1)
     # A CEM population: six candidates on one history, two on another.
     hist = torch.randn(2, H, v, 3, generator=g) * 0.05

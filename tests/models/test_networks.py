@@ -2,7 +2,7 @@
 import pytest
 import torch
 
-from uniclothdiff.models import PRESETS, DynamicsNet, PerceptionNet
+from uniclothdiff.models.networks import PRESETS, DynamicsNet, PerceptionNet
 
 B, N, H, F = 2, 256, 3, 5
 

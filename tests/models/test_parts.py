@@ -2,9 +2,11 @@
 import numpy as np
 import torch
 
-from uniclothdiff.models import (FourierActionEmbedding, MeshTokenizer, PointCloudEncoder, TemporalAttention,
-                                 TransformerBlock, VertexDecoder, farthest_point_sample, knn, sincos_3d,
-                                 timestep_embedding)
+from uniclothdiff.models.blocks import TemporalAttention, TransformerBlock
+from uniclothdiff.models.decoder import VertexDecoder
+from uniclothdiff.models.embeddings import FourierActionEmbedding, sincos_3d, timestep_embedding
+from uniclothdiff.models.point_encoder import PointCloudEncoder, farthest_point_sample, knn
+from uniclothdiff.models.tokenizer import MeshTokenizer
 
 
 def test_embedding_shapes():

@@ -1,7 +1,7 @@
 """PerceptionNet's cloud side: the default preset's groups cover the cloud; the cloud code reaches adaLN."""
 import torch
 
-from uniclothdiff.models import PerceptionNet
+from uniclothdiff.models.networks import PerceptionNet
 from uniclothdiff.models.point_encoder import PointCloudEncoder
 
 

@@ -6,7 +6,7 @@ import pytest
 from synthetic import write_study
 
 from uniclothdiff.cli import main
-from uniclothdiff.checkpoint import code_fingerprint
+from uniclothdiff.train.checkpoint import code_fingerprint
 from uniclothdiff.report.stage import build_report
 from uniclothdiff.report import figures as F
 from uniclothdiff.report import tables as T

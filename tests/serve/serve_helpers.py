@@ -11,8 +11,7 @@ from uniclothdiff.config import SquareSpec, parse_params
 from uniclothdiff.data.datasets import DynamicsStats, PerceptionStats
 from uniclothdiff.data.npz import write_json, write_npz
 from uniclothdiff.data.observations import pack_observations
-from uniclothdiff.fitting import net_config
-from uniclothdiff.models.saved import make_net, save_model
+from uniclothdiff.train.saved import make_net, model_config, save_model
 
 MAX_POINTS = 4096
 MAX_BODY = 1 << 20
@@ -45,13 +44,13 @@ def cloud_of(vertices, rng, n=512):
 
 
 def _save(kind, params, template, stats, out, variant="diffusion", hand=0.0):
-    cfg = net_config(params, kind)
-    net = make_net(kind, cfg, template, stats, init_seed=0)
+    config = model_config(params, kind, "cloth", variant, template, hand)
+    net = make_net(kind, config["net"], template, stats, init_seed=0)
     g = torch.Generator().manual_seed(1)
     with torch.no_grad():  # small non-zero weights everywhere: outputs depend on every input
         for p in net.parameters():
             p.add_(0.02 * torch.randn(p.shape, generator=g))
-    save_model(out, net, kind, "cloth", variant, cfg, stats, template, getattr(params, kind).diffusion, hand)
+    save_model(out, net, config, stats)
 
 
 def write_fuse(folder, template, states, rng):

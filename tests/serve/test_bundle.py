@@ -9,7 +9,7 @@ from serve_helpers import _save, tiny_params
 
 from uniclothdiff.cli import main
 from uniclothdiff.data.datasets import DynamicsStats
-from uniclothdiff.checkpoint import code_fingerprint
+from uniclothdiff.train.checkpoint import code_fingerprint
 from uniclothdiff.serve.bundle import BundleError, build_bundle, load_bundle, verify_bundle, write_manifest
 from uniclothdiff.serve.engine import Engine
 

@@ -13,7 +13,7 @@ from uniclothdiff.data.npz import write_npz
 ROOT = Path(__file__).resolve().parents[2]
 
 # Never loaded by the serving modules, `uniclothdiff serve` or `uniclothdiff plan-once`.
-FORBIDDEN = ["uniclothdiff.training", "uniclothdiff.fitting", "uniclothdiff.sim", "uniclothdiff.evaluation",
+FORBIDDEN = ["uniclothdiff.train.loop", "uniclothdiff.train.fitting", "uniclothdiff.sim", "uniclothdiff.evaluation",
              "uniclothdiff.baselines.analytical", "uniclothdiff.flows", "uniclothdiff.planning.trials",
              "uniclothdiff.planning.stage", "uniclothdiff.perception.raycast", "prefect", "prefect_dask", "dask",
              "distributed", "dvc", "dvclive", "sapien", "open3d", "trimesh", "numba", "matplotlib", "pandas",
@@ -26,7 +26,12 @@ STUDY_PACKAGES = ["sapien", "prefect", "prefect_dask", "dask", "distributed", "t
 LOADED = """
 import sys
 def loaded(names):
-    return [n for n in names if n in sys.modules]
+    # A name and its submodules; a package's light __init__ and its params section (pkg.config, which every
+    # params validation loads) do not count.
+    def hit(m, n):
+        return m == n or m.startswith(n + ".")
+    return sorted({n for n in names for m in list(sys.modules)
+                   if hit(m, n) and not (m.endswith(".config") or (m == n and hasattr(sys.modules[m], "__path__")))})
 """
 BLOCK = """
 import sys

@@ -50,7 +50,7 @@ class ParticleGNN(nn.Module):
 
     def __init__(self, template_vertices, n_particles: int = 100, radius: float = 0.8, topk: int = 5,
                  hidden: int = 150, message_steps: int = 3, history: int = 3, vel_scale=(1.0, 1.0, 1.0),
-                 prior: DynamicsPrior = DynamicsPrior()):
+                 *, prior: DynamicsPrior):
         super().__init__()
         self.prior = prior
         verts = as_tensor(template_vertices, torch.float32)
@@ -119,10 +119,20 @@ class ParticleGNN(nn.Module):
 class GNNPredictor:
     """The GNN as a dynamics model: the DDM's inputs in, per-step vertex positions out."""
 
-    variant = "regression"
+    variant, stochastic = "regression", False  # one deterministic prediction
 
     def __init__(self, net: ParticleGNN, stats: DynamicsStats, hand_radius_m: float, prior: DynamicsPrior):
         self.net, self.stats, self.hand_radius_m, self.prior = net, stats, hand_radius_m, prior
+
+    @property
+    def history(self) -> int:
+        """Frames of history it reads."""
+        return self.net.history
+
+    @property
+    def future(self) -> int:
+        """Steps one network call predicts (it rolls out any horizon one step at a time)."""
+        return 1
 
     def _grasp_flags(self, x_vertices: torch.Tensor, grasp: torch.Tensor) -> torch.Tensor:
         """(B, N+1) 1 on the particle nearest the grasped vertex (for a hand: all within its radius) and the tool."""

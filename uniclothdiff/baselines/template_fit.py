@@ -59,7 +59,7 @@ class TemplateFitNet(nn.Module):
 class TemplateFitPredictor:
     """The template fit as a perception model: the DPM's interface (one deterministic sample)."""
 
-    variant = "regression"
+    variant, stochastic = "regression", False  # one deterministic prediction
 
     def __init__(self, net: TemplateFitNet, stats: PerceptionStats):
         self.net, self.stats = net, stats

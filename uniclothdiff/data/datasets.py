@@ -84,9 +84,14 @@ class PerceptionAugment:
     are then re-centred on the new cloud's centroid, as inference centres them.
     """
 
-    rotate_deg: float = 0.0
-    jitter_m: float = 0.0
-    resample: bool = False
+    rotate_deg: float
+    jitter_m: float
+    resample: bool
+
+    @staticmethod
+    def none() -> "PerceptionAugment":
+        """No change (validation, test, and models trained without augmentation)."""
+        return PerceptionAugment(0.0, 0.0, False)
 
     def __bool__(self):
         return bool(self.rotate_deg or self.jitter_m or self.resample)
@@ -117,8 +122,7 @@ class PerceptionPairs(torch.utils.data.Dataset):
     augment: what the training loss applies to each batch (augment_batch); the train split's only.
     """
 
-    def __init__(self, observations, stats: PerceptionStats | None = None,
-                 augment: PerceptionAugment = PerceptionAugment()):
+    def __init__(self, observations, stats: PerceptionStats | None = None, augment: PerceptionAugment | None = None):
         obs = [o for o in observations if o.positions is not None]
         if not obs:
             raise ValueError("no observations with ground truth for the DPM")
@@ -126,7 +130,7 @@ class PerceptionPairs(torch.utils.data.Dataset):
         self.positions = np.stack([o.positions for o in obs]).astype(np.float32)
         self.centre = self.points.mean(axis=1, keepdims=True)
         self.stats = stats or PerceptionStats(float(np.std(self.positions - self.centre)) or 1.0)
-        self.augment = augment
+        self.augment = augment or PerceptionAugment.none()
 
     def __len__(self):
         return len(self.points)
@@ -141,8 +145,7 @@ class PerceptionPairs(torch.utils.data.Dataset):
         return self.augment(batch, self.stats.pos_scale, generator) if self.augment else batch
 
 
-def perception_splits(fuse_dir, val_fraction: float, augment: PerceptionAugment = PerceptionAugment(),
-                      train_subset: float = 1.0):
+def perception_splits(fuse_dir, val_fraction: float, augment: PerceptionAugment, train_subset: float = 1.0):
     """Train / validation / test DPM datasets of a fuse output (stats from train only; the training
     split alone augments; train_subset: split_train_val)."""
     obs = [o for o in read_observations(fuse_dir) if o.source == "perception"]
@@ -197,11 +200,16 @@ class DynamicsPrior:
     displacement as the last observed one plus a learned change (zero output = constant velocity).
     """
 
-    velocity: bool = True
-    vertex_action: bool = True
-    height: bool = True
-    pin_grasp: bool = True
-    residual_velocity: bool = False
+    velocity: bool
+    vertex_action: bool
+    height: bool
+    pin_grasp: bool
+    residual_velocity: bool
+
+    @staticmethod
+    def from_section(section) -> "DynamicsPrior":
+        """From the validated params section (config: DynamicsPriorParams) or a saved model's copy of it."""
+        return DynamicsPrior(**(section if isinstance(section, dict) else section.model_dump()))
 
 
 def history_centre(last_frame, height: bool):
@@ -232,7 +240,7 @@ class DynamicsWindows(torch.utils.data.Dataset):
     """Every window of H history frames and F future steps inside the given episodes."""
 
     def __init__(self, episodes, history: int, future: int, stats: DynamicsStats | None = None,
-                 hand_radius_m: float = 0.0, prior: DynamicsPrior = DynamicsPrior()):
+                 hand_radius_m: float = 0.0, *, prior: DynamicsPrior):
         self.history, self.future, self.hand_radius_m, self.prior = history, future, hand_radius_m, prior
         self.episodes = [e for e in episodes if e.n_steps >= history - 1 + future]
         if not self.episodes:
@@ -285,16 +293,14 @@ def normalise_window(hist, actions, grasp, stats: DynamicsStats, hand_radius_m=0
     return item
 
 
-def dynamics_splits(sim_dir, history: int, future: int, val_fraction: float, hand_radius_m: float = 0.0,
-                    windows=None, prior: DynamicsPrior = DynamicsPrior(), val_future: int | None = None,
-                    train_subset: float = 1.0):
+def dynamics_splits(sim_dir, history: int, future: int, val_fraction: float, hand_radius_m: float,
+                    windows, prior: DynamicsPrior, val_future: int | None = None, train_subset: float = 1.0):
     """Train / validation / test window datasets of a simulate output (stats from train only).
 
     windows is the training dataset class (DynamicsWindows, or a subclass with other item tensors);
     validation and test windows are DynamicsWindows of val_future steps (default: future), so that
     models trained on different window lengths validate on the same ones. train_subset: split_train_val.
     """
-    windows = windows or DynamicsWindows
     eps = list(read_episodes(sim_dir))
     train_idx, val_idx = split_train_val([e.index for e in eps if e.split == "train"], val_fraction, train_subset)
     train = windows([e for e in eps if e.index in train_idx and e.split == "train"], history, future,
@@ -303,7 +309,7 @@ def dynamics_splits(sim_dir, history: int, future: int, val_fraction: float, han
     def pick(keep):
         try:
             return DynamicsWindows(keep, history, val_future or future, train.stats, hand_radius_m,
-                                   prior) if keep else None
+                                   prior=prior) if keep else None
         except ValueError:
             return None
 

@@ -1,8 +1,9 @@
-"""Held-out evaluation: perception and long-horizon dynamics tables, with every baseline."""
-from .dynamics import Case, case_arrays, dynamics_table, make_cases
-from .perception import estimate, perception_table
-from .scoring import METRICS, row, score, score_many, uncertainty
-from .stage import evaluate_garment
+"""Held-out evaluation: perception and long-horizon dynamics tables, with every baseline.
 
-__all__ = ["Case", "case_arrays", "dynamics_table", "make_cases", "estimate", "perception_table",
-           "METRICS", "row", "score", "score_many", "uncertainty", "evaluate_garment"]
+    config.py      the `evaluate` section of params.yaml
+    dynamics.py    rollout cases and the dynamics tables; perception.py the perception table
+    scoring.py     MSE / Chamfer / EMD rows with their intervals; examples.py predictions for the report
+    stage.py       the evaluate stage (evaluate_garment)
+
+Import from the modules: the package imports none of them, so params validation (config.py) loads no model.
+"""

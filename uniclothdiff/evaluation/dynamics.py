@@ -52,7 +52,7 @@ def make_cases(episodes, history: int, horizon: int) -> tuple[list[Case], int]:
 
 
 def case_arrays(cases: list[Case]) -> tuple[np.ndarray, np.ndarray]:
-    """Grasp (B, T) and actions (B, T, 3) of the cases, for a model behind uniclothdiff.rollouts."""
+    """Grasp (B, T) and actions (B, T, 3) of the cases, for a model behind uniclothdiff.models.rollouts."""
     return np.stack([c.grasp for c in cases]), np.stack([c.actions for c in cases])
 
 

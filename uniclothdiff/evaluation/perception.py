@@ -16,7 +16,7 @@ from .scoring import paired_ratios, row, score_many, uncertainty
 def estimate(predictor, clouds: np.ndarray, samples: int = 1, seed: int = 0, batch: int = 16) -> np.ndarray:
     """Mesh estimates (S, N, V, 3) of fused clouds (N, P, 3), in metres (S = 1 for a regression)."""
     g = torch.Generator().manual_seed(seed)
-    s = samples if predictor.variant == "diffusion" else 1
+    s = samples if predictor.stochastic else 1
     out = [predictor.predict(torch.from_numpy(np.ascontiguousarray(clouds[a:a + batch])), samples=s,
                              generator=g).numpy() for a in range(0, len(clouds), batch)]
     return np.concatenate(out, axis=1)

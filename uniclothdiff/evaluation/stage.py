@@ -18,9 +18,9 @@ from ..baselines.analytical import AnalyticalDynamics, start_crossings
 from ..data.episodes import read_episodes
 from ..data.npz import write_json, write_npz, write_text
 from ..data.observations import read_observations
-from ..models.saved import load_predictor
+from ..train.saved import load_predictor
 from ..registry import dynamics_models, perception_models
-from ..rollouts import LearnedDynamics, constant_velocity, no_motion
+from ..models.rollouts import LearnedDynamics, constant_velocity, no_motion
 from .dynamics import case_arrays, dynamics_table, make_cases
 from .examples import dynamics_examples, perception_examples
 from .perception import estimate, perception_table
@@ -84,7 +84,7 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
                               estimates, reference="dpm")
     examples = perception_examples(held_out, estimates)
 
-    history = max(dynamics["ddm"].history, dynamics["gnn"].net.history)
+    history = max(p.history for p in dynamics.values())
     horizon = ev.horizon.get(garment)
     if horizon is None:
         raise ValueError(f"evaluate.horizon has no entry for garment {garment!r} (has: {sorted(ev.horizon)})")

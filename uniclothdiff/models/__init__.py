@@ -1,14 +1,7 @@
-"""Neural networks of the DPM and DDM: tokenizer, point encoder, AdaLN-zero blocks, decoder, denoisers."""
-from .blocks import Attention, TemporalAttention, TransformerBlock
-from .decoder import VertexDecoder, centre_weights
-from .embeddings import FourierActionEmbedding, TimestepEmbedder, sincos_3d, timestep_embedding
-from .networks import PRESETS, DynamicsNet, PerceptionNet
-from .point_encoder import PointCloudEncoder, farthest_point_sample, knn
-from .tokenizer import MeshTokenizer
+"""Neural networks of the DPM and DDM (tokenizer, point encoder, AdaLN-zero blocks, decoder, denoisers:
+networks.py), the diffusion schedule and samplers (diffusion.py), the predictors that train and sample
+them (predictors.py), one rollout call for every dynamics model (rollouts.py), and the network and
+objective parts of the params (config.py).
 
-__all__ = [
-    "Attention", "TemporalAttention", "TransformerBlock", "VertexDecoder", "centre_weights",
-    "FourierActionEmbedding", "TimestepEmbedder", "sincos_3d", "timestep_embedding",
-    "PRESETS", "DynamicsNet", "PerceptionNet", "PointCloudEncoder", "farthest_point_sample", "knn",
-    "MeshTokenizer",
-]
+Import from the modules: the package imports none of them, so params validation (config.py) loads no torch.
+"""

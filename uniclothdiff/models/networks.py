@@ -7,6 +7,7 @@ from dataclasses import dataclass
 import torch
 import torch.nn as nn
 
+from ..section import ConfigError
 from .blocks import TemporalAttention, TransformerBlock, adaln, modulate
 from .decoder import VertexDecoder
 from .embeddings import FourierActionEmbedding, TimestepEmbedder, mlp
@@ -30,6 +31,19 @@ PRESETS: dict[str, dict] = {
                   pc_group_size=64, pc_hidden=(128, 512), pc_pos_dim=128, decoder_hidden=(512, 256), mlp_ratio=4.0,
                   n_history=3, n_future=5, action_freqs=8, action_hidden=(512, 512), causal=True),
 }
+
+
+def build_preset_net(cls, section: str, net_params, template, extra: dict | None = None):
+    """A network class (PerceptionNet, DynamicsNet) at a preset's sizes with the params' overrides
+    (`<section>.net`, a models.config.NetParams) and extra keywords, on a template (initialised from torch's
+    global RNG: train/saved.make_net seeds it). An override the class does not take is a one-line error."""
+    allowed = sorted(set(inspect.signature(cls.__init__).parameters) & set(PRESETS[net_params.preset]))
+    for key in net_params.overrides:
+        if key not in allowed:
+            raise ConfigError(f"params.yaml: {section}.net.overrides.{key}: unknown size (allowed: "
+                              f"{', '.join(allowed)})")
+    return cls.from_preset(net_params.preset, template.vertices, template.patch_of_vertex, template.patch_centres,
+                           **{**net_params.overrides, **(extra or {})})
 
 
 class _FromPreset:

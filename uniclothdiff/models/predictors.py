@@ -1,8 +1,9 @@
 """DPM and DDM: a network plus how it is trained and sampled (diffusion or the regression ablation).
 
-The networks (networks.py) know nothing of noise schedules; these classes hold the schedule, the
-normalisation statistics and the variant, give the training loss, and turn world-frame inputs into
-world-frame predictions (several samples each for the diffusion variant).
+The networks (networks.py) know nothing of noise schedules; a predictor holds the network, its objective
+(Diffusion: schedule and sampler; Regression: the ablation's loss; one per variant, OBJECTIVES) and the
+normalisation statistics, gives the training loss, and turns world-frame inputs into world-frame
+predictions (several samples each for a stochastic objective).
 """
 from __future__ import annotations
 
@@ -14,22 +15,10 @@ import torch
 import torch.nn.functional as F
 
 from ..data.datasets import DynamicsPrior, DynamicsStats, PerceptionStats, grasp_masks, history_centre
+from .config import DiffusionParams
 from .diffusion import PREDICTIONS, NoiseSchedule, as_eps_fn, ddim_sample, ddpm_sample, diffusion_loss
 
-VARIANTS = ("diffusion", "regression")
 REGRESSION_LOSSES = {"mse": F.mse_loss, "l1": F.l1_loss}  # params: dpm/ddm.regression.loss
-
-
-def _check_variant(variant: str) -> str:
-    if variant not in VARIANTS:
-        raise ValueError(f"variant = {variant!r}: must be one of {VARIANTS}")
-    return variant
-
-
-def _regression_loss(name: str):
-    if name not in REGRESSION_LOSSES:
-        raise ValueError(f"regression loss = {name!r}: must be one of {sorted(REGRESSION_LOSSES)}")
-    return REGRESSION_LOSSES[name]
 
 
 _FREED_MEMORY_KEPT = False
@@ -69,11 +58,14 @@ def _sample(eps_fn, schedule, shape, sample_steps, eta, generator, device, clip_
 
 
 class Diffusion:
-    """The diffusion recipe of a predictor: schedule, what the network predicts, loss weighting, sampler.
+    """The diffusion variant's objective: schedule, what the network predicts, loss weighting, sampler.
 
     Built by keyword from a validated `dpm.diffusion` / `ddm.diffusion` section or a saved model's copy of
     it (``Diffusion(**section.model_dump())``); it has no defaults of its own.
     """
+
+    name = "diffusion"
+    stochastic = True  # every sample is a fresh draw
 
     def __init__(self, *, steps: int, schedule: str, prediction: str, weighting: str, sample_steps: int, eta: float):
         self.schedule = NoiseSchedule(steps, schedule)
@@ -89,58 +81,67 @@ class Diffusion:
                        sample_steps or self.sample_steps, self.eta if eta is None else eta, generator, device,
                        clip_x0)
 
-
-class _Objective:
-    """What the DPM and DDM share: the variant, its diffusion recipe (diffusion variant) or regression loss.
-
-    regression_loss may be None for a loaded model saved without one: it predicts, but cannot train.
-    """
-
-    def __init__(self, variant: str, diffusion: Diffusion | None, regression_loss: str | None):
-        self.variant = _check_variant(variant)
-        if variant == "diffusion" and diffusion is None:
-            raise ValueError("the diffusion variant needs its diffusion recipe")
-        self.diffusion = diffusion if variant == "diffusion" else None
-        self.regression_loss = _regression_loss(regression_loss) if regression_loss is not None else None
-        d = self.diffusion
-        self.schedule, self.sample_steps, self.eta = (d.schedule, d.sample_steps, d.eta) if d else (None, None, None)
-
-    def _regress(self, pred, target):
-        if self.regression_loss is None:
-            raise ValueError("this regression model was saved without its loss (regression.loss): it cannot train")
-        return self.regression_loss(pred, target)
+    def predict(self, denoiser, shape, samples, sample_steps, eta, generator, device, clip_x0):
+        """(samples, *shape) draws; denoiser(copies) is the network as a function of (x, t) for that many
+        copies of the batch."""
+        b = shape[0]
+        return self.sample(denoiser(samples), (samples * b, *shape[1:]), sample_steps, eta, generator, device,
+                           clip_x0).unflatten(0, (samples, b))
 
 
-class PerceptionPredictor(_Objective):
+class Regression:
+    """The regression ablation's objective: the same network fed x = 0 and t = 0 predicts the target itself."""
+
+    name = "regression"
+    stochastic = False  # one prediction, whatever the number of samples asked for
+
+    def __init__(self, loss: str):
+        if loss not in REGRESSION_LOSSES:
+            raise ValueError(f"regression loss = {loss!r}: must be one of {sorted(REGRESSION_LOSSES)}")
+        self.fn = REGRESSION_LOSSES[loss]
+
+    def loss(self, model_fn, target, generator):
+        return self.fn(model_fn(torch.zeros_like(target), target.new_zeros(len(target))), target)
+
+    def predict(self, denoiser, shape, samples, sample_steps, eta, generator, device, clip_x0):
+        """(1, *shape): the one prediction."""
+        return denoiser(1)(torch.zeros(shape, device=device), torch.zeros(shape[0], device=device))[None]
+
+
+OBJECTIVES = {"diffusion": lambda saved: Diffusion(**DiffusionParams(**saved["diffusion"]).model_dump()),
+              "regression": lambda saved: Regression(saved["regression"]["loss"])}
+
+
+def objective_of(saved: dict) -> Diffusion | Regression:
+    """The objective of a saved model's variant (train/saved.model_config): its diffusion recipe, or the
+    regression loss."""
+    if saved["variant"] not in OBJECTIVES:
+        raise ValueError(f"variant = {saved['variant']!r}: must be one of {tuple(OBJECTIVES)}")
+    return OBJECTIVES[saved["variant"]](saved)
+
+
+class PerceptionPredictor:
     """The DPM (or its regression ablation): fused point cloud -> template-ordered mesh."""
 
-    def __init__(self, net, variant: str, stats: PerceptionStats, *, diffusion: Diffusion | None,
-                 regression_loss: str | None):
-        super().__init__(variant, diffusion, regression_loss)
-        self.net, self.stats = net, stats
+    def __init__(self, net, objective: Diffusion | Regression, stats: PerceptionStats):
+        self.net, self.objective, self.stats = net, objective, stats
+        self.variant, self.stochastic = objective.name, objective.stochastic
 
     def loss(self, net, batch, generator=None) -> torch.Tensor:
-        """Training loss of one batch (epsilon MSE for diffusion, the regression loss on the target otherwise)."""
-        points, target = batch["points"], batch["target"]
-        if self.variant == "regression":
-            zeros = torch.zeros_like(target)
-            return self._regress(net(zeros, torch.zeros(len(target), device=target.device), points), target)
-        return self.diffusion.loss(lambda x, t: net(x, t, points), target, generator)
+        """Training loss of one batch (the diffusion loss, or the regression loss on the target)."""
+        points = batch["points"]
+        return self.objective.loss(lambda x, t: net(x, t, points), batch["target"], generator)
 
     @torch.no_grad()
     def predict(self, points_world: torch.Tensor, samples: int = 1, generator=None, sample_steps=None,
                 eta=None) -> torch.Tensor:
-        """Mesh vertices (S, B, V, 3) in metres for fused clouds (B, N, 3) in metres."""
+        """Mesh vertices (S, B, V, 3) in metres for fused clouds (B, N, 3) in metres (S = 1 for regression)."""
         self.net.eval()
         centre = points_world.mean(dim=1, keepdim=True)
         pts = (points_world - centre) / self.stats.pos_scale
         b, v = pts.shape[0], self.net.tokenizer.patch_of_vertex.shape[0]
-        if self.variant == "regression":
-            out = self.net(pts.new_zeros(b, v, 3), pts.new_zeros(b), pts)[None]
-        else:
-            rep = pts.repeat(samples, 1, 1)
-            out = self.diffusion.sample(lambda x, t: self.net(x, t, rep), (samples * b, v, 3), sample_steps, eta,
-                                        generator, pts.device, CLIP_X0).unflatten(0, (samples, b))
+        denoiser = lambda copies: (lambda x, t, rep=pts.repeat(copies, 1, 1): self.net(x, t, rep))  # noqa: E731
+        out = self.objective.predict(denoiser, (b, v, 3), samples, sample_steps, eta, generator, pts.device, CLIP_X0)
         return out * self.stats.pos_scale + centre[None]
 
 
@@ -153,7 +154,7 @@ def estimate(perception, observation_points: np.ndarray, seed: int) -> np.ndarra
     return perception.predict(points, generator=g)[0, 0].numpy()
 
 
-class DynamicsPredictor(_Objective):
+class DynamicsPredictor:
     """The DDM (or its regression ablation): history + grasp + actions -> future meshes.
 
     prior (data.datasets.DynamicsPrior) says how positions are centred and whether grasped vertices
@@ -169,10 +170,10 @@ class DynamicsPredictor(_Objective):
 
     cache_history: bool = True
 
-    def __init__(self, net, variant: str, stats: DynamicsStats, *, diffusion: Diffusion | None,
-                 regression_loss: str | None, hand_radius_m: float, prior: DynamicsPrior, history_noise_m: float):
-        super().__init__(variant, diffusion, regression_loss)
-        self.net, self.stats = net, stats
+    def __init__(self, net, objective: Diffusion | Regression, stats: DynamicsStats, *, hand_radius_m: float,
+                 prior: DynamicsPrior, history_noise_m: float):
+        self.net, self.objective, self.stats = net, objective, stats
+        self.variant, self.stochastic = objective.name, objective.stochastic
         self.hand_radius_m, self.prior, self.history_noise_m = hand_radius_m, prior, history_noise_m
 
     @property
@@ -212,9 +213,7 @@ class DynamicsPredictor(_Objective):
             hist = hist + noise * (self.history_noise_m / self.stats.pos_scale)
         target = target - self._reference(hist)
         cond = (hist, batch["grasp_mask"], batch["actions"])
-        if self.variant == "regression":
-            return self._regress(net(torch.zeros_like(target), target.new_zeros(len(target)), *cond), target)
-        return self.diffusion.loss(lambda x, t: net(x, t, *cond), target, generator)
+        return self.objective.loss(lambda x, t: net(x, t, *cond), target, generator)
 
     def _inputs(self, history_world, grasp, actions_world):
         """Normalised history (B, H, V, 3), grasp masks (B, F, V) on the last frame, normalised actions."""
@@ -249,12 +248,8 @@ class DynamicsPredictor(_Objective):
         self.net.eval()
         hist, mask, acts = self._inputs(history_world, grasp, actions_world)
         b, f, v = hist.shape[0], acts.shape[1], hist.shape[2]
-        if self.variant == "regression":
-            disp = self._denoiser(hist, mask, acts, 1)(hist.new_zeros(b, f, v, 3), hist.new_zeros(b))[None]
-        else:
-            disp = self.diffusion.sample(self._denoiser(hist, mask, acts, samples), (samples * b, f, v, 3),
-                                         sample_steps, eta, generator, hist.device,
-                                         self._clip()).unflatten(0, (samples, b))
+        disp = self.objective.predict(lambda copies: self._denoiser(hist, mask, acts, copies), (b, f, v, 3), samples,
+                                      sample_steps, eta, generator, hist.device, self._clip())
         mean = torch.as_tensor(self.stats.disp_mean, dtype=disp.dtype, device=disp.device)
         std = torch.as_tensor(self.stats.disp_std, dtype=disp.dtype, device=disp.device)
         disp = (disp + self._reference(hist)) * std + mean

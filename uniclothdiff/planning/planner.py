@@ -8,7 +8,7 @@ clipped to the per-step bound and so that the grasped vertex stays above the tab
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
@@ -22,8 +22,6 @@ MIN_STD_M = 0.002
 # The simulator's table top (world z-up, table at z = 0): the floor of the plan stage's trials; the
 # service plans in the robot base frame with deploy.floor_m instead.
 TABLE_TOP_M = 0.0
-# The PlannerConfig fields a plan params section holds, under the same names.
-_PLAN_KEYS = ("method", "iterations", "samples", "horizon", "init_std_m", "elites", "mppi_lambda", "tau", "top_k")
 
 
 @dataclass(frozen=True)
@@ -54,7 +52,8 @@ class PlannerConfig:
 def planner_config(pp, sim, *, spread_weight: float, floor_m: float) -> PlannerConfig:
     """The planner of the plan params (pp), the action bound of the simulate params (sim), the spread cost's
     weight (0: plain planning) and the table height floor_m (TABLE_TOP_M in simulation)."""
-    return PlannerConfig(**{k: getattr(pp, k) for k in _PLAN_KEYS}, min_std_m=min(pp.init_std_m, MIN_STD_M),
+    own = {f.name: getattr(pp, f.name) for f in fields(PlannerConfig) if f.name in type(pp).model_fields}
+    return PlannerConfig(**own, min_std_m=min(pp.init_std_m, MIN_STD_M),
                          action_max_m=sim.action_max_m, floor_m=floor_m,
                          weights=CostWeights(mse=pp.cost_mse, chamfer=pp.cost_chamfer, smoothness=pp.cost_smoothness,
                                              spread=spread_weight))
@@ -90,7 +89,7 @@ def clip_actions(actions: np.ndarray, start: np.ndarray, max_step_m: float, floo
 
 
 class Planner:
-    """dynamics(histories (N,H,V,3), grasp (N,T), actions (N,T,3)) -> (S,N,T,V,3); see uniclothdiff.rollouts."""
+    """dynamics(histories (N,H,V,3), grasp (N,T), actions (N,T,3)) -> (S,N,T,V,3); see uniclothdiff.models.rollouts."""
 
     def __init__(self, dynamics, config: PlannerConfig, n_vertices: int):
         self.dynamics, self.cfg, self.n_vertices = dynamics, config, n_vertices

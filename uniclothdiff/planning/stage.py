@@ -73,7 +73,7 @@ _MODELS: dict = {}
 
 
 def _model(models_dir: str, ref, template):
-    from ..models.saved import load_predictor
+    from ..train.saved import load_predictor
 
     key = (models_dir, ref.folder)
     if key not in _MODELS:
@@ -84,7 +84,7 @@ def _model(models_dir: str, ref, template):
 def run_plan_job(job: PlanJob) -> list[dict]:
     """Run a batch of trials in one worker (models loaded once per process)."""
     from ..assets import load_template
-    from ..rollouts import LearnedDynamics
+    from ..models.rollouts import LearnedDynamics
 
     torch.set_num_threads(1)
     params, g = job.params, job.garment

@@ -22,7 +22,7 @@ _CODE_LINE = re.compile(r"^- \*\*Code:\*\* source hash `([0-9a-f]+)`", re.MULTIL
 
 def code_hash() -> str:
     """sha256 (first 12 hex digits) of the package source: the training checkpoints' code fingerprint."""
-    from ..checkpoint import code_fingerprint
+    from ..train.checkpoint import code_fingerprint
 
     return code_fingerprint()[:DIGITS]
 

@@ -11,6 +11,7 @@ sizes is marked as one).
 """
 from __future__ import annotations
 
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -206,3 +207,33 @@ def write_scaling(exp_show: list, garments: list[str], reports: Path, command: s
     figure(collected, Path(reports) / "figures" / "scaling.png")
     write_text(Path(reports) / "scaling.md", render(collected, command))
     return collected
+
+
+def exp_show_json(path: str | None) -> list:
+    """The revisions of `dvc exp show --json`: read from a saved file, or from running it here."""
+    import subprocess
+
+    if path:
+        text = Path(path).read_text()
+    else:
+        done = subprocess.run(["dvc", "exp", "show", "--json"], capture_output=True, text=True)
+        if done.returncode != 0:
+            raise ValueError(f"dvc exp show --json failed: {done.stderr.strip().splitlines()[-1:]}")
+        text = done.stdout
+    try:
+        exp_show = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise ValueError(f"--exp-show: not the JSON of `dvc exp show --json` ({err.msg}, line {err.lineno})") from None
+    if not isinstance(exp_show, list):
+        raise ValueError("--exp-show: not the JSON of `dvc exp show --json` (expected a list of revisions)")
+    return exp_show
+
+
+def spans(collected: dict) -> list[str]:
+    """The training sizes the study spans per model family, for the verb's summary."""
+    out = []
+    for family in ("dynamics", "perception"):
+        sizes = sorted({p.size for fam in collected.values() for pts in fam[family].values() for p in pts})
+        if sizes:
+            out.append(f"{family} {len(sizes)} training sizes ({sizes[0]:,} to {sizes[-1]:,})")
+    return out

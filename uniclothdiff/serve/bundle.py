@@ -77,7 +77,7 @@ def write_manifest(folder: Path, info: dict) -> dict:
 
 def code_sha256() -> str:
     """sha256 of the package source: the fingerprint the training checkpoints carry."""
-    from ..checkpoint import code_fingerprint
+    from ..train.checkpoint import code_fingerprint
 
     return code_fingerprint()
 
@@ -231,8 +231,8 @@ def _sections(folder: Path) -> dict:
 def load_bundle(folder: Path) -> Bundle:
     """Verify a bundle against its manifest, then load its params, templates and models (CPU)."""
     from ..assets import load_template
-    from ..checkpoint import CheckpointError
-    from ..models.saved import load_predictor
+    from ..train.checkpoint import CheckpointError
+    from ..train.saved import load_predictor
 
     folder = Path(folder)
     manifest = verify_bundle(folder)

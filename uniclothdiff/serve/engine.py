@@ -34,7 +34,7 @@ from ..models.predictors import estimate as dpm_estimate
 from ..perception.fusion import augment_points
 from ..planning.informed import keeps_grasp
 from ..planning.planner import Planner, planner_config
-from ..rollouts import LearnedDynamics
+from ..models.rollouts import LearnedDynamics
 from .alignment import AlignConfig, align_to_cloud
 from .bundle import code_sha256
 from .schema import (Alignment, EstimateRequest, EstimateResponse, Grasp, Limits, PlanBudget, PlanRequest,

@@ -354,7 +354,7 @@ def load_training(folder: Path, state: dict, *, model: torch.nn.Module, ema: tor
 def code_fingerprint() -> str:
     """sha256 of the package's source: a checkpoint written by other code is never resumed."""
     h = hashlib.sha256()
-    root = Path(__file__).resolve().parent
+    root = Path(__file__).resolve().parents[1]  # the uniclothdiff package
     for f in sorted(root.rglob("*.py")):
         h.update(str(f.relative_to(root)).encode())
         h.update(f.read_bytes())

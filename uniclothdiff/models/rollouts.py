@@ -14,12 +14,12 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from . import seeds
+from .. import seeds
 
 
 @dataclass
 class LearnedDynamics:
-    """A trained DDM, regression Transformer or GNN (predictor from models.saved.load_predictor)."""
+    """A trained DDM, regression Transformer or GNN (a dynamics predictor: train/saved.load_predictor)."""
 
     predictor: object
     samples: int = 1
@@ -30,8 +30,7 @@ class LearnedDynamics:
 
     @property
     def history(self) -> int:
-        p = self.predictor
-        return getattr(p, "history", None) or p.net.history
+        return self.predictor.history
 
     calls: int = 0  # each call draws fresh noise: seed + number of earlier calls (deterministic per instance)
 
@@ -39,9 +38,9 @@ class LearnedDynamics:
         p = self.predictor
         g = torch.Generator().manual_seed(seeds.rollout(self.seed, self.calls))
         self.calls += 1
-        s = self.samples if getattr(p, "variant", "regression") == "diffusion" else 1
-        kw = {"commit": self.commit} if hasattr(p, "future") and self.commit else {}
-        if s > 1 or getattr(p, "variant", "") == "diffusion":
+        s = self.samples if p.stochastic else 1
+        kw = {"commit": self.commit} if self.commit else {}
+        if p.stochastic:
             kw["sample_steps"] = self.sample_steps
         h = self.history
         out = []

@@ -34,7 +34,7 @@ from torch.utils.data import Dataset, default_collate
 
 from . import checkpoint as ckpt
 from .checkpoint import CheckpointError, load_weights, save_weights
-from .seeds import derive_seed  # the training streams (seeds.py)
+from ..seeds import derive_seed  # the training streams (seeds.py)
 
 __all__ = ["CheckpointError", "TrainConfig", "TrainResult", "batch_indices", "derive_seed", "ema_decay_at",
            "load_weights", "lr_factor", "micro_batch_size", "save_weights", "train"]

@@ -1,0 +1,55 @@
+"""The params sections of the model kinds (registry.py names each kind's section class): the training
+budget and keys, the network and objective, and each kind's own settings."""
+from __future__ import annotations
+
+from pydantic import Field, model_validator
+
+from ..data.config import AugmentParams
+from ..models.config import DiffusionParams, NetParams, RegressionParams
+from ..train.config import TrainParams
+
+
+class ModelTrainParams(TrainParams):
+    """A DPM's or DDM's section: the training keys, the network and both variants' recipes."""
+
+    net: NetParams
+    diffusion: DiffusionParams
+    regression: RegressionParams
+
+
+class DPMParams(ModelTrainParams):
+    augment: AugmentParams
+
+
+class DDMParams(ModelTrainParams):
+    history: int = Field(..., ge=1, le=32)
+    history_noise_m: float = Field(..., ge=0.0, le=0.1, description="training noise on the history positions")
+    future: int = Field(..., ge=1, le=64)
+    commit: int = Field(..., ge=1, le=64, description="steps committed per autoregressive rollout step")
+
+    @model_validator(mode="after")
+    def _commit_fits(self):
+        if self.commit > self.future:
+            raise ValueError(f"commit = {self.commit} must be <= future = {self.future}")
+        return self
+
+
+class GNNParams(TrainParams):
+    """AdaptiGraph-style particle GNN dynamics baseline."""
+
+    particles: int = Field(..., ge=4, le=10_000, description="FPS particles of the template")
+    radius_m: float = Field(..., gt=0.0, le=2.0, description="edge radius between particles")
+    topk: int = Field(..., ge=1, le=64, description="incoming edges per particle (nearest within the radius)")
+    hidden: int = Field(..., ge=8, le=4096)
+    message_steps: int = Field(..., ge=1, le=32, description="propagation steps per prediction")
+    history: int = Field(..., ge=2, le=32, description="frames of history (relative-position features)")
+    rollout_steps: int = Field(..., ge=1, le=64, description="steps of the multi-step training rollout")
+
+
+class TemplateFitParams(TrainParams):
+    """TRTM-style template-fit perception baseline: a mesh-graph network regressing vertices from a cloud."""
+
+    hidden: int = Field(..., ge=8, le=4096)
+    layers: int = Field(..., ge=1, le=64, description="graph convolutions over the template's edges")
+    groups: int = Field(..., ge=4, le=4096, description="FPS groups of the point-cloud encoder")
+    group_size: int = Field(..., ge=2, le=1024)

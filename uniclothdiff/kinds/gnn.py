@@ -1,0 +1,37 @@
+"""The particle-GNN dynamics baseline (AdaptiGraph-style, baselines/gnn.py): the DDM's inputs in, one step
+at a time on farthest-point particles, trained on multi-step rollouts of the same episodes and validated
+on the DDM's windows."""
+from __future__ import annotations
+
+import numpy as np
+
+from ..baselines.gnn import GNNPredictor, GNNWindows, ParticleGNN
+from ..data.datasets import DynamicsPrior, DynamicsStats, dynamics_splits
+
+STATS = DynamicsStats
+SIZES = ("particles", "radius_m", "topk", "hidden", "message_steps", "history", "rollout_steps")
+
+
+def net_config(params) -> dict:
+    return {**{k: getattr(params.gnn, k) for k in SIZES}, "prior": params.dynamics_prior.model_dump()}
+
+
+def build_net(cfg: dict, template, stats: DynamicsStats) -> ParticleGNN:
+    """The network; its length scales are in the stats' position units."""
+    s = stats.pos_scale
+    return ParticleGNN(template.vertices, cfg["particles"], cfg["radius_m"] / s, cfg["topk"], cfg["hidden"],
+                       cfg["message_steps"], cfg["history"], vel_scale=np.asarray(stats.disp_std) / s,
+                       prior=DynamicsPrior(**cfg["prior"]))
+
+
+def make_predictor(net, stats: DynamicsStats, saved: dict, params=None) -> GNNPredictor:
+    return GNNPredictor(net, stats, saved["hand_radius_m"], DynamicsPrior(**saved["net"]["prior"]))
+
+
+def training_data(params, data_dir, template, hand_radius_m: float):
+    """Training windows of gnn.rollout_steps steps; validation and test windows of the DDM's ddm.future
+    steps, so that every dynamics model validates on the same windows."""
+    mp = params.gnn
+    return dynamics_splits(data_dir, mp.history, mp.rollout_steps, mp.val_fraction, hand_radius_m, GNNWindows,
+                           DynamicsPrior.from_section(params.dynamics_prior), val_future=params.ddm.future,
+                           train_subset=params.train_subset)

@@ -1,0 +1,136 @@
+"""The train stages of every model kind: the kind's data, network and objective (its module, registry.kind_module),
+the shared training loop, then EMA weights (safetensors + JSON, with the normalisation statistics) and metrics.
+
+Building, saving and loading a model live in saved.py, which the serving path uses without importing the
+training loop. Nothing here names a kind: a kind's record (registry.KINDS) and module say everything.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .. import seeds
+from ..data.npz import sha256_file, write_json
+from ..registry import KINDS, kind_module
+from .checkpoint import code_fingerprint
+from .loop import ADAM_BETAS, TrainConfig, train
+from .saved import make_net, make_predictor, model_config, save_model
+
+
+def train_config(mp, seed: int) -> TrainConfig:
+    """TrainConfig from a model's params section (its training keys, train/config.py, under the same names);
+    validation at every checkpoint."""
+    own = {f.name: getattr(mp, f.name) for f in dataclasses.fields(TrainConfig) if f.name in type(mp).model_fields}
+    return TrainConfig(**own, betas=ADAM_BETAS, val_every=mp.checkpoint_every, seed=seed)
+
+
+def initial_net(params, kind: str, garment: str, variant: str, template, stats):
+    """The untrained network of a model: its sizes from params, its weights drawn from the study seed."""
+    return make_net(kind, kind_module(kind).net_config(params), template, stats,
+                    seeds.init(params.seed, kind, garment, variant))
+
+
+def vertex_mse_m2(pred: np.ndarray, truth: np.ndarray) -> float:
+    """Mean over vertices (and frames) of the squared L2 distance (m^2)."""
+    return float(np.mean(np.sum((np.asarray(pred) - np.asarray(truth)) ** 2, axis=-1)))
+
+
+def validate(perception: bool, predictor, dataset, batch: int = 16, generator_seed: int = 0, max_items: int = 32) -> dict:
+    """Held-out per-vertex MSE (m^2) of one prediction per item (DDIM for diffusion variants), over the
+    dataset's windows (for dynamics models: the DDM's ddm.future steps, whatever the model trains on).
+
+    At most max_items evenly spaced items, so that validating during training stays cheap.
+    """
+    if dataset is None or len(dataset) == 0:
+        return {}
+    g = torch.Generator().manual_seed(generator_seed)
+    pick = np.unique(np.linspace(0, len(dataset) - 1, min(max_items, len(dataset))).astype(int))
+    errs = []
+    for a in range(0, len(pick), batch):
+        chunk = pick[a:a + batch]
+        items = [dataset[i] for i in chunk]
+        if perception:
+            s = dataset.stats.pos_scale
+            pts = torch.stack([it["points"] for it in items]) * s
+            truth = torch.stack([it["target"] for it in items]) * s
+            pred = predictor.predict(pts, generator=g)[0]
+        else:  # every dynamics model rolls out the same windows (val_steps future steps)
+            raw = [dataset.raw(i) for i in chunk]
+            hist = torch.from_numpy(np.stack([r[0] for r in raw]))
+            truth = hist[:, -1:] + torch.cumsum(torch.from_numpy(np.stack([r[1] for r in raw])), dim=1)
+            pred = predictor.rollout(hist, torch.from_numpy(np.stack([r[3] for r in raw])),
+                                     torch.from_numpy(np.stack([r[2] for r in raw])), generator=g)[0]
+        errs.append(((pred - truth) ** 2).sum(-1).flatten(1).mean(1))
+    return {"mse_m2": float(torch.cat(errs).mean())}
+
+
+def _fresh_checkpoints(work: Path, fingerprint: dict) -> None:
+    """Keep a checkpoint folder only if it belongs to this exact run (params, data); else empty it.
+
+    A run killed halfway resumes from its checkpoint; a run with other params must not.
+    """
+    tag = work / "fingerprint.json"
+    if work.exists() and (not tag.exists() or json.loads(tag.read_text()) != fingerprint):
+        shutil.rmtree(work)
+    work.mkdir(parents=True, exist_ok=True)
+    write_json(tag, fingerprint)
+
+
+def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path, model_dir: Path,
+        metrics_path: Path, live_dir: Path, work_dir: Path) -> dict:
+    """Train one model; write model_dir/model.{safetensors,json}, the metrics JSON and dvclive logs.
+
+    kind is one of registry.KINDS; variant one of its train_variants (diffusion or regression for the DPM and
+    DDM, regression otherwise). The initial weights come from the study seed (seeds.init of the kind,
+    garment and variant).
+    """
+    mp, record, module = getattr(params, kind), KINDS[kind], kind_module(kind)
+    hand = params.simulate.hand_radius_m if params.simulate.embodiment == "hand" else 0.0
+    train_ds, val_ds, test_ds = module.training_data(params, data_dir, template, hand)
+    config = model_config(params, kind, garment, variant, template, hand)
+    net = initial_net(params, kind, garment, variant, template, train_ds.stats)
+    predictor = make_predictor(net, train_ds.stats, config, params)
+    # Each variant reads its own recipe only (dvc.yaml lists dpm/ddm.<variant> for it), and no inference knob.
+    unread = {"commit"} | (set(record.train_variants) - {variant})
+    fingerprint = {"kind": kind, "params": mp.model_dump(mode="json", exclude=unread), "seed": params.seed,
+                   "variant": variant, "net": config["net"],
+                   "data": sha256_file(Path(data_dir) / "manifest.json"), "code": code_fingerprint()}
+    if int(os.environ.get("RANK", "0")) == 0:
+        _fresh_checkpoints(work_dir, fingerprint)
+    loss = predictor.loss
+    if getattr(train_ds, "augment", None):  # the DPM's augmentation draws from the step's generator
+        loss = lambda n, batch, gen: predictor.loss(n, train_ds.augment_batch(batch, gen), gen)  # noqa: E731
+    wrap = lambda n: make_predictor(n, train_ds.stats, config)  # noqa: E731
+    result = train(net, train_ds, loss, train_config(mp, params.seed), work_dir,
+                   val_fn=lambda ema: validate(record.perception, wrap(ema), val_ds),
+                   live_dir=live_dir)
+    if int(os.environ.get("RANK", "0")) != 0:
+        return {}
+    val = validate(record.perception, wrap(result.model), val_ds)
+    save_model(model_dir, result.model, config, train_ds.stats)
+    metrics = {"val_mse_m2": val.get("mse_m2"), "final_train_loss": result.final_loss, "steps": result.steps_done,
+               "train_items": len(train_ds), "val_items": len(val_ds) if val_ds else 0,
+               "test_items": len(test_ds) if test_ds else 0,
+               "parameters": sum(p.numel() for p in net.parameters())}
+    if not record.perception:  # the training data's size in the paper's unit (the scaling study's axis)
+        metrics["train_transitions"] = int(sum(e.n_steps for e in train_ds.episodes))
+    metrics_path.parent.mkdir(parents=True, exist_ok=True)
+    write_json(metrics_path, metrics)
+    # Throughput is a measured time, not a result: it goes to the stage's timing file (a resumed run's
+    # training time is the sum of its pieces), so that metrics are a function of the inputs.
+    return {**metrics, "train_samples_per_s": result.steps_done * mp.batch_size / result.train_s
+            if result.train_s else None}
+
+
+def summary(ref, m: dict) -> str:
+    """The train stage's one-line summary of a model (registry.ModelRef) from fit's metrics."""
+    val = "n/a" if m["val_mse_m2"] is None else f"{m['val_mse_m2'] * 1e6:.1f} mm^2"
+    return (f"train_{ref.kind} {ref.item}: {m['steps']} steps on {m['train_items']} items, "
+            f"{m['parameters'] / 1e6:.2f}M parameters, {m['train_samples_per_s'] or 0:.1f} samples/s, "
+            f"validation vertex MSE {val}")
