@@ -18,7 +18,7 @@ import numpy as np  # noqa: E402
 from uniclothdiff.assets import build_template  # noqa: E402
 from uniclothdiff.config import load_params  # noqa: E402
 from uniclothdiff.data import read_perception_states  # noqa: E402
-from uniclothdiff.perception.dataset import FuseJob, State, run_fuse_job  # noqa: E402
+from uniclothdiff.perception.stage import FuseJob, State, run_fuse_job  # noqa: E402
 from uniclothdiff.sim.episodes import simulate_item  # noqa: E402
 
 

@@ -113,7 +113,7 @@ def test_the_default_and_paper_params_are_valid():
 
 
 def test_the_repro_profile_meets_the_reproduction_floors_and_keeps_the_default_models():
-    from uniclothdiff.sim.dataset import test_indices
+    from uniclothdiff.sim.stage import test_indices
 
     default, repro = load_params(ROOT / "params.yaml"), load_params(ROOT / "params" / "repro.yaml")
     sim = repro.simulate

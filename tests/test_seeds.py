@@ -1,7 +1,7 @@
 """The seed streams keep the numbers the data was made with; the init stream follows the study seed.
 
 The pinned draws were computed with the code before the streams moved to seeds.py (sim/episodes.py,
-perception/dataset.py, planning/trials.py, perception/ingest.py, serve/engine.py, training.py): a change
+perception/stage.py, planning/trials.py, perception/ingest.py, serve/engine.py, training.py): a change
 here changes simulate's, fuse's or plan's outputs.
 """
 import numpy as np
@@ -23,7 +23,7 @@ def test_the_simulation_stream_is_the_one_the_data_was_made_with():
 
 
 def test_the_perception_stream_is_the_one_the_data_was_made_with():
-    from uniclothdiff.perception.dataset import State, _item_rng
+    from uniclothdiff.perception.stage import State, _item_rng
 
     assert _draw(_item_rng(7, "cloth", State(None, None, "episode", 5, 2, "test"), 0)) == [1092116207834875323,
                                                                                            4261225920693641090]

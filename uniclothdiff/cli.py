@@ -55,7 +55,7 @@ def _garment_inputs(args, upstream: dict[str, str]):
 
 def cmd_simulate(args) -> int:
     """Simulate dynamics episodes and perception states for one garment."""
-    from .sim.dataset import simulate_garment, summary
+    from .sim.stage import simulate_garment, summary
 
     params, template, path = _garment_inputs(args, {})
     print(summary(args.garment, simulate_garment(params, args.garment, template, path, Path(args.out) / args.garment)))
@@ -64,7 +64,7 @@ def cmd_simulate(args) -> int:
 
 def cmd_fuse(args) -> int:
     """Render, fuse and augment point clouds of one garment's simulated states."""
-    from .perception.dataset import fuse_garment, summary
+    from .perception.stage import fuse_garment, summary
     from .perception.figure import example_figure
 
     sim_dir = Path(args.simulate) / args.garment

@@ -7,7 +7,7 @@ changing a code or a rule changes every item of that stream (simulate's episodes
 stream      used by                 derivation
 simulation  sim/episodes.py         SeedSequence([seed, crc32(garment), kind (1 episode, 2 perception),
                                     index, attempt])
-perception  perception/dataset.py   SeedSequence([seed, crc32(garment), 3, source (1 perception state,
+perception  perception/stage.py     SeedSequence([seed, crc32(garment), 3, source (1 perception state,
                                     2 episode frame), index, frame + 1, attempt])
 planning    planning/trials.py      SeedSequence([seed, crc32(garment), 4, crc32(task), trial index,
                                     0 initial state | 1 loop])

@@ -15,14 +15,14 @@ from helpers import tiny_params_dict
 
 import uniclothdiff
 from uniclothdiff.config import parse_params
-from uniclothdiff.perception.dataset import FuseJob, State, run_fuse_job
+from uniclothdiff.perception.stage import FuseJob, State, run_fuse_job
 
 # The second process builds the same job itself and writes its rows as plain arrays (no pickle).
 _CHILD = """
 import sys
 import numpy as np
 from test_fuse_determinism import _job, _arrays
-from uniclothdiff.perception.dataset import run_fuse_job
+from uniclothdiff.perception.stage import run_fuse_job
 np.savez(sys.argv[1], **_arrays(run_fuse_job(_job())))
 """
 

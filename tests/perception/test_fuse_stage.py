@@ -6,9 +6,9 @@ from helpers import tiny_params_dict
 from uniclothdiff.assets import build_template, save_template
 from uniclothdiff.config import parse_params
 from uniclothdiff.data import read_observations
-from uniclothdiff.perception.dataset import fuse_garment
+from uniclothdiff.perception.stage import fuse_garment
 from uniclothdiff.perception.figure import example_figure
-from uniclothdiff.sim.dataset import simulate_garment
+from uniclothdiff.sim.stage import simulate_garment
 
 
 def _params(**compute):

@@ -5,7 +5,7 @@
     sensor.py     the depth sensor model (noise, dropout, quantisation)
     fusion.py     back-projection, fusion, voxel grid and the training augmentation (augment_points)
     occluders.py  the arm-like external occluder
-    dataset.py    the fuse stage; ingest.py real captures; figure.py the fuse example figure
+    stage.py      the fuse stage; ingest.py real captures; figure.py the fuse example figure
 
 Import from the modules (`from uniclothdiff.perception.fusion import augment_points`): the package
 imports none of them, so the serving path (fusion, ingest) does not load the ray caster or the simulator.

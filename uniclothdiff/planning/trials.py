@@ -17,7 +17,7 @@ import numpy as np
 from .. import seeds
 from ..metrics import emd_mm
 from ..models.predictors import estimate
-from ..perception.dataset import observe
+from ..perception.stage import observe
 from ..sim.episodes import _new_scene
 from .informed import keeps_grasp
 from .planner import Planner

@@ -6,7 +6,7 @@ from helpers import tiny_params_dict
 from uniclothdiff.assets import build_template, save_template
 from uniclothdiff.config import parse_params
 from uniclothdiff.data import read_episodes, read_manifest, read_perception_states
-from uniclothdiff.sim.dataset import simulate_garment
+from uniclothdiff.sim.stage import simulate_garment
 
 
 def _params(**compute):
