@@ -6,12 +6,12 @@ leaves the previous output whole.
 """
 from __future__ import annotations
 
-import shutil
 import time
 from pathlib import Path
 
 from ..config import ConfigError
-from ..data.npz import sha256_file, write_json
+from ..data.npz import sha256_file
+from ..data.publish import publishing
 from . import build_template, save_template
 
 
@@ -26,19 +26,13 @@ def build_assets(params, out: Path, params_path: str = "params.yaml") -> dict:
     t0 = time.time()
     templates = {g: build_template(g, a.specs[g], a.n_patches, a.density_kg_m3, a.thickness_m, params.seed)
                  for g in params.garments}
-    out = Path(out)
-    tmp = out.with_name(out.name + ".partial")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
     manifest = {"garments": {}, "sha256": {}}
-    for g, t in templates.items():
-        save_template(t, tmp / f"{g}.npz")
-        manifest["sha256"][f"{g}.npz"] = sha256_file(tmp / f"{g}.npz")
-        manifest["garments"][g] = {"kind": t.kind, "vertices": t.n_vertices, "faces": int(len(t.faces)),
-                                   "patches": t.n_patches, "report": list(t.report)}
-    write_json(tmp / "manifest.json", manifest)
-    shutil.rmtree(out, ignore_errors=True)
-    tmp.rename(out)
+    with publishing(out, manifest) as tmp:
+        for g, t in templates.items():
+            save_template(t, tmp / f"{g}.npz")
+            manifest["sha256"][f"{g}.npz"] = sha256_file(tmp / f"{g}.npz")
+            manifest["garments"][g] = {"kind": t.kind, "vertices": t.n_vertices, "faces": int(len(t.faces)),
+                                       "patches": t.n_patches, "report": list(t.report)}
     return {**manifest, "wall_s": time.time() - t0}
 
 

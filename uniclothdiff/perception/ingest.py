@@ -6,14 +6,14 @@ voxel-downsampled and resampled exactly like simulated observations, without aug
 """
 from __future__ import annotations
 
-import shutil
 from pathlib import Path
 
 import numpy as np
 
 from .. import seeds
-from ..data.npz import write_json, write_npz
+from ..data.npz import write_npz
 from ..data.observations import pack_observations
+from ..data.publish import publishing
 from .fusion import augment_points
 
 SUFFIXES = (".ply", ".pcd", ".npz")
@@ -77,13 +77,9 @@ def ingest(paths, garment: str, fp, seed: int, out_dir: Path) -> dict:
                      "intrinsics": np.full(6, np.nan), "cameras": np.zeros((0, 4, 4)),
                      "cameras_perturbed": np.zeros((0, 4, 4)), "visible_fraction": np.nan,
                      "source": "capture", "index": k, "frame": -1, "split": "test", "seed": seed})
-    tmp = out_dir.with_name(out_dir.name + ".partial")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
     manifest = {"garment": garment, "captures": [str(p) for p in paths], "observation_shards": ["observations-0000.npz"],
                 "counts": {"observations": len(rows)}, "points_per_observation": fp.points}
-    manifest["sha256"] = {"observations-0000.npz": write_npz(tmp / "observations-0000.npz", pack_observations(rows))}
-    write_json(tmp / "manifest.json", manifest)
-    shutil.rmtree(out_dir, ignore_errors=True)
-    tmp.rename(out_dir)
+    with publishing(out_dir, manifest) as tmp:
+        manifest["sha256"] = {"observations-0000.npz": write_npz(tmp / "observations-0000.npz",
+                                                                 pack_observations(rows))}
     return manifest

@@ -2,7 +2,6 @@
 with randomised virtual depth cameras, fuse and augment, write observation shards."""
 from __future__ import annotations
 
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -11,8 +10,9 @@ import numpy as np
 
 from .. import flows, seeds
 from ..data.episodes import read_episodes, read_perception_states
-from ..data.npz import sha256_file, write_json, write_npz
+from ..data.npz import sha256_file, write_npz
 from ..data.observations import pack_observations
+from ..data.publish import publishing
 from .cameras import perturb_extrinsics, preset, sample_camera_poses
 from .fusion import augment_points, fuse_views
 from .occluders import arm_occluder
@@ -125,36 +125,31 @@ def fuse_garment(params, garment: str, template, sim_dir: Path, out_dir: Path) -
                     tuple(states[a:a + per])) for a in range(0, len(states), per)]
     results = flows.map_items(run_fuse_job, jobs, workers=compute.workers, dask_address=compute.dask_address,
                               retries=compute.retries, desc=f"fuse {garment}")
-    tmp = out_dir.with_name(out_dir.name + ".partial")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
     manifest = {"garment": garment, "seed": params.seed, "observation_shards": [], "sha256": {}, "rejected": [],
                 "failed": [], "simulate_manifest_sha256": sha256_file(sim_dir / "manifest.json")}
-    counts = {"observations": 0, "perception": 0, "episode": 0, "self": 0, "external": 0, "combined": 0}
-    visible, dropout = [], []
-    for job, items in zip(jobs, results):
-        rows = [r for r, _ in items if r is not None]
-        manifest["rejected"] += [x for _, reasons in items for x in reasons]
-        manifest["failed"] += [{"source": st.source, "index": st.index, "frame": st.frame}
-                               for st, (r, _) in zip(job.states, items) if r is None]
-        if not rows:
-            continue
-        name = f"observations-{len(manifest['observation_shards']):04d}.npz"
-        manifest["sha256"][name] = write_npz(tmp / name, pack_observations(rows))
-        manifest["observation_shards"].append(name)
-        for r in rows:
-            counts["observations"] += 1
-            counts[r["source"]] += 1
-            counts[r["occlusion"]] += 1
-            visible.append(r["visible_fraction"])
-            dropout.append(r["dropout"])
-    manifest["counts"] = counts
-    manifest["points_per_observation"] = fp.points
-    manifest["mean_visible_fraction"] = float(np.mean(visible)) if visible else None
-    manifest["dropout_range_seen"] = [float(np.min(dropout)), float(np.max(dropout))] if dropout else None
-    write_json(tmp / "manifest.json", manifest)
-    shutil.rmtree(out_dir, ignore_errors=True)
-    tmp.rename(out_dir)
+    with publishing(out_dir, manifest) as tmp:
+        counts = {"observations": 0, "perception": 0, "episode": 0, "self": 0, "external": 0, "combined": 0}
+        visible, dropout = [], []
+        for job, items in zip(jobs, results):
+            rows = [r for r, _ in items if r is not None]
+            manifest["rejected"] += [x for _, reasons in items for x in reasons]
+            manifest["failed"] += [{"source": st.source, "index": st.index, "frame": st.frame}
+                                   for st, (r, _) in zip(job.states, items) if r is None]
+            if not rows:
+                continue
+            name = f"observations-{len(manifest['observation_shards']):04d}.npz"
+            manifest["sha256"][name] = write_npz(tmp / name, pack_observations(rows))
+            manifest["observation_shards"].append(name)
+            for r in rows:
+                counts["observations"] += 1
+                counts[r["source"]] += 1
+                counts[r["occlusion"]] += 1
+                visible.append(r["visible_fraction"])
+                dropout.append(r["dropout"])
+        manifest["counts"] = counts
+        manifest["points_per_observation"] = fp.points
+        manifest["mean_visible_fraction"] = float(np.mean(visible)) if visible else None
+        manifest["dropout_range_seen"] = [float(np.min(dropout)), float(np.max(dropout))] if dropout else None
     manifest["wall_s"] = time.time() - t0
     return manifest
 

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from ..data.npz import write_json, write_npz
-from .bundle import bundle_size, build_bundle, load_bundle, replace_folder, write_manifest
+from ..data.publish import publishing
+from .bundle import bundle_size, build_bundle, load_bundle, write_manifest
 from .engine import Engine
 
 CHECK_ATOL_M = 1e-6
@@ -131,31 +132,31 @@ def deploy(params, models_dir: Path, assets_dir: Path, fuse_dir: Path, out: Path
     """Build, check and publish the bundle: (the metrics written to metrics_path with the ids, the timings
     per garment). The metrics are numbers only; the bundle id and the code and params hashes go to
     provenance_path (a git-tracked record, so that `git log -S BUNDLE_ID` finds the commit of a bundle)."""
-    out = Path(out)
-    tmp = out.with_name(out.name + ".partial")
-    manifest = build_bundle(params, models_dir, assets_dir, tmp)
-    engine = Engine(load_bundle(tmp), threads)
-    (tmp / "check").mkdir()
-    expected, report, timings = {}, {}, {}
-    for g in params.garments:
-        points, goal = held_out_pair(Path(fuse_dir) / g, np.asarray(params.deploy.workspace_min_m),
-                                     np.asarray(params.deploy.workspace_max_m))
-        paths = check_paths(tmp, g)
-        write_npz(paths["observation"], {"points": points})
-        write_npz(paths["goal"], {"mesh": goal})
-        response = engine.plan(engine.plan_request(plan_request(g, {"points": points}, {"mesh": goal})))
-        expected[g] = expected_plan(response.model_dump(mode="json"))
-        write_json(paths["plan"], expected[g])
-        report[g] = {"grasp_vertex": expected[g]["grasp_vertex"]}
-        timings[g] = {"plan_s": response.timing.total_s, "estimate_s": response.timing.estimate_s}
-    info = {k: manifest[k] for k in ("garments", "sources", "code_sha256")}
-    info["check"] = {g: {k: str(p.relative_to(tmp)) for k, p in check_paths(tmp, g).items()} for g in params.garments}
-    manifest = write_manifest(tmp, info)
-    for g in params.garments:
-        got, wall = fresh_process_plan(tmp, g, threads)
-        report[g]["max_waypoint_difference_m"] = compare_plans(g, expected[g], got, CHECK_ATOL_M)
-        timings[g]["fresh_process_s"] = wall
-    replace_folder(tmp, out)
+    # Published (renamed to out) only once a fresh process has reproduced every plan.
+    with publishing(out) as tmp:
+        manifest = build_bundle(params, models_dir, assets_dir, tmp)
+        engine = Engine(load_bundle(tmp), threads)
+        (tmp / "check").mkdir()
+        expected, report, timings = {}, {}, {}
+        for g in params.garments:
+            points, goal = held_out_pair(Path(fuse_dir) / g, np.asarray(params.deploy.workspace_min_m),
+                                         np.asarray(params.deploy.workspace_max_m))
+            paths = check_paths(tmp, g)
+            write_npz(paths["observation"], {"points": points})
+            write_npz(paths["goal"], {"mesh": goal})
+            response = engine.plan(engine.plan_request(plan_request(g, {"points": points}, {"mesh": goal})))
+            expected[g] = expected_plan(response.model_dump(mode="json"))
+            write_json(paths["plan"], expected[g])
+            report[g] = {"grasp_vertex": expected[g]["grasp_vertex"]}
+            timings[g] = {"plan_s": response.timing.total_s, "estimate_s": response.timing.estimate_s}
+        info = {k: manifest[k] for k in ("garments", "sources", "code_sha256")}
+        info["check"] = {g: {k: str(p.relative_to(tmp)) for k, p in check_paths(tmp, g).items()}
+                         for g in params.garments}
+        manifest = write_manifest(tmp, info)
+        for g in params.garments:
+            got, wall = fresh_process_plan(tmp, g, threads)
+            report[g]["max_waypoint_difference_m"] = compare_plans(g, expected[g], got, CHECK_ATOL_M)
+            timings[g]["fresh_process_s"] = wall
     files, size = bundle_size(manifest)
     # The DVC metric holds numbers only (`dvc metrics diff` compares them); the ids go to the provenance file.
     metrics = {"files": files, "bytes": size, "check_passed": True, "garments": report}

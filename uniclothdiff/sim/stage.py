@@ -1,7 +1,6 @@
 """The simulate stage: fan episodes and perception states out, write shards and a manifest."""
 from __future__ import annotations
 
-import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -10,7 +9,8 @@ import numpy as np
 
 from .. import flows
 from ..data.episodes import pack_episodes, pack_perception
-from ..data.npz import sha256_file, write_json, write_npz
+from ..data.npz import sha256_file, write_npz
+from ..data.publish import publishing
 from .episodes import REJECTION_REASONS, simulate_item
 
 
@@ -61,47 +61,42 @@ def simulate_garment(params, garment: str, template, template_path: Path, out_di
         _jobs(template, sim, params.seed, garment, "perception", sim.perception_states)
     results = flows.map_items(run_shard, jobs, workers=compute.workers, dask_address=compute.dask_address,
                               retries=compute.retries, desc=f"simulate {garment}")
-    tmp = out_dir.with_name(out_dir.name + ".partial")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
     held_out = test_indices(sim.episodes, sim.test_fraction)
     held_out_states = test_indices(sim.perception_states, sim.test_fraction)
     manifest = {"garment": garment, "seed": params.seed, "template_sha256": sha256_file(template_path),
                 "seed_rule": "SeedSequence([seed, crc32(garment), kind (1 episode, 2 perception), index, attempt])",
                 "n_vertices": template.n_vertices, "episode_shards": [], "perception_shards": [], "sha256": {},
                 "rejected": [], "failed": [], "counts": {}}
-    n_ep = n_pc = steps = first_ok = time_steps = halved = 0
-    for job, items in zip(jobs, results):
-        first_ok += sum(1 for it in items if it.arrays is not None and it.attempt == 0)
-        time_steps += sum(it.time_steps for it in items)
-        halved += sum(it.steps_halved for it in items)
-        manifest["rejected"] += [r for it in items for r in it.rejected]
-        manifest["failed"] += [it.index for it in items if it.arrays is None]
-        good = [it for it in items if it.arrays is not None]
-        if not good:
-            continue
-        if job.kind == "episode":
-            name = f"episodes-{len(manifest['episode_shards']):04d}.npz"
-            arrays = pack_episodes(good, ["test" if it.index in held_out else "train" for it in good])
-            manifest["episode_shards"].append(name)
-            n_ep += len(good)
-            steps += len(arrays["actions"])
-        else:
-            name = f"perception-{len(manifest['perception_shards']):04d}.npz"
-            arrays = pack_perception(good, ["test" if it.index in held_out_states else "train" for it in good])
-            manifest["perception_shards"].append(name)
-            n_pc += len(good)
-        manifest["sha256"][name] = write_npz(tmp / name, arrays)
-    manifest["counts"] = {"episodes": n_ep, "perception_states": n_pc, "transitions": steps,
-                          "test_episodes": len([i for i in held_out if i not in manifest["failed"]]),
-                          "rejected_attempts": len(manifest["rejected"]),
-                          "rejected_by_reason": rejection_counts(manifest["rejected"]),
-                          "accepted_first_attempt": first_ok, "given_up": len(manifest["failed"]),
-                          "time_steps": time_steps, "time_steps_halved": halved}
-    manifest["shapes"] = {"positions": ["T+1", template.n_vertices, 3], "actions": ["T", 3], "grasp": ["T"]}
-    write_json(tmp / "manifest.json", manifest)
-    shutil.rmtree(out_dir, ignore_errors=True)
-    tmp.rename(out_dir)
+    with publishing(out_dir, manifest) as tmp:
+        n_ep = n_pc = steps = first_ok = time_steps = halved = 0
+        for job, items in zip(jobs, results):
+            first_ok += sum(1 for it in items if it.arrays is not None and it.attempt == 0)
+            time_steps += sum(it.time_steps for it in items)
+            halved += sum(it.steps_halved for it in items)
+            manifest["rejected"] += [r for it in items for r in it.rejected]
+            manifest["failed"] += [it.index for it in items if it.arrays is None]
+            good = [it for it in items if it.arrays is not None]
+            if not good:
+                continue
+            if job.kind == "episode":
+                name = f"episodes-{len(manifest['episode_shards']):04d}.npz"
+                arrays = pack_episodes(good, ["test" if it.index in held_out else "train" for it in good])
+                manifest["episode_shards"].append(name)
+                n_ep += len(good)
+                steps += len(arrays["actions"])
+            else:
+                name = f"perception-{len(manifest['perception_shards']):04d}.npz"
+                arrays = pack_perception(good, ["test" if it.index in held_out_states else "train" for it in good])
+                manifest["perception_shards"].append(name)
+                n_pc += len(good)
+            manifest["sha256"][name] = write_npz(tmp / name, arrays)
+        manifest["counts"] = {"episodes": n_ep, "perception_states": n_pc, "transitions": steps,
+                              "test_episodes": len([i for i in held_out if i not in manifest["failed"]]),
+                              "rejected_attempts": len(manifest["rejected"]),
+                              "rejected_by_reason": rejection_counts(manifest["rejected"]),
+                              "accepted_first_attempt": first_ok, "given_up": len(manifest["failed"]),
+                              "time_steps": time_steps, "time_steps_halved": halved}
+        manifest["shapes"] = {"positions": ["T+1", template.n_vertices, 3], "actions": ["T", 3], "grasp": ["T"]}
     manifest["wall_s"] = time.time() - t0
     return manifest
 
