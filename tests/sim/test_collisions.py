@@ -12,10 +12,11 @@ from assets.shirt_mesh import write_worn_tshirt_obj
 from uniclothdiff.assets import build_template
 from uniclothdiff.assets.garments import square_cloth
 from uniclothdiff.config import MeshSpec
-from uniclothdiff.sim.cloth import ClothSolver, triangle_areas
+from uniclothdiff.sim.cloth import ClothSolver
 from uniclothdiff.sim.colliders import Collider, quat_to_matrix
 from uniclothdiff.sim.episodes import rejection_reason
 from uniclothdiff.sim.intersection import crossings, crossings_per_frame
+from uniclothdiff.sim.mesh_operators import triangle_areas
 from uniclothdiff.sim.rigid import ObstacleSpec
 from uniclothdiff.sim.scene import ClothScene, cloth_params
 
