@@ -4,7 +4,8 @@
 - `box_pairs`: boxes of set A against boxes of set B on a uniform grid (sorted cell keys).
 - `unshared_pairs`: drop the candidate pairs whose elements share a vertex (a mesh's own adjacency).
 
-The narrow phase (closest points, CCD, crossing test) is in `uniclothdiff.sim.geometry`.
+The narrow phase (closest points, CCD) is in `uniclothdiff.sim.geometry`, the crossing test in
+`uniclothdiff.sim.intersection`.
 """
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""Mesh-mesh geometry kernels (numba): closest points, CCD and crossing tests (broad phase: `broad_phase`).
+"""Mesh-mesh geometry kernels (numba): closest points, pair stencils and CCD (broad phase: `broad_phase`;
+the crossing test: `intersection`).
 
 Every query works on the cloth's own primitives: vertices, edges and triangles. A
 vertex-triangle (VT) or edge-edge (EE) pair is written as a 4-vertex stencil with
@@ -10,7 +11,6 @@ path for both kinds.
   Collision Detection 5.1); `pair_stencils`: the stencils of a broad phase's VT and EE pairs.
 - `accd`: additive continuous collision detection (Li, Kaufman, Jiang 2021, "Codimensional
   IPC", section 5): a conservative time of impact under linear motion, with no root solve.
-- `segment_crosses_triangle`: exact-sign test of an edge passing through a triangle.
 
 The small helpers are inlined into the per-pair loops (`inline="always"`) and read mesh
 positions as tuples: a call with array arguments, or a row view, costs more than the
@@ -362,40 +362,3 @@ def accd(x0, x1, idx, is_vt, separations, max_iterations):
             tl = 0.9 * d / lp
     return toi
 
-
-@njit(cache=True, inline="always")
-def _orient(a, b, c, d):
-    """Sign of the volume of tetrahedron abcd (positive, negative or zero)."""
-    ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
-    vx, vy, vz = c[0] - a[0], c[1] - a[1], c[2] - a[2]
-    wx, wy, wz = d[0] - a[0], d[1] - a[1], d[2] - a[2]
-    det = ux * (vy * wz - vz * wy) - uy * (vx * wz - vz * wx) + uz * (vx * wy - vy * wx)
-    return det
-
-
-@njit(cache=True, inline="always")
-def segment_crosses_triangle(p, q, a, b, c):
-    """Whether segment pq passes through the interior of triangle abc (touching does not count)."""
-    s1 = _orient(a, b, c, p)
-    s2 = _orient(a, b, c, q)
-    if s1 * s2 >= 0.0:
-        return False
-    o1 = _orient(p, q, a, b)
-    o2 = _orient(p, q, b, c)
-    o3 = _orient(p, q, c, a)
-    return (o1 > 0.0 and o2 > 0.0 and o3 > 0.0) or (o1 < 0.0 and o2 < 0.0 and o3 < 0.0)
-
-
-@njit(cache=True)
-def crossing_count(x, faces, edges, pairs):
-    """How many candidate (edge, face) pairs sharing no vertex cross each other."""
-    count = 0
-    for k in range(pairs.shape[0]):
-        e, f = pairs[k, 0], pairs[k, 1]
-        i, j = edges[e, 0], edges[e, 1]
-        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
-        if i == a or i == b or i == c or j == a or j == b or j == c:
-            continue
-        if segment_crosses_triangle(_row(x, i), _row(x, j), _row(x, a), _row(x, b), _row(x, c)):
-            count += 1
-    return count
