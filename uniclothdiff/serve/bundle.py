@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
@@ -260,10 +259,3 @@ def bundle_size(manifest: dict) -> tuple[int, int]:
     """(number of files, total bytes) of a bundle, manifest excluded."""
     files = manifest["files"]
     return len(files), int(sum(v["bytes"] for v in files.values()))
-
-
-def replace_folder(src: Path, dst: Path) -> None:
-    """Put a finished folder in place of dst (removing the old one first; rename is atomic per folder)."""
-    src, dst = Path(src), Path(dst)
-    shutil.rmtree(dst, ignore_errors=True)
-    os.replace(src, dst)
