@@ -45,6 +45,7 @@ TABLE2 = {
 TABLE2_TRIALS = 10
 
 # Table 3: success out of 10 of each dynamics + perception variant.
+TABLE3_TRIALS = 10
 TABLE3 = {"cloth": {"ddm+dpm": 9, "transformer+dpm": 3, "gnn+dpm": 6, "ddm+transformer": 5,
                     "transformer+transformer": 2, "gnn+transformer": 5},
           "tshirt": {"ddm+dpm": 8, "transformer+dpm": 5, "gnn+dpm": 1, "ddm+transformer": 3,

@@ -232,6 +232,23 @@ RATIOS = [  # (label, table key, numerator, denominator)
 ]
 
 
+PAPER_MSE = {"perception": paper.TABLE1, "dynamics_gt": paper.TABLE4, "dynamics_perceived": paper.TABLE5}
+
+
+def our_ratio(r, key: str, a: str, b: str) -> dict | None:
+    """evaluate's paired ratio {ratio, ci95_lo, ci95_hi, n} of mean MSE a / b in table `key` of garment
+    results r (anything with .perception and .dynamics), or None where the run has no such table or ratio
+    (reports/summary.md reads metrics that may lack a file; tables.md has them all)."""
+    table = r.perception if key == "perception" else (r.dynamics or {}).get(key)
+    return (table or {}).get("ratios", {}).get(f"{a}_over_{b}")
+
+
+def paper_ratio(key: str, g: str, a: str, b: str) -> float | None:
+    """The paper's MSE ratio a / b for garment g (its printed means), None where it lists either not."""
+    pub = PAPER_MSE[key].get(g, {})
+    return pub[a]["mse"][0] / pub[b]["mse"][0] if a in pub and b in pub else None
+
+
 def ratios(results: dict) -> str:
     """MSE ratios: unitless, so ours and the paper's are directly comparable. Ours are ratios of mean MSE
     with the paired bootstrap 95% interval over held-out items (evaluate computes them)."""
@@ -239,14 +256,11 @@ def ratios(results: dict) -> str:
     for g in results:
         header += [f"{g} (ours) [95% CI]", f"{g} paper"]
     rows = []
-    pub_tables = {"dynamics_gt": paper.TABLE4, "dynamics_perceived": paper.TABLE5}
     for label, key, a, b in RATIOS:
         row = [label]
         for g, r in results.items():
-            mine = (r.perception if key == "perception" else r.dynamics[key]).get("ratios", {}).get(f"{a}_over_{b}")
-            pub = (paper.TABLE1 if key == "perception" else pub_tables[key]).get(g, {})
-            their = pub[a]["mse"][0] / pub[b]["mse"][0] if a in pub and b in pub else None
-            row += [interval(mine, "ratio"), number(their) if their is not None else NOT_IN_PAPER]
+            their = paper_ratio(key, g, a, b)
+            row += [interval(our_ratio(r, key, a, b), "ratio"), number(their) if their is not None else NOT_IN_PAPER]
         rows.append(row)
     return md_table(header, rows)
 
