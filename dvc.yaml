@@ -424,6 +424,8 @@ stages:
     outs:
       - reports/tables.md:
           cache: false
+      - reports/summary.md:  # the headline claims the README links (report/summary.py)
+          cache: false
     plots:  # PNG images: `dvc plots show` / `dvc plots diff` put them side by side
       - reports/figures/results:
           cache: false

@@ -3,7 +3,8 @@
 A profile runs in a scratch checkout of a commit, so that the default study's committed outputs stay as
 they are. Its report is copied in the layout of `reports/` (tables.md, metrics/, plots/, figures/,
 timings.md, and the run's dvc.lock), with a header naming the commit it ran at, the profile file and the
-wall time. The folder is replaced whole: a failed copy leaves the previous results in place.
+wall time, and summary.md is written from the copied metrics (summary.py). The folder is replaced whole: a
+failed copy leaves the previous results in place.
 
     python -m uniclothdiff.report.profile SCRATCH_ROOT reports/repro --commit SHA --profile params/repro.yaml \
         --wall-s 3456
@@ -16,6 +17,8 @@ import re
 import shutil
 import sys
 from pathlib import Path
+
+from .summary import write_summary
 
 PARTS = ("tables.md", "timings.md", "metrics", "plots", "figures")  # under the scratch run's reports/
 
@@ -53,6 +56,7 @@ def publish(run_root: Path, dst: Path, commit: str, profile: str, wall_s: float,
     tables = staging / "tables.md"
     tables.write_text(header(commit, profile, wall_s, cores or os.cpu_count() or 1)
                       + relink(tables.read_text(), staging))
+    write_summary(staging)  # from the copied metrics, by this checkout's code: an older commit's run has none
     old = dst.with_name(f".{dst.name}.old")
     shutil.rmtree(old, ignore_errors=True)
     if dst.exists():

@@ -1,8 +1,10 @@
-"""The report stage: reports/tables.md and reports/figures/results/*.png from the other stages' outputs.
+"""The report stage: reports/tables.md, reports/summary.md and reports/figures/results/*.png from the other
+stages' outputs.
 
 Reads reports/metrics, reports/plots, the data manifests and the templates; runs no model, and reads
 no wall time (reports/timings.md is written by `uniclothdiff timings`: report/timings.py). Figures are written
-first and tables.md last, each atomically, so a failed run leaves the previous report whole.
+first, then summary.md (the headline claims, summary.py) and tables.md last, each atomically, so a failed run
+leaves the previous report whole.
 """
 from __future__ import annotations
 
@@ -10,7 +12,7 @@ import time
 from pathlib import Path
 
 from ..data.npz import write_text
-from . import figures, provenance, tables
+from . import figures, provenance, summary, tables
 from .inputs import load_garment
 from .timings import TABLE as TIMINGS  # the wall times, apart from the results (they differ on every rerun)
 
@@ -129,10 +131,11 @@ def render_tables(params, results: dict, figure_paths: dict, reports: Path, data
 
 
 def build_report(params, reports: Path, data: Path) -> dict:
-    """Read every garment's results, write the figures, then tables.md. Returns a summary."""
+    """Read every garment's results, write the figures, summary.md, then tables.md. Returns a summary."""
     t0 = time.time()
     reports, data = Path(reports), Path(data)
     results = {g: load_garment(g, reports, data) for g in params.garments}
     figure_paths = build_figures(results, reports / FIGURES)
+    summary.write_summary(reports, results)
     write_text(reports / "tables.md", render_tables(params, results, figure_paths, reports, data))
     return {"garments": list(results), "figures": len(figure_paths), "wall_s": time.time() - t0}
