@@ -104,7 +104,7 @@ ddm:                      # Diffusion Dynamics Model (and its regression ablatio
   <<: *train
   net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
   diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
-              prediction: x0, weighting: uniform}   # eps | x0 | v; uniform | min_snr (measured: docs/architecture.md)
+              prediction: x0, weighting: uniform}   # eps | x0 | v; uniform | min_snr (measured: docs/decisions.md)
   regression: {loss: mse}   # the regression variant's (mse or l1)
   history: 3
   history_noise_m: 0.0      # training noise on the history positions (against rollout drift)

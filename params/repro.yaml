@@ -1,7 +1,8 @@
 # The reproduction profile (issue 19): the default study (params.yaml) with more data, longer episodes, bigger
 # held-out sets, more training steps and 10 planning trials per system variant. Run it with `bash scripts/repro`
 # (a scratch checkout of HEAD; results under reports/repro/). Every key differs from params.yaml only where a
-# comment says `repro:`; the sizing and the measured stage times are in docs/architecture.md (Reproduction profile).
+# comment says `repro:`; the sizing is in docs/architecture.md (Reproduction profile), the measured stage
+# times in docs/decisions.md.
 # Every knob of the study, one section per stage. Validated by uniclothdiff/config.py.
 seed: 0
 garments: [cloth, tshirt]
@@ -108,7 +109,7 @@ ddm:                      # Diffusion Dynamics Model (and its regression ablatio
   <<: *train
   net: {preset: cpu, overrides: {}}   # presets: tiny, cpu, small, paper
   diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
-              prediction: x0, weighting: uniform}   # eps | x0 | v; uniform | min_snr (measured: docs/architecture.md)
+              prediction: x0, weighting: uniform}   # eps | x0 | v; uniform | min_snr (measured: docs/decisions.md)
   regression: {loss: mse}   # the regression variant's (mse or l1)
   history: 3
   history_noise_m: 0.0      # training noise on the history positions (against rollout drift)
