@@ -15,6 +15,7 @@ stages:
       - uniclothdiff/data/episodes.py
       - uniclothdiff/data/npz.py
       - uniclothdiff/data/observations.py
+      - uniclothdiff/data/publish.py
       - uniclothdiff/evaluation/__init__.py
       - uniclothdiff/evaluation/config.py
       - uniclothdiff/kinds/__init__.py
@@ -53,8 +54,11 @@ stages:
         - uniclothdiff/assets/__init__.py
         - uniclothdiff/assets/config.py
         - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_clean.py
         - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/mesh_quality.py
         - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/resample.py
         - uniclothdiff/assets/template.py
         - uniclothdiff/cli.py
         - uniclothdiff/cli_options.py
@@ -64,6 +68,7 @@ stages:
         - uniclothdiff/data/episodes.py
         - uniclothdiff/data/npz.py
         - uniclothdiff/data/observations.py
+        - uniclothdiff/data/publish.py
         - uniclothdiff/evaluation/__init__.py
         - uniclothdiff/evaluation/config.py
         - uniclothdiff/flows.py
@@ -103,8 +108,11 @@ stages:
         - uniclothdiff/assets/__init__.py
         - uniclothdiff/assets/config.py
         - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_clean.py
         - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/mesh_quality.py
         - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/resample.py
         - uniclothdiff/assets/template.py
         - uniclothdiff/cli.py
         - uniclothdiff/cli_options.py
@@ -114,6 +122,7 @@ stages:
         - uniclothdiff/data/episodes.py
         - uniclothdiff/data/npz.py
         - uniclothdiff/data/observations.py
+        - uniclothdiff/data/publish.py
         - uniclothdiff/evaluation/__init__.py
         - uniclothdiff/evaluation/config.py
         - uniclothdiff/flows.py
@@ -124,13 +133,13 @@ stages:
         - uniclothdiff/perception/__init__.py
         - uniclothdiff/perception/cameras.py
         - uniclothdiff/perception/config.py
-        - uniclothdiff/perception/dataset.py
         - uniclothdiff/perception/exact.py
         - uniclothdiff/perception/figure.py
         - uniclothdiff/perception/fusion.py
         - uniclothdiff/perception/occluders.py
         - uniclothdiff/perception/raycast.py
         - uniclothdiff/perception/sensor.py
+        - uniclothdiff/perception/stage.py
         - uniclothdiff/planning/__init__.py
         - uniclothdiff/planning/config.py
         - uniclothdiff/registry.py
@@ -169,13 +178,21 @@ stages:
       - uniclothdiff/assets/__init__.py
       - uniclothdiff/assets/config.py
       - uniclothdiff/assets/garments.py
+      - uniclothdiff/assets/mesh_clean.py
       - uniclothdiff/assets/mesh_import.py
+      - uniclothdiff/assets/mesh_quality.py
       - uniclothdiff/assets/patches.py
+      - uniclothdiff/assets/resample.py
       - uniclothdiff/assets/template.py
       - uniclothdiff/cli.py
       - uniclothdiff/cli_options.py
       - uniclothdiff/config.py
-      - uniclothdiff/data
+      - uniclothdiff/data/__init__.py
+      - uniclothdiff/data/config.py
+      - uniclothdiff/data/datasets.py
+      - uniclothdiff/data/episodes.py
+      - uniclothdiff/data/npz.py
+      - uniclothdiff/data/observations.py
       - uniclothdiff/evaluation/__init__.py
       - uniclothdiff/evaluation/config.py
       - uniclothdiff/kinds/__init__.py
@@ -250,13 +267,21 @@ stages:
       - uniclothdiff/assets/__init__.py
       - uniclothdiff/assets/config.py
       - uniclothdiff/assets/garments.py
+      - uniclothdiff/assets/mesh_clean.py
       - uniclothdiff/assets/mesh_import.py
+      - uniclothdiff/assets/mesh_quality.py
       - uniclothdiff/assets/patches.py
+      - uniclothdiff/assets/resample.py
       - uniclothdiff/assets/template.py
       - uniclothdiff/cli.py
       - uniclothdiff/cli_options.py
       - uniclothdiff/config.py
-      - uniclothdiff/data
+      - uniclothdiff/data/__init__.py
+      - uniclothdiff/data/config.py
+      - uniclothdiff/data/datasets.py
+      - uniclothdiff/data/episodes.py
+      - uniclothdiff/data/npz.py
+      - uniclothdiff/data/observations.py
       - uniclothdiff/evaluation/__init__.py
       - uniclothdiff/evaluation/config.py
       - uniclothdiff/kinds/__init__.py
@@ -332,15 +357,23 @@ stages:
         - uniclothdiff/assets/__init__.py
         - uniclothdiff/assets/config.py
         - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_clean.py
         - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/mesh_quality.py
         - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/resample.py
         - uniclothdiff/assets/template.py
         - uniclothdiff/baselines/__init__.py
         - uniclothdiff/baselines/gnn.py
         - uniclothdiff/cli.py
         - uniclothdiff/cli_options.py
         - uniclothdiff/config.py
-        - uniclothdiff/data
+        - uniclothdiff/data/__init__.py
+        - uniclothdiff/data/config.py
+        - uniclothdiff/data/datasets.py
+        - uniclothdiff/data/episodes.py
+        - uniclothdiff/data/npz.py
+        - uniclothdiff/data/observations.py
         - uniclothdiff/evaluation/__init__.py
         - uniclothdiff/evaluation/config.py
         - uniclothdiff/kinds/__init__.py
@@ -396,15 +429,23 @@ stages:
         - uniclothdiff/assets/__init__.py
         - uniclothdiff/assets/config.py
         - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_clean.py
         - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/mesh_quality.py
         - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/resample.py
         - uniclothdiff/assets/template.py
         - uniclothdiff/baselines/__init__.py
         - uniclothdiff/baselines/template_fit.py
         - uniclothdiff/cli.py
         - uniclothdiff/cli_options.py
         - uniclothdiff/config.py
-        - uniclothdiff/data
+        - uniclothdiff/data/__init__.py
+        - uniclothdiff/data/config.py
+        - uniclothdiff/data/datasets.py
+        - uniclothdiff/data/episodes.py
+        - uniclothdiff/data/npz.py
+        - uniclothdiff/data/observations.py
         - uniclothdiff/evaluation/__init__.py
         - uniclothdiff/evaluation/config.py
         - uniclothdiff/kinds/__init__.py
@@ -454,14 +495,22 @@ stages:
         - uniclothdiff/assets/__init__.py
         - uniclothdiff/assets/config.py
         - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_clean.py
         - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/mesh_quality.py
         - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/resample.py
         - uniclothdiff/assets/template.py
         - uniclothdiff/baselines
         - uniclothdiff/cli.py
         - uniclothdiff/cli_options.py
         - uniclothdiff/config.py
-        - uniclothdiff/data
+        - uniclothdiff/data/__init__.py
+        - uniclothdiff/data/config.py
+        - uniclothdiff/data/datasets.py
+        - uniclothdiff/data/episodes.py
+        - uniclothdiff/data/npz.py
+        - uniclothdiff/data/observations.py
         - uniclothdiff/evaluation
         - uniclothdiff/kinds
         - uniclothdiff/metrics.py
@@ -484,6 +533,7 @@ stages:
         - uniclothdiff/sim/geometry.py
         - uniclothdiff/sim/intersection.py
         - uniclothdiff/sim/kernels.py
+        - uniclothdiff/sim/mesh_operators.py
         - uniclothdiff/sim/rigid.py
         - uniclothdiff/sim/scene.py
         - uniclothdiff/sim/self_collision.py
@@ -533,8 +583,11 @@ stages:
         - uniclothdiff/assets/__init__.py
         - uniclothdiff/assets/config.py
         - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_clean.py
         - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/mesh_quality.py
         - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/resample.py
         - uniclothdiff/assets/template.py
         - uniclothdiff/baselines/__init__.py
         - uniclothdiff/baselines/gnn.py
@@ -552,12 +605,12 @@ stages:
         - uniclothdiff/perception/__init__.py
         - uniclothdiff/perception/cameras.py
         - uniclothdiff/perception/config.py
-        - uniclothdiff/perception/dataset.py
         - uniclothdiff/perception/exact.py
         - uniclothdiff/perception/fusion.py
         - uniclothdiff/perception/occluders.py
         - uniclothdiff/perception/raycast.py
         - uniclothdiff/perception/sensor.py
+        - uniclothdiff/perception/stage.py
         - uniclothdiff/planning
         - uniclothdiff/registry.py
         - uniclothdiff/section.py
@@ -573,6 +626,7 @@ stages:
         - uniclothdiff/sim/geometry.py
         - uniclothdiff/sim/intersection.py
         - uniclothdiff/sim/kernels.py
+        - uniclothdiff/sim/mesh_operators.py
         - uniclothdiff/sim/rigid.py
         - uniclothdiff/sim/scene.py
         - uniclothdiff/sim/self_collision.py

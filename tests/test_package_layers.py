@@ -3,7 +3,6 @@ and no module imports itself back through others (no cycle). No module is over 4
 import ast
 from pathlib import Path
 
-import pytest
 from stage_imports import PACKAGE, _imports, _module_name
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -83,6 +82,7 @@ def test_the_import_graph_has_no_cycle():
     assert not cycles
 
 
-@pytest.mark.parametrize("path", sorted(str(p.relative_to(ROOT)) for p in (ROOT / PACKAGE).rglob("*.py")))
-def test_no_module_is_over_400_lines(path):
-    assert len((ROOT / path).read_text().splitlines()) <= 400
+def test_no_module_is_over_400_lines():
+    long = {str(p.relative_to(ROOT)): n for p in (ROOT / PACKAGE).rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 400}
+    assert not long

@@ -5,6 +5,15 @@ import pytest
 from uniclothdiff.serve.alignment import AlignConfig, align_to_cloud, cloud_distance_m
 
 
+
+def _config(**kw) -> AlignConfig:
+    """The tests' alignment: the shipped deploy params' values (params.yaml), changed by kw."""
+    from helpers import default_params_dict
+
+    from uniclothdiff.config import parse_params
+
+    return AlignConfig(**{**vars(AlignConfig.from_params(parse_params(default_params_dict()).deploy)), **kw})
+
 def _sheet(n=21, side=0.3):
     s = np.linspace(-side / 2, side / 2, n)
     x, y = np.meshgrid(s, s, indexing="ij")
@@ -34,7 +43,7 @@ def test_scale_rotation_and_shift_are_recovered(scale, degrees, shift):
     truth = _sheet()
     c = truth.mean(axis=0)
     estimate = (truth - c) * scale @ _rot_z(degrees).T + c + shift
-    out, info = align_to_cloud(estimate, _cloud(truth), AlignConfig(iterations=50))
+    out, info = align_to_cloud(estimate, _cloud(truth), _config(iterations=50))
     assert info["applied"] and info["scale"] == pytest.approx(1 / scale, rel=0.04)
     assert 0 < info["rotation_deg"] < 2 * abs(degrees) and not info["rotation_refused"]
     assert _error(out, truth) < 0.5 * _error(estimate, truth) and _error(out, truth) < 0.008
@@ -43,7 +52,7 @@ def test_scale_rotation_and_shift_are_recovered(scale, degrees, shift):
 
 def test_a_right_estimate_of_a_partly_seen_cloth_is_left_alone():
     truth = _sheet()
-    out, info = align_to_cloud(truth, _cloud(truth, seen=0.66), AlignConfig())
+    out, info = align_to_cloud(truth, _cloud(truth, seen=0.66), _config())
     assert not info["applied"] and info["scale"] == 1.0
     np.testing.assert_array_equal(out, truth)
 
@@ -51,9 +60,9 @@ def test_a_right_estimate_of_a_partly_seen_cloth_is_left_alone():
 def test_the_scale_is_clamped_and_large_rotations_are_refused():
     truth = _sheet()
     c = truth.mean(axis=0)
-    out, info = align_to_cloud((truth - c) * 0.5 + c, _cloud(truth), AlignConfig(scale_range=(0.8, 1.25)))
+    out, info = align_to_cloud((truth - c) * 0.5 + c, _cloud(truth), _config(scale_range=(0.8, 1.25)))
     assert info["scale"] == pytest.approx(1.25) and info["applied"]  # the ratio is ~2
     turned = (truth - c) @ _rot_z(40).T + c
-    out, info = align_to_cloud(turned, _cloud(truth), AlignConfig(max_rotation_deg=0.5, max_distance_m=0.2))
+    out, info = align_to_cloud(turned, _cloud(truth), _config(max_rotation_deg=0.5, max_distance_m=0.2))
     assert info["rotation_deg"] == 0.0
     assert cloud_distance_m(_cloud(truth), out) <= cloud_distance_m(_cloud(truth), turned) + 1e-12

@@ -39,7 +39,8 @@ class LearnedDynamics:
         g = torch.Generator().manual_seed(seeds.rollout(self.seed, self.calls))
         self.calls += 1
         s = self.samples if p.stochastic else 1
-        kw = {"commit": self.commit} if self.commit else {}
+        # The study's commit (ddm.commit) is for every windowed model: at most its window (a GNN steps singly).
+        kw = {"commit": min(self.commit, p.future)} if self.commit else {}
         if p.stochastic:
             kw["sample_steps"] = self.sample_steps
         h = self.history

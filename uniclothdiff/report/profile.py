@@ -13,12 +13,12 @@ from __future__ import annotations
 
 import argparse
 import os
-import re
 import shutil
 import sys
 from pathlib import Path
 
 from .summary import write_summary
+from .tables import relink
 
 PARTS = ("tables.md", "timings.md", "metrics", "plots", "figures")  # under the scratch run's reports/
 
@@ -28,15 +28,6 @@ def header(commit: str, profile: str, wall_s: float, cores: int) -> str:
             f"`bash scripts/repro` regenerates this folder). The whole run took {wall_s / 60:.1f} min of wall "
             f"time on {cores} cores; the time per stage is in [timings.md](timings.md), the run's lock in "
             f"[dvc.lock](dvc.lock). The code and params hashes below are the report stage's own.\n\n")
-
-
-def relink(text: str, folder: Path) -> str:
-    """Relative links of a report copied one level down (reports/<name>/) that point at nothing the copy has
-    (reports/README.md) are turned into links one level up, so that they still open."""
-    def fix(m):
-        target = m.group(1)
-        return m.group(0) if (folder / target).exists() else f"](../{target})"
-    return re.sub(r"\]\((?![a-z]+:|#|/|\.\./)([^)\s]+)\)", fix, text)
 
 
 def publish(run_root: Path, dst: Path, commit: str, profile: str, wall_s: float, cores: int | None = None) -> Path:

@@ -155,9 +155,7 @@ def write_summary(reports: Path, results: dict | None = None) -> Path:
     then point one level up, as profile.py does for the copied tables.md."""
     reports = Path(reports)
     if results is None:
-        from .profile import relink  # here, not above: profile.py imports this module to publish
-
-        text = relink(render(read_metrics(reports)), reports)
+        text = tables.relink(render(read_metrics(reports)), reports)
     else:
         text = render(results)
     out = reports / SUMMARY

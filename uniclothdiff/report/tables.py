@@ -7,6 +7,8 @@ values with its own scale; a cell our run cannot fill says why.
 from __future__ import annotations
 
 import math
+import re
+from pathlib import Path
 
 from . import paper
 
@@ -294,3 +296,12 @@ def planning_extras(results: dict) -> str:
             for g, r in results.items()]
     return out + "\n\nSuccess rate of the Table 2 trials against the EMD threshold:\n\n" + md_table(
         ["Garment", *[f"EMD < {t}" for t in thr]], rows)
+
+
+def relink(text: str, folder: Path) -> str:
+    """Relative links of a report copied one level down (reports/<name>/) that point at nothing the copy has
+    (reports/README.md) are turned into links one level up, so that they still open."""
+    def fix(m):
+        target = m.group(1)
+        return m.group(0) if (folder / target).exists() else f"](../{target})"
+    return re.sub(r"\]\((?![a-z]+:|#|/|\.\./)([^)\s]+)\)", fix, text)

@@ -25,10 +25,12 @@ import numpy as np
 
 @dataclass(frozen=True)
 class AlignConfig:
-    scale_range: tuple[float, float] = (0.8, 1.25)
-    max_distance_m: float = 0.02
-    iterations: int = 30
-    max_rotation_deg: float = 30.0
+    """The alignment's settings: the deploy section's scale_range and icp_* keys (from_params), no defaults."""
+
+    scale_range: tuple[float, float]
+    max_distance_m: float
+    iterations: int
+    max_rotation_deg: float
 
     @classmethod
     def from_params(cls, dp) -> "AlignConfig":

@@ -46,24 +46,25 @@ def _rigid_planes(n_vertices: int, contacts) -> tuple:
 
 @dataclass(frozen=True)
 class ClothParams:
-    """Physical and numerical parameters of the cloth (SI units)."""
+    """Physical and numerical parameters of the cloth (SI units): the simulate section's keys of these names
+    (sim/config.py documents each; scene.cloth_params copies them), nothing else and no defaults."""
 
-    dt_s: float = 0.02
-    pd_iterations: int = 6          # fewest local/global iterations per step
-    pd_max_iterations: int = 12     # most, when contacts have not converged
-    pd_tolerance_m: float = 5e-4    # contacts converged: no penetration deeper than this
-    stretch_stiffness: float = 1e3
-    bend_stiffness: float = 1e-3
-    damping: float = 1e-2
-    gravity_m_s2: float = -9.81
-    friction: float = 0.5           # cloth on rigid bodies
-    self_friction: float = 0.5      # cloth on cloth
-    collision_margin_m: float = 1e-3
-    collision_thickness_m: float = 4e-3
-    max_stretch: float = 0.05       # strain limit: no triangle stretched more than this
-    warm_start: bool = False        # carry contact forces from step to step (hidden state: see docs)
-    self_collision: bool = True
-    max_subdivisions: int = 3       # a step that fails its checks is redone as two half steps, this deep at most
+    dt_s: float
+    pd_iterations: int  # fewest local/global iterations per step
+    pd_max_iterations: int  # most, when contacts have not converged
+    pd_tolerance_m: float  # contacts converged: no penetration deeper than this
+    stretch_stiffness: float
+    bend_stiffness: float
+    damping: float
+    gravity_m_s2: float
+    friction: float  # cloth on rigid bodies
+    self_friction: float  # cloth on cloth
+    collision_margin_m: float
+    collision_thickness_m: float
+    max_stretch: float  # strain limit: no triangle stretched more than this
+    warm_start: bool  # carry contact forces from step to step (hidden state: see docs)
+    self_collision: bool
+    max_subdivisions: int  # a step that fails its checks is redone as two half steps, this deep at most
 
 
 PROJECTION_ROUNDS = 3  # Gauss-Seidel rounds of strain limit, self-collision and rigid contact after the solve

@@ -5,6 +5,8 @@ velocities as boundary conditions, then PhysX takes the cloth's contact forces.
 """
 from __future__ import annotations
 
+from dataclasses import fields
+
 import numpy as np
 
 from .cloth import ClothParams, ClothSolver
@@ -12,14 +14,8 @@ from .rigid import ObstacleSpec, RigidWorld
 
 
 def cloth_params(sim) -> ClothParams:
-    """ClothParams from the simulate section of the params."""
-    return ClothParams(dt_s=sim.dt_s, pd_iterations=sim.pd_iterations, stretch_stiffness=sim.stretch_stiffness,
-                       bend_stiffness=sim.bend_stiffness, damping=sim.damping, gravity_m_s2=sim.gravity_m_s2,
-                       friction=sim.friction, self_friction=sim.self_friction, collision_margin_m=sim.collision_margin_m,
-                       collision_thickness_m=sim.collision_thickness_m, max_stretch=sim.max_stretch,
-                       pd_max_iterations=sim.pd_max_iterations, pd_tolerance_m=sim.pd_tolerance_m,
-                       warm_start=sim.warm_start,
-                       self_collision=sim.self_collision, max_subdivisions=sim.max_subdivisions)
+    """ClothParams from the simulate section of the params (its keys of the same names)."""
+    return ClothParams(**{f.name: getattr(sim, f.name) for f in fields(ClothParams)})
 
 
 class ClothScene:
