@@ -10,6 +10,7 @@ import math
 import re
 from pathlib import Path
 
+from ..metrics import wilson_interval as wilson
 from . import paper
 
 PERCEPTION_NAMES = {"garmentnets": "GarmentNets", "medor": "MEDOR", "template_fit": "Template fit (TRTM-style)",
@@ -63,17 +64,6 @@ def interval(stat: dict | None, key: str) -> str:
 
 def published(v: tuple | None) -> str:
     return NOT_IN_PAPER if v is None else f"{v[0]:g} ± {v[1]:g}"
-
-
-def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
-    """Wilson score 95% interval of a success rate k / n."""
-    if n == 0:
-        return (math.nan, math.nan)
-    p = k / n
-    d = 1 + z * z / n
-    mid = (p + z * z / (2 * n)) / d
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / d
-    return (max(0.0, mid - half), min(1.0, mid + half))
 
 
 def rate(cell: dict | None) -> str:
