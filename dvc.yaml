@@ -207,6 +207,7 @@ stages:
       - uniclothdiff/models/networks.py
       - uniclothdiff/models/point_encoder.py
       - uniclothdiff/models/predictors.py
+      - uniclothdiff/models/shape.py
       - uniclothdiff/models/tokenizer.py
       - uniclothdiff/perception/__init__.py
       - uniclothdiff/perception/config.py
@@ -240,6 +241,7 @@ stages:
       - dpm.log_every
       - dpm.val_fraction
       - dpm.augment
+      - dpm.shape
       - simulate.yaw_range_deg
       - dpm.${item.variant}
     outs:
@@ -296,6 +298,7 @@ stages:
       - uniclothdiff/models/networks.py
       - uniclothdiff/models/point_encoder.py
       - uniclothdiff/models/predictors.py
+      - uniclothdiff/models/shape.py
       - uniclothdiff/models/tokenizer.py
       - uniclothdiff/perception/__init__.py
       - uniclothdiff/perception/config.py
@@ -384,6 +387,7 @@ stages:
         - uniclothdiff/models/decoder.py
         - uniclothdiff/models/embeddings.py
         - uniclothdiff/models/point_encoder.py
+        - uniclothdiff/models/shape.py
         - uniclothdiff/models/tokenizer.py
         - uniclothdiff/perception/__init__.py
         - uniclothdiff/perception/config.py
@@ -455,6 +459,7 @@ stages:
         - uniclothdiff/models/config.py
         - uniclothdiff/models/embeddings.py
         - uniclothdiff/models/point_encoder.py
+        - uniclothdiff/models/shape.py
         - uniclothdiff/models/tokenizer.py
         - uniclothdiff/perception/__init__.py
         - uniclothdiff/perception/config.py

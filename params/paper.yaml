@@ -98,6 +98,7 @@ dpm:                      # Diffusion Perception Model (and its regression ablat
   diffusion: {steps: 1000, schedule: linear, sample_steps: 10, eta: 1.0,   # the diffusion variant's recipe
               prediction: eps, weighting: uniform}
   regression: {loss: mse}   # the regression variant's (mse or l1)
+  shape: {edge_weight: 0.0}   # the paper's loss has no shape term
   augment: {rotate_z: false, jitter_m: 0.0, resample: false}   # training split only
   steps: 100000
   batch_size: 2048

@@ -16,7 +16,7 @@ def net_config(params) -> dict:
             "n_future": mp.future, "prior": params.dynamics_prior.model_dump()}
 
 
-def make_predictor(net, stats, saved: dict, params=None):
+def make_predictor(net, stats, saved: dict, params=None, template=None):
     return ddm.make_predictor(net, stats, saved, None)  # no training noise
 
 

@@ -11,27 +11,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..metrics import summary, wilson_interval
+from ..models.shape import EDGE_RATIO_RANGE, edge_ratios, outside_share
 
-# The plausible range of an edge's length over its rest length: outside it, the edge has collapsed or torn.
-EDGE_RATIO_RANGE = (0.5, 1.25)
-
-
-def rest_lengths(template) -> np.ndarray:
-    """(E,) rest length of every template edge (m)."""
-    v, e = np.asarray(template.vertices, np.float64), np.asarray(template.edges)
-    return np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=-1)
-
-
-def edge_ratios(meshes: np.ndarray, template) -> np.ndarray:
-    """(..., E) length of every edge of meshes (..., V, 3) over its rest length."""
-    m, e = np.asarray(meshes, np.float64), np.asarray(template.edges)
-    return np.linalg.norm(m[..., e[:, 0], :] - m[..., e[:, 1], :], axis=-1) / rest_lengths(template)
-
-
-def outside_share(ratios: np.ndarray, lo: float = EDGE_RATIO_RANGE[0], hi: float = EDGE_RATIO_RANGE[1]) -> np.ndarray:
-    """(...,) share of the edges whose ratio (..., E) lies outside [lo, hi]."""
-    r = np.asarray(ratios)
-    return ((r < lo) | (r > hi)).mean(axis=-1)
+def template_edge_ratios(meshes: np.ndarray, template) -> np.ndarray:
+    """(..., E) length of every edge of meshes (..., V, 3) over its rest length in the template."""
+    return edge_ratios(meshes, template.vertices, template.edges)
 
 
 def self_intersecting(meshes: np.ndarray, template) -> np.ndarray:
@@ -45,7 +29,7 @@ def plausibility(meshes: np.ndarray, template) -> dict:
     """Per-mesh plausibility of meshes (N, V, 3): the share of edges outside EDGE_RATIO_RANGE (mean and 95%
     CI over the meshes) and the share of self-intersecting meshes (with its Wilson 95% interval), plus the
     edges' ratios pooled, as quantiles (for the report's distribution figure)."""
-    ratios = edge_ratios(meshes, template)
+    ratios = template_edge_ratios(meshes, template)
     crossed = self_intersecting(meshes, template)
     lo, hi = wilson_interval(int(crossed.sum()), len(crossed))
     q = np.quantile(ratios, [0.01, 0.05, 0.25, 0.5, 0.75, 0.95, 0.99])

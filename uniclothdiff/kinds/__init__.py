@@ -9,8 +9,9 @@ params section and built, how it is wrapped for training and inference, and whic
 
 Every kind module has the same functions: net_config(params) -> the JSON-able sizes saved with a model;
 build_net(cfg, template, stats) -> its network (from torch's global RNG: train/saved.make_net seeds it);
-make_predictor(net, stats, saved, history_noise_m) -> the network wrapped for training and inference,
-from a saved model's config (train/saved.model_config); training_data(params, data_dir, template,
+make_predictor(net, stats, saved, params=None, template=None) -> the network wrapped for training and
+inference, from a saved model's config (train/saved.model_config; params and the template given when it is
+to be trained, for training-only options); training_data(params, data_dir, template,
 hand_radius_m) -> the train / validation / test datasets; and STATS, its normalisation statistics' class.
 A perception predictor has predict(points, samples, generator, ...); a dynamics predictor has history,
 future, variant, predict(history, grasp, actions, ...) and rollout(history, grasp, actions, ...).

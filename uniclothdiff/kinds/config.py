@@ -5,7 +5,7 @@ from __future__ import annotations
 from pydantic import Field, model_validator
 
 from ..data.config import AugmentParams
-from ..models.config import DiffusionParams, NetParams, RegressionParams
+from ..models.config import DiffusionParams, NetParams, RegressionParams, ShapeParams
 from ..train.config import TrainParams
 
 
@@ -19,6 +19,7 @@ class ModelTrainParams(TrainParams):
 
 class DPMParams(ModelTrainParams):
     augment: AugmentParams
+    shape: ShapeParams
 
 
 class DDMParams(ModelTrainParams):

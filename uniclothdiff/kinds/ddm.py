@@ -31,7 +31,7 @@ def build_net(cfg: dict, template, stats: DynamicsStats) -> DynamicsNet:
     return build_preset_net(DynamicsNet, "ddm", net, template, extra)
 
 
-def make_predictor(net, stats: DynamicsStats, saved: dict, params=None) -> DynamicsPredictor:
+def make_predictor(net, stats: DynamicsStats, saved: dict, params=None, template=None) -> DynamicsPredictor:
     """The network with its variant's objective (as dpm.make_predictor), the grasp's hand radius and the
     prior; for training (params given), the history noise of ddm.history_noise_m (a loaded model predicts)."""
     return DynamicsPredictor(net, objective_of(saved), stats, hand_radius_m=saved["hand_radius_m"],

@@ -7,6 +7,7 @@ from ..data.datasets import PerceptionAugment, PerceptionStats, augment_rotation
 from ..models.config import NetParams
 from ..models.networks import PerceptionNet, build_preset_net
 from ..models.predictors import PerceptionPredictor, objective_of
+from ..models.shape import EdgeLengthLoss
 
 STATS = PerceptionStats
 
@@ -20,10 +21,12 @@ def build_net(cfg: dict, template, stats: PerceptionStats) -> PerceptionNet:
     return build_preset_net(PerceptionNet, "dpm", NetParams(preset=cfg["preset"], overrides=cfg["overrides"]), template)
 
 
-def make_predictor(net, stats: PerceptionStats, saved: dict, params=None) -> PerceptionPredictor:
-    """The network with its variant's objective: the diffusion recipe, or the regression loss (None for a
-    regression model saved without one: it predicts but cannot train). params: given when training."""
-    return PerceptionPredictor(net, objective_of(saved), stats)
+def make_predictor(net, stats: PerceptionStats, saved: dict, params=None, template=None) -> PerceptionPredictor:
+    """The network with its variant's objective: the diffusion recipe, or the regression loss. params and
+    the template: given when training, for the shape term (dpm.shape) of both variants."""
+    weight = params.dpm.shape.edge_weight if params is not None else 0.0
+    shape = EdgeLengthLoss.of_template(template, stats.pos_scale, weight) if weight > 0 else None
+    return PerceptionPredictor(net, objective_of(saved), stats, shape)
 
 
 def augment(params, template) -> PerceptionAugment:

@@ -24,7 +24,7 @@ def build_net(cfg: dict, template, stats: DynamicsStats) -> ParticleGNN:
                        prior=DynamicsPrior(**cfg["prior"]))
 
 
-def make_predictor(net, stats: DynamicsStats, saved: dict, params=None) -> GNNPredictor:
+def make_predictor(net, stats: DynamicsStats, saved: dict, params=None, template=None) -> GNNPredictor:
     return GNNPredictor(net, stats, saved["hand_radius_m"], DynamicsPrior(**saved["net"]["prior"]))
 
 

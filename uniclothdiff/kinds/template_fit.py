@@ -18,7 +18,7 @@ def build_net(cfg: dict, template, stats: PerceptionStats) -> TemplateFitNet:
     return TemplateFitNet(template.vertices, template.edges, *(cfg[k] for k in SIZES))
 
 
-def make_predictor(net, stats: PerceptionStats, saved: dict, params=None) -> TemplateFitPredictor:
+def make_predictor(net, stats: PerceptionStats, saved: dict, params=None, template=None) -> TemplateFitPredictor:
     return TemplateFitPredictor(net, stats)
 
 

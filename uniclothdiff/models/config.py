@@ -28,3 +28,10 @@ class RegressionParams(Section):
     """The regression ablation's own settings (its training reads these, never `diffusion`)."""
 
     loss: Literal["mse", "l1"] = Field(..., description="loss on the predicted targets (the paper: mse)")
+
+
+class ShapeParams(Section):
+    """The shape term of the DPM's objective (models/shape.py), for both variants alike."""
+
+    edge_weight: float = Field(..., ge=0.0, le=100.0, description="weight of the mean squared edge strain "
+                                                                     "(length / rest length - 1) of the estimate")

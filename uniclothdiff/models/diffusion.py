@@ -120,24 +120,35 @@ def as_eps_fn(model_fn: EpsFn, schedule: NoiseSchedule, prediction: str = "eps")
 
 def diffusion_loss(model_fn: EpsFn, schedule: NoiseSchedule, x0: torch.Tensor,
                    generator: torch.Generator | None = None, prediction: str = "eps",
-                   weighting: str = "uniform", snr_gamma: float = 5.0) -> torch.Tensor:
+                   weighting: str = "uniform", snr_gamma: float = 5.0,
+                   x0_penalty: Callable[[torch.Tensor], torch.Tensor] | None = None) -> torch.Tensor:
     """MSE of the network's target (epsilon, x0 or v) at a uniformly drawn timestep per sample.
 
     weighting "min_snr" weights each sample by min(SNR, gamma) in x0 units, i.e. min(SNR, gamma) / SNR
     for epsilon and min(SNR, gamma) / (SNR + 1) for v; "uniform" leaves the chosen target unweighted.
+    x0_penalty: a per-sample penalty (B,) of the network's x0 estimate, added weighted by abar_t: the
+    nearly clean steps, whose estimate must be a real sample, carry it; the noisiest, whose best estimate
+    is a blurred mean, do not.
     """
     _check("prediction", prediction, PREDICTIONS)
     _check("weighting", weighting, WEIGHTINGS)
     t = torch.randint(0, schedule.steps, (x0.shape[0],), generator=generator, device=x0.device)
     noise = torch.randn(x0.shape, generator=generator, device=x0.device, dtype=x0.dtype)
-    out = model_fn(schedule.q_sample(x0, t, noise), t)
+    x_t = schedule.q_sample(x0, t, noise)
+    out = model_fn(x_t, t)
     a = schedule.abar(t, x0)
     target = {"eps": noise, "x0": x0, "v": a.sqrt() * noise - (1.0 - a).sqrt() * x0}[prediction]
     if weighting == "uniform":
-        return F.mse_loss(out, target)
-    snr = a / (1.0 - a)
-    w = snr.clamp(max=snr_gamma) / {"eps": snr, "x0": torch.ones_like(snr), "v": snr + 1.0}[prediction]
-    return (w * (out - target) ** 2).mean()
+        loss = F.mse_loss(out, target)
+    else:
+        snr = a / (1.0 - a)
+        w = snr.clamp(max=snr_gamma) / {"eps": snr, "x0": torch.ones_like(snr), "v": snr + 1.0}[prediction]
+        loss = (w * (out - target) ** 2).mean()
+    if x0_penalty is None:
+        return loss
+    x0_hat = {"eps": lambda: schedule.predict_x0(x_t, t, out), "x0": lambda: out,
+              "v": lambda: a.sqrt() * x_t - (1.0 - a).sqrt() * out}[prediction]()
+    return loss + (a.flatten() * x0_penalty(x0_hat)).mean()
 
 
 def _x0_and_eps(eps_fn: EpsFn, schedule: NoiseSchedule, x_t: torch.Tensor, t: torch.Tensor,

@@ -18,18 +18,18 @@ from .tokenizer import MeshTokenizer
 PRESETS: dict[str, dict] = {
     "tiny": dict(dim=32, heads=2, layers=1, cond_dim=32, tokenizer_hidden=32, pc_groups=16, pc_group_size=8,
                  pc_hidden=(16, 32), pc_pos_dim=16, decoder_hidden=(64, 32), mlp_ratio=2.0,
-                 n_history=3, n_future=5, action_freqs=8, action_hidden=(32, 32), causal=True),
+                 n_history=3, n_future=5, action_freqs=8, action_hidden=(32, 32), causal=True, vertex_code=24),
     "small": dict(dim=128, heads=4, layers=2, cond_dim=128, tokenizer_hidden=64, pc_groups=64, pc_group_size=16,
                   pc_hidden=(64, 128), pc_pos_dim=64, decoder_hidden=(128, 64), mlp_ratio=4.0,
-                  n_history=3, n_future=5, action_freqs=8, action_hidden=(128, 128), causal=True),
+                  n_history=3, n_future=5, action_freqs=8, action_hidden=(128, 128), causal=True, vertex_code=48),
     # The default study on a 2-core CPU: a quarter of "small"'s DDM cost. The DPM's groups cover a
     # 2048-point cloud (64 x 32, as the template fit's), and every point also reaches its Voronoi group.
     "cpu": dict(dim=64, heads=4, layers=2, cond_dim=64, tokenizer_hidden=32, pc_groups=64, pc_group_size=32,
                 pc_hidden=(32, 64), pc_pos_dim=32, decoder_hidden=(64, 32), mlp_ratio=4.0,
-                n_history=3, n_future=5, action_freqs=8, action_hidden=(64, 64), causal=True),
+                n_history=3, n_future=5, action_freqs=8, action_hidden=(64, 64), causal=True, vertex_code=48),
     "paper": dict(dim=16 * 88, heads=16, layers=4, cond_dim=1024, tokenizer_hidden=128, pc_groups=256,
                   pc_group_size=64, pc_hidden=(128, 512), pc_pos_dim=128, decoder_hidden=(512, 256), mlp_ratio=4.0,
-                  n_history=3, n_future=5, action_freqs=8, action_hidden=(512, 512), causal=True),
+                  n_history=3, n_future=5, action_freqs=8, action_hidden=(512, 512), causal=True, vertex_code=96),
 }
 
 
@@ -61,12 +61,13 @@ class PerceptionNet(_FromPreset, nn.Module):
     The adaLN conditioning is c = t_embed(t) + a code of the whole cloud (its group tokens max-pooled,
     projected), so every block's modulation sees the cloud's global shape, not only its cross-attention.
     The regression ablation is the same network fed x = 0 and t = 0 (its c is then the cloud code alone).
+    vertex_code: channels of each vertex's own rest-position code in the decoder (VertexDecoder; 0: none).
     """
 
     def __init__(self, vertices, patch_of_vertex, patch_centres, dim: int, heads: int, layers: int,
                  cond_dim: int, tokenizer_hidden: int, pc_groups: int, pc_group_size: int,
                  pc_hidden: tuple[int, ...], pc_pos_dim: int, decoder_hidden: tuple[int, ...],
-                 mlp_ratio: float = 4.0, dropout: float = 0.0):
+                 vertex_code: int, mlp_ratio: float = 4.0, dropout: float = 0.0):
         super().__init__()
         self.t_embed = TimestepEmbedder(dim)
         self.tokenizer = MeshTokenizer(3, tokenizer_hidden, dim, vertices, patch_of_vertex, patch_centres)
@@ -75,7 +76,8 @@ class PerceptionNet(_FromPreset, nn.Module):
         self.cloud_code = mlp([cond_dim, dim, dim])
         self.blocks = nn.ModuleList(TransformerBlock(dim, heads, cond_dim, mlp_ratio, dropout) for _ in range(layers))
         self.norm = nn.LayerNorm(dim)
-        self.decoder = VertexDecoder(dim, tokenizer_hidden, tuple(decoder_hidden), 3, vertices, patch_centres)
+        self.decoder = VertexDecoder(dim, tokenizer_hidden, tuple(decoder_hidden), 3, vertices, patch_centres,
+                                     vertex_code=vertex_code)
 
     def forward(self, x: torch.Tensor, t: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
         cond = self.points(points)

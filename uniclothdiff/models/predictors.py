@@ -73,8 +73,11 @@ class Diffusion:
         if prediction not in PREDICTIONS:
             raise ValueError(f"prediction = {prediction!r}: must be one of {PREDICTIONS}")
 
-    def loss(self, model_fn, x0, generator):
-        return diffusion_loss(model_fn, self.schedule, x0, generator, self.prediction, self.weighting)
+    def loss(self, model_fn, x0, generator, penalty=None):
+        """The diffusion loss; penalty(x0 estimate) -> (B,), if given, is added on the estimate (weighted
+        by abar_t, diffusion_loss)."""
+        return diffusion_loss(model_fn, self.schedule, x0, generator, self.prediction, self.weighting,
+                              x0_penalty=penalty)
 
     def sample(self, model_fn, shape, sample_steps, eta, generator, device, clip_x0):
         return _sample(as_eps_fn(model_fn, self.schedule, self.prediction), self.schedule, shape,
@@ -100,8 +103,10 @@ class Regression:
             raise ValueError(f"regression loss = {loss!r}: must be one of {sorted(REGRESSION_LOSSES)}")
         self.fn = REGRESSION_LOSSES[loss]
 
-    def loss(self, model_fn, target, generator):
-        return self.fn(model_fn(torch.zeros_like(target), target.new_zeros(len(target))), target)
+    def loss(self, model_fn, target, generator, penalty=None):
+        """The loss of the prediction; penalty(prediction) -> (B,), if given, is added (its mean)."""
+        out = model_fn(torch.zeros_like(target), target.new_zeros(len(target)))
+        return self.fn(out, target) + (0.0 if penalty is None else penalty(out).mean())
 
     def predict(self, denoiser, shape, samples, sample_steps, eta, generator, device, clip_x0):
         """(1, *shape): the one prediction."""
@@ -121,16 +126,21 @@ def objective_of(saved: dict) -> Diffusion | Regression:
 
 
 class PerceptionPredictor:
-    """The DPM (or its regression ablation): fused point cloud -> template-ordered mesh."""
+    """The DPM (or its regression ablation): fused point cloud -> template-ordered mesh.
 
-    def __init__(self, net, objective: Diffusion | Regression, stats: PerceptionStats):
-        self.net, self.objective, self.stats = net, objective, stats
+    shape: a penalty of a predicted mesh (models/shape.EdgeLengthLoss) added to the training loss, on the
+    diffusion variant's x0 estimate and on the regression's prediction alike; None: the vertex loss alone.
+    """
+
+    def __init__(self, net, objective: Diffusion | Regression, stats: PerceptionStats, shape=None):
+        self.net, self.objective, self.stats, self.shape = net, objective, stats, shape
         self.variant, self.stochastic = objective.name, objective.stochastic
 
     def loss(self, net, batch, generator=None) -> torch.Tensor:
-        """Training loss of one batch (the diffusion loss, or the regression loss on the target)."""
+        """Training loss of one batch (the diffusion loss, or the regression loss on the target), with the
+        shape penalty if any."""
         points = batch["points"]
-        return self.objective.loss(lambda x, t: net(x, t, points), batch["target"], generator)
+        return self.objective.loss(lambda x, t: net(x, t, points), batch["target"], generator, self.shape)
 
     @torch.no_grad()
     def predict(self, points_world: torch.Tensor, samples: int = 1, generator=None, sample_steps=None,

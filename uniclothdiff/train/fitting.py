@@ -17,6 +17,7 @@ import torch
 
 from .. import seeds
 from ..data.npz import sha256_file, write_json
+from ..models.shape import edge_ratios, outside_share
 from ..registry import KINDS, kind_module
 from .checkpoint import code_fingerprint
 from .loop import ADAM_BETAS, TrainConfig, train
@@ -41,9 +42,12 @@ def vertex_mse_m2(pred: np.ndarray, truth: np.ndarray) -> float:
     return float(np.mean(np.sum((np.asarray(pred) - np.asarray(truth)) ** 2, axis=-1)))
 
 
-def validate(perception: bool, predictor, dataset, batch: int = 16, generator_seed: int = 0, max_items: int = 32) -> dict:
+def validate(perception: bool, predictor, dataset, batch: int = 16, generator_seed: int = 0, max_items: int = 32,
+             template=None) -> dict:
     """Held-out per-vertex MSE (m^2) of one prediction per item (DDIM for diffusion variants), over the
-    dataset's windows (for dynamics models: the DDM's ddm.future steps, whatever the model trains on).
+    dataset's windows (for dynamics models: the DDM's ddm.future steps, whatever the model trains on); for
+    perception with the template, also the share of the estimates' edges outside models/shape.EDGE_RATIO_RANGE
+    of their rest length (edges_outside, a fraction).
 
     At most max_items evenly spaced items, so that validating during training stays cheap.
     """
@@ -51,7 +55,7 @@ def validate(perception: bool, predictor, dataset, batch: int = 16, generator_se
         return {}
     g = torch.Generator().manual_seed(generator_seed)
     pick = np.unique(np.linspace(0, len(dataset) - 1, min(max_items, len(dataset))).astype(int))
-    errs = []
+    errs, outside = [], []
     for a in range(0, len(pick), batch):
         chunk = pick[a:a + batch]
         items = [dataset[i] for i in chunk]
@@ -60,6 +64,8 @@ def validate(perception: bool, predictor, dataset, batch: int = 16, generator_se
             pts = torch.stack([it["points"] for it in items]) * s
             truth = torch.stack([it["target"] for it in items]) * s
             pred = predictor.predict(pts, generator=g)[0]
+            if template is not None:
+                outside.append(outside_share(edge_ratios(pred.numpy(), template.vertices, template.edges)))
         else:  # every dynamics model rolls out the same windows (val_steps future steps)
             raw = [dataset.raw(i) for i in chunk]
             hist = torch.from_numpy(np.stack([r[0] for r in raw]))
@@ -67,7 +73,10 @@ def validate(perception: bool, predictor, dataset, batch: int = 16, generator_se
             pred = predictor.rollout(hist, torch.from_numpy(np.stack([r[3] for r in raw])),
                                      torch.from_numpy(np.stack([r[2] for r in raw])), generator=g)[0]
         errs.append(((pred - truth) ** 2).sum(-1).flatten(1).mean(1))
-    return {"mse_m2": float(torch.cat(errs).mean())}
+    out = {"mse_m2": float(torch.cat(errs).mean())}
+    if outside:
+        out["edges_outside"] = float(np.concatenate(outside).mean())
+    return out
 
 
 def _fresh_checkpoints(work: Path, fingerprint: dict) -> None:
@@ -95,7 +104,7 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     train_ds, val_ds, test_ds = module.training_data(params, data_dir, template, hand)
     config = model_config(params, kind, garment, variant, template, hand)
     net = initial_net(params, kind, garment, variant, template, train_ds.stats)
-    predictor = make_predictor(net, train_ds.stats, config, params)
+    predictor = make_predictor(net, train_ds.stats, config, params, template)
     # Each variant reads its own recipe only (dvc.yaml lists dpm/ddm.<variant> for it), and no inference knob.
     unread = {"commit"} | (set(record.train_variants) - {variant})
     fingerprint = {"kind": kind, "params": mp.model_dump(mode="json", exclude=unread), "seed": params.seed,
@@ -108,13 +117,13 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
         loss = lambda n, batch, gen: predictor.loss(n, train_ds.augment_batch(batch, gen), gen)  # noqa: E731
     wrap = lambda n: make_predictor(n, train_ds.stats, config)  # noqa: E731
     result = train(net, train_ds, loss, train_config(mp, params.seed), work_dir,
-                   val_fn=lambda ema: validate(record.perception, wrap(ema), val_ds),
+                   val_fn=lambda ema: validate(record.perception, wrap(ema), val_ds, template=template),
                    live_dir=live_dir)
     if int(os.environ.get("RANK", "0")) != 0:
         return {}
-    val = validate(record.perception, wrap(result.model), val_ds)
+    val = validate(record.perception, wrap(result.model), val_ds, template=template)
     save_model(model_dir, result.model, config, train_ds.stats)
-    metrics = {"val_mse_m2": val.get("mse_m2"), "final_train_loss": result.final_loss, "steps": result.steps_done,
+    metrics = {"val_mse_m2": val.get("mse_m2"), **({"val_edges_outside": val["edges_outside"]} if "edges_outside" in val else {}), "final_train_loss": result.final_loss, "steps": result.steps_done,
                "train_items": len(train_ds), "val_items": len(val_ds) if val_ds else 0,
                "test_items": len(test_ds) if test_ds else 0,
                "parameters": sum(p.numel() for p in net.parameters())}

@@ -37,10 +37,10 @@ def model_config(params, kind: str, garment: str, variant: str, template, hand_r
             **recipes, "hand_radius_m": hand_radius_m, "n_vertices": template.n_vertices}
 
 
-def make_predictor(net, stats, config: dict, params=None):
+def make_predictor(net, stats, config: dict, params=None, template=None):
     """A network wrapped by its kind with its objective and world-frame inference, from a saved model's
-    config (model_config); params when it is to be trained (training-only options)."""
-    return kind_module(config["kind"]).make_predictor(net, stats, config, params)
+    config (model_config); params and the template when it is to be trained (training-only options)."""
+    return kind_module(config["kind"]).make_predictor(net, stats, config, params, template)
 
 
 def save_model(model_dir: Path, net, config: dict, stats) -> None:
