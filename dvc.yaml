@@ -568,6 +568,8 @@ stages:
             cache: false
         - reports/plots/${item}/dynamics_perceived.csv:
             cache: false
+        - reports/plots/${item}/edge_ratios.csv:  # edge-length over rest-length histograms per method
+            cache: false
         - reports/plots/${item}/examples.npz:  # a few predictions for the report's figures
             cache: false
   plan:

@@ -1,8 +1,14 @@
-"""Plausibility of estimated meshes: edges against their rest lengths, self-intersections."""
+"""Plausibility of estimated meshes: edges against their rest lengths, self-intersections, and the perception
+table's block of them."""
 import numpy as np
 import pytest
+import torch
 
-from uniclothdiff.evaluation.plausibility import edge_ratios, outside_share, plausibility, self_intersecting
+from uniclothdiff.data.observations import Observation
+from uniclothdiff.evaluation.perception import perception_table
+from uniclothdiff.evaluation.plausibility import (HISTOGRAM_BINS, edge_ratios, histogram, outside_share,
+                                                  plausibility, self_intersecting)
+from uniclothdiff.evaluation.stage import _histograms_csv
 
 # The session's square cloth (tests/conftest.py): 25 x 25 vertices on a 0.3 m grid, one diagonal per cell, so
 # 25 * 24 horizontal, 24 * 25 vertical and 24 * 24 diagonal edges.
@@ -86,3 +92,55 @@ def test_a_folded_mesh_is_flagged_only_where_one_layer_passes_through_the_other(
     # A history (an item of several frames) self-intersects when any of its frames does.
     assert self_intersecting(np.stack([np.stack([folded, pierced]), np.stack([folded, folded])]), t).tolist() == \
         [True, False]
+
+
+def test_histograms_share_fixed_bins_and_count_every_edge(cloth_template):
+    t = cloth_template
+    bad = _collapsed(t)
+    counts = histogram(edge_ratios(bad, t))
+    assert counts.sum() == EDGES and len(counts) == len(HISTOGRAM_BINS) - 1
+    assert counts[0] == ROWS  # the 0-long edges land in the lowest bin, not outside every bin
+    lines = _histograms_csv({"truth": t.vertices[None], "bad": np.stack([bad, bad])}, t).splitlines()
+    assert lines[0] == "ratio_lo,ratio_hi,truth,bad" and len(lines) == len(HISTOGRAM_BINS)
+    cols = np.array([ln.split(",") for ln in lines[1:]], float)
+    assert cols[:, 2].sum() == EDGES and cols[:, 3].sum() == 2 * EDGES
+    assert cols[0, 0] == pytest.approx(0.01) and cols[-1, 1] == pytest.approx(10.0)
+
+
+class _Lookup:
+    """A perception 'model' whose estimate of a cloud is a given mesh."""
+
+    variant, stochastic = "regression", False
+
+    def __init__(self, lookup):
+        self.lookup = lookup
+
+    def predict(self, points, samples=1, generator=None):
+        return torch.from_numpy(np.stack([self.lookup[p.numpy().tobytes()] for p in points]))[None]
+
+
+def _observation(index, positions, rng):
+    pos = positions.astype(np.float32)
+    pts = (pos[rng.integers(0, len(pos), 64)] + rng.normal(0, 1e-3, (64, 3))).astype(np.float32)
+    return Observation(pts, pos, "self", np.full(6, np.nan), np.eye(4)[None], np.eye(4)[None], 1.0, "cloth",
+                       "perception", index, -1, "test", 0)
+
+
+def test_the_perception_table_carries_plausibility_per_row(cloth_template):
+    t = cloth_template
+    rng = np.random.default_rng(0)
+    obs = [_observation(k, _rigid(t.vertices, k), rng) for k in range(3)]
+    exact = _Lookup({o.points.tobytes(): o.positions for o in obs})
+    clumps = _Lookup({o.points.tobytes(): _rigid(_collapsed(t), k).astype(np.float32) for k, o in enumerate(obs)})
+    table = perception_table({"dpm": clumps, "template_fit": exact}, obs, emd_points=64, samples=1,
+                             template=t)
+    plaus = table["plausibility"]
+    assert set(plaus) == {"truth", "dpm", "template_fit"}
+    assert plaus["truth"]["edges_outside_pct"]["mean"] == 0.0 and plaus["template_fit"]["self_intersecting"]["count"] == 0
+    assert plaus["dpm"]["edges_outside_pct"]["mean"] == pytest.approx(100.0 * COLLAPSED / EDGES, rel=1e-6)
+
+    def numbers_only(x):  # metrics JSON: numbers, lists and dicts of them, nothing else
+        return all(map(numbers_only, x.values() if isinstance(x, dict) else x)) if isinstance(x, (dict, list)) \
+            else isinstance(x, (int, float)) and not isinstance(x, bool)
+    assert numbers_only(plaus)
+    assert "plausibility" not in perception_table({"dpm": exact}, obs, emd_points=64, samples=1)

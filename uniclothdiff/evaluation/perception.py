@@ -2,7 +2,9 @@
 
 Every method sees the same held-out observations. A diffusion model's row scores its first
 sample, its `<name>_mean` row the mean of its samples; the samples' spread gives the uncertainty block. Real-world columns need captures (no
-ground-truth mesh): they compare the estimate with the captured cloud itself.
+ground-truth mesh): they compare the estimate with the captured cloud itself. Given the template, the
+plausibility block says of every row's estimates, and of the truth as a reference, how many of their edges
+collapsed or tore and how many self-intersect (plausibility.py).
 """
 from __future__ import annotations
 
@@ -10,6 +12,7 @@ import numpy as np
 import torch
 
 from ..metrics import chamfer_mm, emd_mm, summary
+from .plausibility import plausibility
 from .scoring import paired_ratios, row, score_many, uncertainty
 
 @torch.no_grad()
@@ -37,11 +40,13 @@ def capture_scores(estimates: np.ndarray, clouds: list[np.ndarray], emd_points: 
 
 
 def perception_table(methods: dict, observations: list, emd_points: int, samples: int, seed: int = 0,
-                     captures: list | None = None, estimates: dict | None = None, reference: str | None = None) -> dict:
+                     captures: list | None = None, estimates: dict | None = None, reference: str | None = None,
+                     template=None) -> dict:
     """Rows of every method on the held-out perception observations (plus captures if given).
 
     If `estimates` is a dict, it receives each method's scored estimates (N, V, 3). With a reference
-    method, table["ratios"] holds every other method's MSE over its, paired per observation.
+    method, table["ratios"] holds every other method's MSE over its, paired per observation. With the
+    template, table["plausibility"] holds plausibility.plausibility of the truth and of every row's estimates.
     """
     clouds = np.stack([o.points for o in observations])
     truth = np.stack([o.positions for o in observations])
@@ -50,17 +55,22 @@ def perception_table(methods: dict, observations: list, emd_points: int, samples
                                   for k in sorted({o.occlusion for o in observations})},
              }
     real, per_item_mse = {}, {}
+    if template is not None:
+        table["plausibility"] = {"truth": plausibility(truth, template)}
     for name, predictor in methods.items():
         est = estimate(predictor, clouds, samples, seed)
-        scored = {name: score_many(est[0], truth, emd_points, seed)}
+        rows = {name: est[0]}
         if estimates is not None:
             estimates[name] = est[0]
         if est.shape[0] > 1:
             table["uncertainty"][name] = uncertainty(est, truth)
-            scored[f"{name}_mean"] = score_many(est.mean(axis=0), truth, emd_points, seed)
-        for key, per in scored.items():
+            rows[f"{name}_mean"] = est.mean(axis=0)
+        for key, meshes in rows.items():
+            per = score_many(meshes, truth, emd_points, seed)
             table["methods"][key] = row(per)
             per_item_mse[key] = per["mse_mm2"]
+            if template is not None:
+                table["plausibility"][key] = plausibility(meshes, template)
         if captures:
             cap = estimate(predictor, np.stack([c.points for c in captures]), 1, seed)[0]
             real[name] = capture_scores(cap, [c.points for c in captures], emd_points, seed)

@@ -1,9 +1,10 @@
 """The evaluate stage of one garment: every trained model and baseline on the held-out data.
 
 Writes <metrics_dir>/{perception,dynamics_gt,dynamics_perceived}.json (DVC metrics),
-<plots_dir>/{dynamics_gt,dynamics_perceived}.csv (per-step curves, DVC plots) and
-<plots_dir>/examples.npz (a few predictions for the report's figures). Everything is
-computed before the first file is written, and each file is replaced atomically.
+<plots_dir>/{dynamics_gt,dynamics_perceived}.csv (per-step curves, DVC plots),
+<plots_dir>/edge_ratios.csv (per method, how many estimated edges fall in each fixed bin of length over rest
+length: the report's distribution figure) and <plots_dir>/examples.npz (a few predictions for the report's
+figures). Everything is computed before the first file is written, and each file is replaced atomically.
 """
 from __future__ import annotations
 
@@ -24,6 +25,7 @@ from ..models.rollouts import LearnedDynamics, constant_velocity, no_motion
 from .dynamics import case_arrays, dynamics_table, make_cases
 from .examples import dynamics_examples, perception_examples
 from .perception import estimate, perception_table
+from .plausibility import HISTOGRAM_BINS, edge_ratios, histogram, plausibility
 from .scoring import METRICS
 
 def _pick(items: list, max_items: int) -> list:
@@ -64,6 +66,18 @@ def _curves_csv(curves: dict) -> str:
     return buf.getvalue()
 
 
+def _histograms_csv(meshes: dict, template) -> str:
+    """CSV of fixed bins (ratio_lo, ratio_hi) and, per name of meshes {name: (..., V, 3)}, how many of their
+    edges' ratios fall in each bin (plausibility.histogram)."""
+    counts = {name: histogram(edge_ratios(m, template)) for name, m in meshes.items()}
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(["ratio_lo", "ratio_hi", *counts])
+    for k in range(len(HISTOGRAM_BINS) - 1):
+        w.writerow([f"{HISTOGRAM_BINS[k]:.6g}", f"{HISTOGRAM_BINS[k + 1]:.6g}", *(int(c[k]) for c in counts.values())])
+    return buf.getvalue()
+
+
 def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Path, models_dir: Path,
                      metrics_dir: Path, plots_dir: Path, captures_dir: Path | None = None) -> dict:
     """Run the perception and both dynamics evaluations; write metrics and curves; return a summary."""
@@ -81,7 +95,7 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
     captures = list(read_observations(captures_dir)) if captures_dir else None
     estimates: dict = {}
     percep = perception_table(perception, held_out, ev.emd_points, ev.samples, seed, captures,
-                              estimates, reference="dpm")
+                              estimates, reference="dpm", template=template)
     examples = perception_examples(held_out, estimates)
 
     history = max(p.history for p in dynamics.values())
@@ -109,6 +123,10 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
         "crossed": sum(start_crossings(template, h[-1]) > 0 for h in est_hist), "cases": len(cases)}
     tables["dynamics_perceived"]["perceived_history_mse_mm2"] = float(np.mean(np.sum((est_hist - gt_hist) ** 2,
                                                                                       -1)) * 1e6)
+    # The histories the dynamics models are handed, one item per case (its frames together).
+    tables["dynamics_perceived"]["perceived_history_plausibility"] = plausibility(est_hist, template)
+    ratio_hists = _histograms_csv({"truth": np.stack([o.positions for o in held_out]), **estimates,
+                                   "dpm_perceived_history": est_hist}, template)
 
     metrics_dir, plots_dir = Path(metrics_dir), Path(plots_dir)
     metrics_dir.mkdir(parents=True, exist_ok=True)
@@ -117,6 +135,7 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
     for key, table in tables.items():
         write_json(metrics_dir / f"{key}.json", table)
         write_text(plots_dir / f"{key}.csv", _curves_csv(curves[key]))
+    write_text(plots_dir / "edge_ratios.csv", ratio_hists)
     write_npz(plots_dir / "examples.npz", examples)
     return {"perception": percep, **tables, "wall_s": time.time() - t0}
 
