@@ -1,5 +1,7 @@
 """Plausibility of estimated meshes: edges against their rest lengths, self-intersections, and the perception
-table's block of them."""
+table's and the report's columns of them."""
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 import torch
@@ -9,6 +11,7 @@ from uniclothdiff.evaluation.perception import perception_table
 from uniclothdiff.evaluation.plausibility import (HISTOGRAM_BINS, edge_ratios, histogram, outside_share,
                                                   plausibility, self_intersecting)
 from uniclothdiff.evaluation.stage import _histograms_csv
+from uniclothdiff.report import tables as T
 
 # The session's square cloth (tests/conftest.py): 25 x 25 vertices on a 0.3 m grid, one diagonal per cell, so
 # 25 * 24 horizontal, 24 * 25 vertical and 24 * 24 diagonal edges.
@@ -126,7 +129,7 @@ def _observation(index, positions, rng):
                        "perception", index, -1, "test", 0)
 
 
-def test_the_perception_table_carries_plausibility_per_row(cloth_template):
+def test_the_perception_table_carries_plausibility_per_row_and_the_report_renders_it(cloth_template):
     t = cloth_template
     rng = np.random.default_rng(0)
     obs = [_observation(k, _rigid(t.vertices, k), rng) for k in range(3)]
@@ -144,3 +147,10 @@ def test_the_perception_table_carries_plausibility_per_row(cloth_template):
             else isinstance(x, (int, float)) and not isinstance(x, bool)
     assert numbers_only(plaus)
     assert "plausibility" not in perception_table({"dpm": exact}, obs, emd_points=64, samples=1)
+
+    md = T.table1({"cloth": SimpleNamespace(perception=table)}, T.Notes())
+    rows = {c[1]: c for c in ([x.strip() for x in ln.strip("|").split("|")] for ln in md.splitlines()[2:])}
+    assert md.splitlines()[0].endswith("| edges outside [0.5, 1.25] of rest % | self-intersecting [95% CI] |")
+    assert rows["**DPM**"][12:] == [T.ours(plaus["dpm"]["edges_outside_pct"]), "0/3 [0%, 56%]"]
+    assert rows["**DPM**"][12].startswith("4.17 ± ")  # 74 of 1776 edges
+    assert rows["Ground truth (reference)"][12:] == ["0.000 ± 0.000", "0/3 [0%, 56%]"]

@@ -26,6 +26,15 @@ def ratio(r, lo, hi, n=4):
     return {"ratio": r, "ci95_lo": lo, "ci95_hi": hi, "n": n}
 
 
+def plausible(outside, ci, crossed, n=4):
+    """An evaluate plausibility block (evaluation/plausibility.py): outside % ± ci, crossed of n items."""
+    return {"edge_range": [0.5, 1.25], "edges_outside_pct": summary(outside, ci, n),
+            "self_intersecting": {"count": crossed, "of": n, "pct": 100.0 * crossed / n, "ci95_lo_pct": 0.0,
+                                  "ci95_hi_pct": 100.0},
+            "edge_ratio_quantiles": {"q01": 0.1, "q05": 0.2, "q25": 0.5, "q50": 0.9, "q75": 1.3, "q95": 2.0,
+                                     "q99": 2.5}}
+
+
 def params(garments=("cloth",)):
     d = tiny_params_dict()
     d["garments"] = list(garments)
@@ -69,6 +78,8 @@ def write_garment(root: Path, p, g: str, rng: np.random.Generator):
         "uncertainty": {"dpm": {"samples": 4, "mean_spread_mm": 30.0, "spearman_pooled": 0.41,
                                 "spearman_per_item": summary(0.45, 0.05), "sample_mean_mse_mm2": 1000.0}},
         "ratios": {"transformer_over_dpm": ratio(2.0, 1.5, 2.6), "template_fit_over_dpm": ratio(2.43, 1.9, 3.1)},
+        "plausibility": {"truth": plausible(0.0, 0.0, 0), "dpm": plausible(28.5, 3.25, 4),
+                         "transformer": plausible(30.0, 2.0, 3), "template_fit": plausible(4.0, None, 1)},
         "test_items": 4})
     for key, base in (("dynamics_gt", 100.0), ("dynamics_perceived", 300.0)):
         methods = {"ddm": base, "transformer": 2 * base, "gnn": 3 * base, "no_motion": 5 * base}
@@ -81,11 +92,19 @@ def write_garment(root: Path, p, g: str, rng: np.random.Generator):
                                     "spearman_per_item": summary(0.5, 0.1), "sample_mean_mse_mm2": base}},
             "ratios": {f"{k}_over_ddm": ratio(v / base, 0.8 * v / base, 1.3 * v / base, 3)
                        for k, v in methods.items() if k != "ddm"},
-            "episodes": 3, "horizon": 2, "start_frame": 1, "perceived_history_mse_mm2": 777.0})
+            "episodes": 3, "horizon": 2, "start_frame": 1, "perceived_history_mse_mm2": 777.0,
+            **({"perceived_history_plausibility": plausible(26.0, 1.5, 2, 3)} if key == "dynamics_perceived" else {})})
         header = ["step"] + [f"{k}_{mm}{s}" for k in methods for mm in ("mse_mm2", "cd_mm", "emd_mm")
                              for s in ("", "_ci95")]
         _csv(rep / "plots" / g / f"{key}.csv", header,
              [[s] + [v * s if c % 2 == 0 else v / 10 for v in methods.values() for c in range(6)] for s in (1, 2)])
+    bins = np.logspace(-2.0, 1.0, 61)  # evaluate's fixed bins (plausibility.HISTOGRAM_BINS)
+    centre = np.sqrt(bins[:-1] * bins[1:])
+    hist = {"truth": np.exp(-(np.log(centre) / 0.05) ** 2), "dpm": np.exp(-(np.log(centre) / 0.8) ** 2),
+            "transformer": np.exp(-(np.log(centre) / 0.7) ** 2), "template_fit": np.exp(-(np.log(centre) / 0.2) ** 2),
+            "dpm_perceived_history": np.exp(-(np.log(centre) / 0.9) ** 2)}
+    _csv(rep / "plots" / g / "edge_ratios.csv", ["ratio_lo", "ratio_hi", *hist],
+         [[bins[k], bins[k + 1], *(int(round(1000 * h[k])) for h in hist.values())] for k in range(len(centre))])
     cell = lambda k, n: {"success": k, "trials": n, "rate": k / n, "final_emd_mm": 40.0}  # noqa: E731
     trials = [{"task": "pull", "index": i, "occlusion": OCC[i % 3], "dynamics": d, "perception": "dpm",
                "embodiment": "gripper", "spread_weight": 0.0, "success": i % 2 == 0, "final_emd_mm": 40.0,

@@ -57,6 +57,39 @@ def test_table1_has_our_values_next_to_the_papers_and_says_why_cells_are_empty(s
     assert f"[{note}] real-world captures: not ingested" in md
 
 
+def test_table1_says_how_many_edges_of_each_estimate_collapsed_or_tore_and_how_many_self_intersect(study):
+    md = study[3]
+    header = [ln for ln in md.split("## Table 1", 1)[1].splitlines() if ln.startswith("|")][0]
+    assert header.endswith("| edges outside [0.5, 1.25] of rest % | self-intersecting [95% CI] |")
+    rows = {r[1]: r for r in _rows(md, "## Table 1")}
+    assert rows["**DPM**"][12:] == ["28.5 ± 3.25", "4/4 [51%, 100%]"]  # mean ± CI over items; Wilson interval
+    assert rows["Template fit (TRTM-style)"][12:] == ["4.00 (n = 4)", "1/4 [5%, 70%]"]
+    # The simulator's states are the reference row: no paper values, no error, nothing outside, nothing crossed.
+    assert rows["Ground truth (reference)"][2:] == ["—"] * 10 + ["0.000 ± 0.000", "0/4 [0%, 49%]"]
+
+
+def test_table5_caption_gives_the_plausibility_of_the_perceived_histories(study):
+    caption = study[3].split("## Table 5", 1)[1].split("|", 1)[0]
+    assert "26.0 ± 1.50% (cloth) of their edges lie outside [0.5, 1.25] of their rest length" in caption
+    assert "2/3 [21%, 94%] (cloth) of them have a self-intersecting frame" in caption
+    assert "Plausibility" not in study[3].split("## Table 4", 1)[1].split("## Table 5", 1)[0]
+
+
+def test_metrics_without_plausibility_leave_table1_cells_not_measured_and_table5_as_it_was():
+    from types import SimpleNamespace
+
+    notes = T.Notes()
+    r = SimpleNamespace(perception={"methods": {"dpm": {k: {"mean": 1.0, "ci95": 0.1, "n": 4}
+                                                        for k in ("mse_mm2", "cd_mm", "emd_mm")}}},
+                        dynamics={"dynamics_perceived": {"episodes": 3, "horizon": 2, "start_frame": 1,
+                                                         "perceived_history_mse_mm2": 5.0}})
+    md = T.table1({"cloth": r}, notes)
+    rows = {c[1]: c for c in ([x.strip() for x in ln.strip("|").split("|")] for ln in md.splitlines()[2:])}
+    note = notes.items.index(T.NO_PLAUSIBILITY) + 1
+    assert rows["**DPM**"][12:] == [f"not measured [{note}]"] * 2 and "Ground truth (reference)" not in rows
+    assert T.dynamics_protocol({"cloth": r}, "dynamics_perceived").endswith("from the truth).")
+
+
 def test_dynamics_tables_and_ratios(study):
     md = study[3]
     t4 = {r[1]: r for r in _rows(md, "## Table 4")}
@@ -93,7 +126,7 @@ def test_header_and_figure_links(study):
     assert not (root / "reports" / "timings.md").exists()
     assert "| cloth | " in md.split("**Data**")[1] and "12 (3 held out)" in md
     figs = sorted((root / "reports" / "figures" / "results").glob("*.png"))
-    assert summary["figures"] == len(figs) == 6
+    assert summary["figures"] == len(figs) == 7
     for f in figs:
         assert f.stat().st_size > 5000 and f.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
         assert f"(figures/results/{f.name})" in md
@@ -108,10 +141,12 @@ def test_each_figure_builder_writes_a_png_on_synthetic_inputs(study, tmp_path):
             F.state_estimation(r.examples, faces, tmp_path / "c.png", "t"),
             F.planning_curves({"cloth": r.plan_emd_mean}, {"cloth": r.plan_threshold}, {"cloth": 45.0},
                               tmp_path / "d.png"),
-            F.planning_strip(r.plan_example, faces, tmp_path / "e.png", "t")]
+            F.planning_strip(r.plan_example, faces, tmp_path / "e.png", "t"),
+            F.edge_ratio_distribution({"cloth": r.edge_ratios, "shirt": r.edge_ratios}, (0.5, 1.25), tmp_path / "f.png")]
     for p in made:
         assert p.stat().st_size > 5000
-    assert sorted(x.name for x in tmp_path.iterdir()) == ["a.png", "b.png", "c.png", "d.png", "e.png"]  # no temp files
+    assert sorted(x.name for x in tmp_path.iterdir()) == ["a.png", "b.png", "c.png", "d.png", "e.png",
+                                                          "f.png"]  # no temp files
 
 
 def test_a_figure_that_fails_leaves_no_file(tmp_path):
@@ -122,6 +157,7 @@ def test_a_figure_that_fails_leaves_no_file(tmp_path):
 
 @pytest.mark.parametrize("missing, stage", [("reports/metrics/cloth/plan.json", "plan@cloth"),
                                             ("reports/plots/cloth/examples.npz", "evaluate@cloth"),
+                                            ("reports/plots/cloth/edge_ratios.csv", "evaluate@cloth"),
                                             ("data/fuse/cloth/manifest.json", "fuse@cloth"),
                                             ("reports/metrics/train_gnn-cloth.json", "train_gnn@cloth")])
 def test_a_missing_input_names_the_stage_to_run(tmp_path, missing, stage):

@@ -13,10 +13,11 @@ import numpy as np
 
 COLORS = {"ddm": "#e6550d", "dpm": "#e6550d", "transformer": "#3182bd", "gnn": "#31a354",
           "template_fit": "#756bb1", "analytical": "#d62728", "no_motion": "#969696", "constant_velocity": "#636363",
-          "ddm_mean": "#fdae6b", "dpm_mean": "#fdae6b", "truth": "#252525"}
+          "ddm_mean": "#fdae6b", "dpm_mean": "#fdae6b", "truth": "#252525", "dpm_perceived_history": "#e6550d"}
 LABELS = {"ddm": "DDM", "dpm": "DPM", "transformer": "Transformer", "gnn": "GNN", "template_fit": "Template fit",
           "analytical": "Analytical sim.", "no_motion": "No motion", "constant_velocity": "Constant velocity",
-          "ddm_mean": "DDM (sample mean)", "dpm_mean": "DPM (sample mean)", "truth": "Ground truth"}
+          "ddm_mean": "DDM (sample mean)", "dpm_mean": "DPM (sample mean)", "truth": "Ground truth",
+          "dpm_perceived_history": "DPM, perceived histories"}
 REFERENCES = ("no_motion", "constant_velocity")  # dashed in the curves, left out of the example figures
 STYLE = {"figure.dpi": 110, "savefig.dpi": 110, "font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9,
          "legend.fontsize": 8, "axes.grid": True, "grid.alpha": 0.3, "axes.spines.top": False,
@@ -165,6 +166,43 @@ def state_estimation(examples: dict, faces: np.ndarray, path: Path, title: str) 
         if sc is not None:
             fig.colorbar(sc, ax=fig.axes, shrink=0.5, label="vertex L2 error (mm)")
         fig.suptitle(title)
+    return path
+
+
+def edge_ratio_distribution(histograms: dict, band: tuple[float, float], path: Path) -> Path:
+    """Per garment (a column): every method's edge lengths over their rest lengths as a share of its edges per
+    log-spaced bin (top) and as a cumulative share (bottom), log x, the plausible band shaded.
+
+    histograms: {garment: DataFrame with ratio_lo, ratio_hi and each method's edge count per bin}
+    (evaluate's edge_ratios.csv); band: the plausible range (lo, hi).
+    """
+    garments = list(histograms)
+    with figure(path, figsize=(4.4 * len(garments), 6.0), layout="constrained") as fig:
+        axes = fig.subplots(2, len(garments), squeeze=False, sharex=True)
+        for j, g in enumerate(garments):
+            df = histograms[g]
+            lo, hi = df["ratio_lo"].to_numpy(float), df["ratio_hi"].to_numpy(float)
+            edges = np.append(lo, hi[-1])
+            for m in [c for c in df.columns if c not in ("ratio_lo", "ratio_hi")]:
+                counts = df[m].to_numpy(float)
+                share = counts / max(counts.sum(), 1.0)
+                style = {"color": COLORS.get(m), "label": LABELS.get(m, m), "lw": 1.6 if m == "truth" else 1.2,
+                         "ls": "--" if m == "dpm_perceived_history" else "-"}
+                axes[0, j].stairs(share * 100.0, edges, **style)
+                axes[1, j].plot(np.append(lo[0], hi), np.append(0.0, np.cumsum(share)) * 100.0, **style)
+            for ax in axes[:, j]:
+                ax.axvspan(*band, color="#31a354", alpha=0.12, lw=0)
+                ax.axvline(1.0, color="k", lw=0.6, ls=":")
+                ax.set_xscale("log")
+                ax.set_xlim(edges[0], edges[-1])
+            axes[0, j].set(title=f"{g}: edge length / rest length", ylabel="edges per bin (%)")
+            axes[1, j].set(xlabel=f"edge length / rest length (band: plausible [{band[0]:g}, {band[1]:g}])",
+                           ylabel="edges at or below (%)", ylim=(0, 100))
+        handles = {}
+        for ax in axes.ravel():
+            for h, label in zip(*ax.get_legend_handles_labels()):
+                handles.setdefault(label, h)
+        fig.legend(handles.values(), handles.keys(), loc="outside lower center", ncols=min(len(handles), 5))
     return path
 
 

@@ -38,6 +38,7 @@ class GarmentResults:
     perception: dict
     dynamics: dict  # dynamics_gt | dynamics_perceived -> table
     curves: dict  # dynamics_gt | dynamics_perceived -> per-step DataFrame
+    edge_ratios: pd.DataFrame  # ratio_lo, ratio_hi, then each method's edge count per bin (edge_ratios.csv)
     examples: dict
     plan: dict
     plan_trials: list
@@ -67,6 +68,7 @@ def load_garment(g: str, reports: Path, data: Path) -> GarmentResults:
         perception=read_json(m / "perception.json", ev),
         dynamics={k: read_json(m / f"{k}.json", ev) for k in ("dynamics_gt", "dynamics_perceived")},
         curves={k: read_csv(p / f"{k}.csv", ev) for k in ("dynamics_gt", "dynamics_perceived")},
+        edge_ratios=read_csv(p / "edge_ratios.csv", ev),
         examples=read_npz(require(p / "examples.npz", ev)),
         plan=read_json(m / "plan.json", pl),
         plan_trials=read_json(p / "plan_trials.json", pl),

@@ -39,6 +39,11 @@ def build_figures(results: dict, out: Path) -> dict[str, Path]:
         made[f"{g}: one planning trial (DDM + DPM, {rec['task']}, {rec['occlusion']} occlusion)"] = \
             figures.planning_strip(rec, faces, out / f"plan_trial_{g}.png",
                                    f"{g}: {rec['task']} trial {int(rec['index'])}, {rec['occlusion']} occlusion")
+    band = tables.plausible_range(results)
+    if band is not None:  # metrics of an evaluate stage that measured no plausibility: no band to draw
+        made["Edge length over rest length per method, plausible band shaded (state estimates and perceived "
+             "histories)"] = figures.edge_ratio_distribution({g: r.edge_ratios for g, r in results.items()}, band,
+                                                              out / "edge_ratios.png")
     made["Planning: EMD to the goal per action and success against the threshold"] = figures.planning_curves(
         {g: r.plan_emd_mean for g, r in results.items()}, {g: r.plan_threshold for g, r in results.items()},
         {g: r.plan["success_emd_mm"] for g, r in results.items()}, out / "planning.png",
@@ -75,7 +80,12 @@ def render_tables(params, results: dict, figure_paths: dict, reports: Path, data
         "## Table 1: state estimation (simulation, held-out fused clouds)",
         "",
         "Mean ± 95% CI over " + ", ".join(f"{r.perception['test_items']} held-out observations ({g})"
-                                          for g, r in results.items()) + "; a diffusion model's first sample.",
+                                          for g, r in results.items()) + "; a diffusion model's first sample. "
+        "The last two columns ask whether an estimate is a possible state of the garment: the share of its edges "
+        f"whose length lies outside {tables.edge_range(results)} of their rest length (collapsed or torn; the "
+        "simulate stage saves no state with an edge stretched beyond `simulate.max_strain`), and the estimates "
+        "with a self-intersection (the simulator's crossing check), estimates/observations [Wilson 95% CI]; the "
+        "ground truth is the reference.",
         "",
         tables.table1(results, notes),
         "",

@@ -90,16 +90,47 @@ class Notes:
         return "\n".join(f"[{k + 1}] {t}  " for k, t in enumerate(self.items))
 
 
+TRUTH_NAME = "Ground truth (reference)"
+NO_PLAUSIBILITY = ("the evaluate stage that wrote these metrics measured no plausibility (`dvc repro evaluate` "
+                   "with the current code).")
+
+
+def plausible_range(results: dict) -> tuple[float, float] | None:
+    """The range of edge length over rest length that evaluate counted as plausible, from its metrics (None
+    where they measured no plausibility)."""
+    return next((tuple(r.perception["plausibility"]["truth"]["edge_range"]) for r in results.values()
+                 if "truth" in r.perception.get("plausibility", {})), None)
+
+
+def edge_range(results: dict) -> str:
+    """plausible_range as '[0.5, 1.25]'."""
+    band = plausible_range(results)
+    return "[{:g}, {:g}]".format(*band) if band else "the plausible range"
+
+
+def plausible(p: dict | None, notes: Notes) -> list[str]:
+    """A plausibility block as two cells: the share of edges outside the range (mean ± 95% CI over items, %)
+    and the self-intersecting items with the Wilson 95% interval of their share."""
+    if not p:
+        return [f"not measured {notes(NO_PLAUSIBILITY)}"] * 2
+    x = p["self_intersecting"]
+    return [ours(p["edges_outside_pct"]), rate({"success": x["count"], "trials": x["of"]})]
+
+
 def table1(results: dict, notes: Notes) -> str:
-    """State estimation: simulation MSE / CD / EMD and real-world CD / EMD per garment and method."""
+    """State estimation: simulation MSE / CD / EMD and real-world CD / EMD per garment and method, and whether
+    each method's estimates are possible states: the share of their edges outside the plausible range of their
+    rest length and how many self-intersect (the truth a reference row)."""
     s = paper.TABLE1_SCALE
     header = ["Garment", "Method", "MSE mm²", f"paper MSE {s}", "CD mm", f"paper CD {s}", "EMD mm",
-              f"paper EMD {s}", "real CD mm", f"paper real CD {s}", "real EMD mm", f"paper real EMD {s}"]
+              f"paper EMD {s}", "real CD mm", f"paper real CD {s}", "real EMD mm", f"paper real EMD {s}",
+              f"edges outside {edge_range(results)} of rest %", "self-intersecting [95% CI]"]
     rows = []
     for g, r in results.items():
         pub = paper.TABLE1.get(g, {})
         methods, skipped = r.perception["methods"], paper.NOT_REPRODUCED
         real = r.perception.get("real_world")
+        plaus = r.perception.get("plausibility")
         for name in PERCEPTION_NAMES:
             if name not in methods and name not in pub:
                 continue
@@ -111,13 +142,16 @@ def table1(results: dict, notes: Notes) -> str:
                     rw = [ours(real[name]["cd_mm"]), ours(real[name]["emd_mm"])]
                 else:
                     rw = [f"not measured {notes(NO_CAPTURES)}"] * 2
+                shape = plausible((plaus or {}).get(name), notes)
             else:
                 why = skipped.get(name, "not part of this study")
                 cell = f"not reproduced {notes(f'{PERCEPTION_NAMES[name]}: {why}.')}"
-                sim, rw = [cell] * 3, [cell] * 2
+                sim, rw, shape = [cell] * 3, [cell] * 2, [cell] * 2
             rows.append([g, PERCEPTION_NAMES[name], sim[0], published(p.get("mse")), sim[1], published(p.get("cd")),
                          sim[2], published(p.get("emd")), rw[0], published(p.get("real_cd")), rw[1],
-                         published(p.get("real_emd"))])
+                         published(p.get("real_emd")), *shape])
+        if plaus and "truth" in plaus:  # the simulator's states: 0% and none, or the metric is wrong
+            rows.append([g, TRUTH_NAME, *[NOT_IN_PAPER] * 10, *plausible(plaus["truth"], notes)])
     return md_table(header, rows)
 
 
@@ -158,7 +192,25 @@ def dynamics_protocol(results: dict, key: str) -> str:
         extra = "; the DPM history itself is " + ", ".join(
             f"{number(r.dynamics[key]['perceived_history_mse_mm2'])} mm² ({g})" for g, r in results.items()) + \
             " from the truth"
-    return "Mean over the rollout's steps, then mean ± 95% CI over episodes (" + "; ".join(parts) + extra + ")."
+    text = "Mean over the rollout's steps, then mean ± 95% CI over episodes (" + "; ".join(parts) + extra + ")."
+    more = history_plausibility(results) if key == "dynamics_perceived" else ""
+    return f"{text} {more}" if more else text
+
+
+def history_plausibility(results: dict) -> str:
+    """Table 5's caption on the perceived histories the dynamics models are handed (one item per episode, its
+    frames together): the share of their edges outside the plausible range (mean ± 95% CI over episodes) and
+    the histories with a self-intersecting frame (Wilson 95% CI); '' where evaluate measured neither."""
+    got = {g: r.dynamics["dynamics_perceived"].get("perceived_history_plausibility") for g, r in results.items()}
+    got = {g: p for g, p in got.items() if p}
+    if not got:
+        return ""
+    edges = ", ".join(f"{ours(p['edges_outside_pct'])}% ({g})" for g, p in got.items())
+    crossed = ", ".join(f"{rate({'success': p['self_intersecting']['count'], 'trials': p['self_intersecting']['of']})}"
+                        f" ({g})" for g, p in got.items())
+    lo, hi = next(iter(got.values()))["edge_range"]
+    return (f"Plausibility of those histories: {edges} of their edges lie outside [{lo:g}, {hi:g}] of their rest "
+            f"length (mean ± 95% CI over episodes), and {crossed} of them have a self-intersecting frame.")
 
 
 def table2(results: dict, notes: Notes) -> str:
