@@ -72,6 +72,7 @@ def test_table5_caption_gives_the_plausibility_of_the_perceived_histories(study)
     caption = study[3].split("## Table 5", 1)[1].split("|", 1)[0]
     assert "26.0 ± 1.50% (cloth) of their edges lie outside [0.5, 1.25] of their rest length" in caption
     assert "2/3 [21%, 94%] (cloth) of them have a self-intersecting frame" in caption
+    assert T.percent({"mean": 61.52, "ci95": None, "n": 1}) == "61.5% (n = 1)" and T.percent(None) == "n/a"
     assert "Plausibility" not in study[3].split("## Table 4", 1)[1].split("## Table 5", 1)[0]
 
 

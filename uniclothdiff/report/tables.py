@@ -197,6 +197,14 @@ def dynamics_protocol(results: dict, key: str) -> str:
     return f"{text} {more}" if more else text
 
 
+def percent(s: dict) -> str:
+    """A summary of percentages {mean, ci95, n} as 'mean ± ci%' (or 'mean% (n = 1)')."""
+    cell = ours(s)
+    if cell == "n/a":
+        return cell
+    return cell.replace(" (n =", "% (n =", 1) if "(n =" in cell else f"{cell}%"
+
+
 def history_plausibility(results: dict) -> str:
     """Table 5's caption on the perceived histories the dynamics models are handed (one item per episode, its
     frames together): the share of their edges outside the plausible range (mean ± 95% CI over episodes) and
@@ -205,7 +213,7 @@ def history_plausibility(results: dict) -> str:
     got = {g: p for g, p in got.items() if p}
     if not got:
         return ""
-    edges = ", ".join(f"{ours(p['edges_outside_pct'])}% ({g})" for g, p in got.items())
+    edges = ", ".join(f"{percent(p['edges_outside_pct'])} ({g})" for g, p in got.items())
     crossed = ", ".join(f"{rate({'success': p['self_intersecting']['count'], 'trials': p['self_intersecting']['of']})}"
                         f" ({g})" for g, p in got.items())
     lo, hi = next(iter(got.values()))["edge_range"]
