@@ -113,8 +113,13 @@ def plausible(p: dict | None, notes: Notes) -> list[str]:
     and the self-intersecting items with the Wilson 95% interval of their share."""
     if not p:
         return [f"not measured {notes(NO_PLAUSIBILITY)}"] * 2
+    return [ours(p["edges_outside_pct"]), crossed(p)]
+
+
+def crossed(p: dict) -> str:
+    """A plausibility block's self-intersecting items / items with the Wilson 95% interval of their share."""
     x = p["self_intersecting"]
-    return [ours(p["edges_outside_pct"]), rate({"success": x["count"], "trials": x["of"]})]
+    return rate({"success": x["count"], "trials": x["of"]})
 
 
 def table1(results: dict, notes: Notes) -> str:
@@ -214,11 +219,10 @@ def history_plausibility(results: dict) -> str:
     if not got:
         return ""
     edges = ", ".join(f"{percent(p['edges_outside_pct'])} ({g})" for g, p in got.items())
-    crossed = ", ".join(f"{rate({'success': p['self_intersecting']['count'], 'trials': p['self_intersecting']['of']})}"
-                        f" ({g})" for g, p in got.items())
+    histories = ", ".join(f"{crossed(p)} ({g})" for g, p in got.items())
     lo, hi = next(iter(got.values()))["edge_range"]
     return (f"Plausibility of those histories: {edges} of their edges lie outside [{lo:g}, {hi:g}] of their rest "
-            f"length (mean ± 95% CI over episodes), and {crossed} of them have a self-intersecting frame.")
+            f"length (mean ± 95% CI over episodes), and {histories} of them have a self-intersecting frame.")
 
 
 def table2(results: dict, notes: Notes) -> str:
