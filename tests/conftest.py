@@ -3,6 +3,7 @@
 import fcntl
 import os
 import shutil
+import sys
 
 import pytest
 from helpers import default_params_dict
@@ -12,6 +13,10 @@ from study import build_study, copy_study, load_study
 # process itself (_one_torch_thread): two workers share two cores, and the tiny models run many times slower
 # on two threads of a busy machine. A test that needs other thread counts sets them for its child.
 os.environ["OMP_NUM_THREADS"] = "1"
+# Bytecode written and reused: the suite starts a few hundred Python processes (stages, verbs, workers) on
+# copies of the package, and where PYTHONDONTWRITEBYTECODE is set each of them compiled the package again.
+os.environ.pop("PYTHONDONTWRITEBYTECODE", None)
+sys.dont_write_bytecode = False
 
 from uniclothdiff.assets import build_template
 from uniclothdiff.config import SquareSpec, parse_params
