@@ -132,6 +132,8 @@ def test_a_hand_trained_ddm_plans_for_a_hand_and_holds_the_patch_within_its_radi
     r = engine.plan(engine.plan_request(req))
     near = np.flatnonzero(np.linalg.norm(study.now - study.now[r.grasp.vertex], axis=1) <= 0.03)
     assert r.embodiment == "hand" and r.grasp.vertices == near.tolist() and len(near) > 1
+    unnamed = engine.plan(engine.plan_request({k: v for k, v in req.items() if k != "embodiment"}))
+    assert unnamed.embodiment == "hand" and unnamed.grasp.vertex == r.grasp.vertex  # default: what it was trained for
     from uniclothdiff.serve.schema import RequestError
 
     with pytest.raises(RequestError, match="'gripper' is not what the bundle's cloth DDM was trained for"):

@@ -44,7 +44,7 @@ def test_healthz_names_the_bundle_its_code_and_params_hashes_garments_and_device
     assert docs.status_code == 200 and "swagger" in docs.text.lower()
     spec = httpx.get(f"{url}/openapi.json").json()
     assert {"/v1/plan", "/v1/estimate", "/healthz"} <= set(spec["paths"])
-    assert "PlanRequest" in spec["components"]["schemas"] and "State" in spec["components"]["schemas"]
+    assert "PlanRequest" in spec["components"]["schemas"] and "State.cloth" in spec["components"]["schemas"]
 
 
 def test_an_estimate_round_trips_as_json_and_as_npz_with_the_in_process_result(url, engine, study):
@@ -138,10 +138,13 @@ def _hostile(study):
         ("nulls", "/v1/estimate", {"garment": "cloth", "points": [[0, 0, None]] * 64}, j, 422),
         ("ragged rows", "/v1/plan", obs([[0, 0, 0], [0, 0]] * 40), j, 422),
         ("points not a list", "/v1/plan", obs({"x": 1}), j, 422),
-        ("ten times the point limit", "/v1/plan", encode_npz(obs(huge)), NPZ, 413),
+        ("ten times the point limit", "/v1/plan", encode_npz(obs(huge)), NPZ, 422),  # the schema's maxItems
         ("body over the limit", "/v1/estimate", b" " * (MAX_BODY + 1), j, 413),
         ("too few points", "/v1/plan", obs(lst(study.cloud[:10])), j, 422),
-        ("one distinct point", "/v1/estimate", {"garment": "cloth", "points": lst(same)}, j, 422),
+        ("a coordinate true", "/v1/estimate", {"garment": "cloth", "points": [[True, 0, 0.1]] + lst(same)}, j, 422),
+        ("seed 5.5", "/v1/plan", {**ok, "seed": 5.5}, j, 422),
+        ("goal mesh and a null points", "/v1/plan", {**ok, "goal": {"mesh": lst(study.goal), "points": None}}, j,
+         422),
         ("outside the workspace", "/v1/plan", obs(lst(study.cloud + [0, 0, 3.0])), j, 422),
         ("millimetres not metres", "/v1/estimate", {"garment": "cloth", "points": lst(study.cloud * 1000)}, j, 422),
         ("seed as a string", "/v1/plan", {**ok, "seed": "5"}, j, 422),
@@ -161,6 +164,19 @@ def _hostile(study):
         ("npz pickle", "/v1/plan", _pickled(), NPZ, 400),
         ("npz zip bomb", "/v1/plan", _bomb(), NPZ, 413),
     ]
+
+
+def test_what_the_schema_admits_is_served_even_where_pydantic_alone_would_refuse(url, study):
+    """JSON Schema's integer admits 6.0; a cloud the voxel grid collapses to one point is still a cloud of N rows;
+    an omitted embodiment is the garment's own."""
+    one = np.repeat(study.cloud[:1], 200, axis=0).tolist()
+    r = _send(url, "/v1/estimate", {"garment": "cloth", "points": one, "seed": 3.0}, "application/json")
+    assert r.status_code == 200 and r.json()["points_used"] == 1 and r.json()["seed"] == 3, r.text
+    body = {"garment": "cloth", "observation": {"mesh": study.now.tolist()}, "goal": {"mesh": study.goal.tolist()},
+            "budget": {"iterations": 1.0, "samples": None}, "held_vertex": 5.0, "embodiment": None}
+    r = _send(url, "/v1/plan", body, "application/json")
+    assert r.status_code == 200 and r.json()["budget"]["iterations"] == 1 and r.json()["embodiment"] == "gripper"
+    assert r.json()["grasp"]["vertex"] == 5
 
 
 def _dumps(obj) -> bytes:

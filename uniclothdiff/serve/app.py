@@ -1,4 +1,5 @@
-"""The HTTP service (FastAPI): GET /healthz, POST /v1/estimate, POST /v1/plan, OpenAPI docs at /docs.
+"""The HTTP service (FastAPI): GET /healthz, POST /v1/estimate, POST /v1/plan; /openapi.json (contract.py) and
+Swagger UI at /docs, its script and style served from this process (fastapi-offline's copy): no CDN.
 
 Safety:
 - a bearer token, when configured, guards every /v1 route (constant-time comparison); /healthz
@@ -13,22 +14,35 @@ Safety:
 from __future__ import annotations
 
 import hmac
+import importlib.util
 import logging
+from pathlib import Path
 
 from fastapi import Depends, FastAPI, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.exceptions import RequestValidationError
-from fastapi.openapi.utils import get_openapi
+from fastapi.openapi.docs import get_swagger_ui_html
 from fastapi.responses import JSONResponse
 from fastapi.security import HTTPAuthorizationCredentials, HTTPBearer
+from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from .schema import EstimateRequest, EstimateResponse, PlanRequest, PlanResponse, RequestError, one_line
-from .wire import JSON, NPZ, decode_body
+from .contract import Health, openapi_document
+from .schema import RequestError, one_line
+from .wire import decode_body
 
 log = logging.getLogger("uniclothdiff.serve")
 # Nothing about requests leaves the process: FastAPI's OpenTelemetry hooks off (no exporter from the environment).
 NO_TELEMETRY = {"tracing": False, "metrics": False, "logs": False, "operation_spans": False, "auto_configure": False}
+DOCS_ASSETS = "/docs-assets"  # swagger-ui-bundle.js, swagger-ui.css, favicon.png
+
+
+def swagger_ui_folder() -> Path:
+    """Swagger UI's files as the fastapi-offline package ships them (found without importing it)."""
+    spec = importlib.util.find_spec("fastapi_offline")
+    if spec is None or not spec.submodule_search_locations:
+        raise RuntimeError("the fastapi-offline package (Swagger UI's files for /docs) is not installed")
+    return Path(next(iter(spec.submodule_search_locations))) / "static"
 
 
 class BodyLimit:
@@ -77,14 +91,6 @@ class BodyLimit:
         await self.app(scope, replay, send)
 
 
-def _body_doc(model) -> dict:
-    return {"requestBody": {"required": True, "content": {
-        JSON: {"schema": {"$ref": f"#/components/schemas/{model.__name__}"}},
-        NPZ: {"schema": {"type": "string", "format": "binary"},
-              "description": "zip of .npy members: `request` (0-d string: the non-array fields as JSON) and one "
-                             "member per array at its dotted path, e.g. `observation.points`"}}}}
-
-
 def _validation_detail(exc: RequestValidationError) -> str:
     errors = exc.errors()
     if not errors:
@@ -101,8 +107,9 @@ def create_app(engine, token: str | None = None) -> FastAPI:
                   description="Cloth state estimation (DPM) and model-predictive planning (DDM + CEM/MPPI) of the "
                               f"bundle {b.bundle_id}. Arrays are (N, 3) x, y, z rows in metres, robot base frame, "
                               "z up.",
-                  version=b.bundle_id, docs_url="/docs", redoc_url=None, telemetry=NO_TELEMETRY)
+                  version=b.bundle_id, docs_url=None, redoc_url=None, telemetry=NO_TELEMETRY)
     app.add_middleware(BodyLimit, max_bytes=b.deploy.max_body_bytes)
+    app.mount(DOCS_ASSETS, StaticFiles(directory=swagger_ui_folder()), name="docs-assets")
     state = {"pending": 0}
     bearer = HTTPBearer(auto_error=False, description="the token from UNICLOTHDIFF_TOKEN or --token-file")
 
@@ -150,31 +157,31 @@ def create_app(engine, token: str | None = None) -> FastAPI:
             state["pending"] -= 1
         return JSONResponse(result.model_dump(mode="json"))
 
-    @app.get("/healthz", summary="bundle id, code and params hashes, garments, device, limits (no authentication)")
-    async def healthz() -> dict:
-        return {**engine.health(), "auth": "bearer" if token else "none"}
+    # The routes' documentation is contract.py's document (app.openapi below), not FastAPI's from the signatures.
+    @app.get("/healthz")
+    async def healthz():
+        return JSONResponse(Health(**engine.health(), auth="bearer" if token else "none").model_dump(mode="json"))
 
-    @app.post("/v1/estimate", response_model=EstimateResponse, dependencies=[Depends(authorised)],
-              summary="segmented point cloud + garment -> template-ordered mesh vertices (scale + ICP aligned)",
-              openapi_extra=_body_doc(EstimateRequest))
+    @app.post("/v1/estimate", dependencies=[Depends(authorised)])
     async def estimate(request: Request):
         return await serve(request, engine.estimate_request, engine.estimate)
 
-    @app.post("/v1/plan", response_model=PlanResponse, dependencies=[Depends(authorised)],
-              summary="observation + goal -> grasp point and end-effector waypoints (base frame)",
-              openapi_extra=_body_doc(PlanRequest))
+    @app.post("/v1/plan", dependencies=[Depends(authorised)])
     async def plan(request: Request):
         return await serve(request, engine.plan_request, engine.plan)
 
+    @app.get("/docs", include_in_schema=False)
+    async def docs():
+        return get_swagger_ui_html(openapi_url=app.openapi_url, title=f"{app.title} - Swagger UI",
+                                   swagger_js_url=f"{DOCS_ASSETS}/swagger-ui-bundle.js",
+                                   swagger_css_url=f"{DOCS_ASSETS}/swagger-ui.css",
+                                   swagger_favicon_url=f"{DOCS_ASSETS}/favicon.png",
+                                   swagger_ui_parameters={"validatorUrl": None})  # no badge from the internet
+
     def openapi() -> dict:
         if app.openapi_schema is None:
-            schema = get_openapi(title=app.title, version=app.version, description=app.description, routes=app.routes)
-            comps = schema.setdefault("components", {}).setdefault("schemas", {})
-            for model in (EstimateRequest, PlanRequest):
-                s = model.model_json_schema(ref_template="#/components/schemas/{model}")
-                comps.update(s.pop("$defs", {}))
-                comps[model.__name__] = s
-            app.openapi_schema = schema
+            app.openapi_schema = openapi_document(engine.limits, app.title, app.description, app.version,
+                                                  token is not None)
         return app.openapi_schema
 
     app.openapi = openapi

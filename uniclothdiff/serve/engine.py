@@ -3,7 +3,10 @@
 
 Estimate: the cloud is voxelised and resampled to the DPM's input size exactly as `uniclothdiff
 ingest` does (fuse.voxel_m, fuse.points, no augmentation), estimated with the DPM (first sample, as
-in the closed-loop trials), then fitted onto the cloud by scale + ICP (alignment.py).
+in the closed-loop trials), then fitted onto the cloud by scale + ICP (alignment.py). A cloud that the
+grid collapses to a few voxels is still estimated (`points_used` says how many distinct points the DPM
+saw): a count after the grid is not something the published schema can state, and the service refuses
+nothing its schema accepts (contract.py).
 
 Plan: the current state (a cloud's estimate or a given mesh), earlier observations if any (the
 oldest repeated to fill the DDM's history, as the trials do at their start) and the goal go through
@@ -112,15 +115,11 @@ class Engine:
 
     # ------------------------------------------------------------------ estimate
 
-    def _cloud_to_mesh(self, garment: str, points: np.ndarray, seed: int, index: int, align: bool, name: str):
+    def _cloud_to_mesh(self, garment: str, points: np.ndarray, seed: int, index: int, align: bool):
         """(vertices (V, 3), resampled cloud, distinct points, alignment info | None) of one cloud."""
-        fp, dp = self.bundle.fuse, self.bundle.deploy
+        fp = self.bundle.fuse
         rng = np.random.default_rng(seeds.serving(seed, garment, "resample", index))
         pts, info = augment_points(rng, points, (0.0, 0.0), 0.0, fp.voxel_m, fp.points)
-        if info["n_unique"] < dp.min_points:
-            raise RequestError(422, f"{name}: {info['n_unique']} distinct points "
-                                    f"on the {fp.voxel_m * 1e3:g} mm voxel grid, fewer than deploy.min_points = "
-                                    f"{dp.min_points}")
         vertices = dpm_estimate(self.bundle.garments[garment].dpm, pts, seeds.serving(seed, garment, "dpm", index))
         vertices = np.asarray(vertices, dtype=np.float64)
         if not np.isfinite(vertices).all():
@@ -165,7 +164,7 @@ class Engine:
     def _estimate(self, req: EstimateRequest, queued: float) -> EstimateResponse:
         t0 = time.perf_counter()
         g, seed = req.garment, self.bundle.seed if req.seed is None else req.seed
-        vertices, pts, used, aligned = self._cloud_to_mesh(g, req.points, seed, 0, req.align, "points")
+        vertices, pts, used, aligned = self._cloud_to_mesh(g, req.points, seed, 0, req.align)
         spread = None
         if req.uncertainty:
             k = self.bundle.deploy.uncertainty_samples
@@ -183,10 +182,10 @@ class Engine:
         """POST /v1/plan."""
         return self._run(self._plan, req)
 
-    def _state(self, garment, state, seed, index, align, name):
+    def _state(self, garment, state, seed, index, align):
         if state.mesh is not None:
             return state.mesh, None
-        vertices, _, _, aligned = self._cloud_to_mesh(garment, state.points, seed, index, align, f"{name}.points")
+        vertices, _, _, aligned = self._cloud_to_mesh(garment, state.points, seed, index, align)
         return vertices, aligned
 
     def _plan(self, req: PlanRequest, queued: float) -> PlanResponse:
@@ -194,9 +193,9 @@ class Engine:
         b, g = self.bundle, req.garment
         models, pp = b.garments[g], b.plan
         seed = b.seed if req.seed is None else req.seed
-        current, aligned = self._state(g, req.observation, seed, 0, req.align, "observation")
-        goal, _ = self._state(g, req.goal, seed, 1, req.align, "goal")
-        earlier = [self._state(g, s, seed, 2 + k, req.align, f"history.{k}")[0] for k, s in enumerate(req.history)]
+        current, aligned = self._state(g, req.observation, seed, 0, req.align)
+        goal, _ = self._state(g, req.goal, seed, 1, req.align)
+        earlier = [self._state(g, s, seed, 2 + k, req.align)[0] for k, s in enumerate(req.history)]
         h = models.history
         frames = (earlier + [current])[-h:]
         history = np.stack([frames[0]] * (h - len(frames)) + frames)
@@ -231,7 +230,7 @@ class Engine:
         held_set = (np.flatnonzero(np.linalg.norm(current - start, axis=1) <= radius).tolist() if radius > 0
                     else [plan.grasp])
         return PlanResponse(
-            bundle_id=b.bundle_id, garment=g, embodiment=req.embodiment, seed=seed,
+            bundle_id=b.bundle_id, garment=g, embodiment=req.embodiment or models.embodiment, seed=seed,
             grasp=Grasp(vertex=plan.grasp, position=start, vertices=held_set),
             waypoints=start + np.cumsum(plan.actions, axis=0), actions=plan.actions, cost=plan.cost,
             costs_per_iteration=[c if np.isfinite(c) else None for c in plan.costs_per_iteration],

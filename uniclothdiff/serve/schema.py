@@ -1,15 +1,18 @@
 """Requests and responses of the planning service, and their validation.
 
 Every request is checked before any model runs: types (strict: no "1.0" for a number, no 1 for a
-flag), array shapes, finiteness, point counts, the workspace box, known garment and embodiment,
-budget caps. A failure is a RequestError with an HTTP status (400 malformed body, 413 too large,
-415 unsupported body type, 422 invalid content) and a one-line reason naming the field.
+flag, no true for a coordinate), array shapes, finiteness, point counts, the workspace box, known
+garment and embodiment, budget caps. A failure is a RequestError with an HTTP status (400 malformed
+body, 413 too large, 415 unsupported body type, 422 invalid content) and a one-line reason naming the
+field. These rules are exactly what the published OpenAPI schema says (contract.py): a request that
+the schema accepts is served, one it refuses is refused here.
 
 Arrays are nested JSON lists (or members of an NPZ body, see wire.py); (N, 3) rows are x, y, z in
 metres in the robot base frame (z up).
 """
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import Annotated, Literal
 
@@ -43,6 +46,8 @@ def _xyz(value):
         except (ValueError, TypeError, OverflowError):
             raise PydanticCustomError("xyz", "expected an (N, 3) array of numbers; got nested lists of unequal "
                                              "lengths") from None
+        if arr.dtype.kind in "iuf" and arr.ndim == 2 and _has_bool(value):  # numpy reads true as 1
+            raise PydanticCustomError("xyz", "expected an (N, 3) array of numbers; got booleans")
     else:
         raise PydanticCustomError("xyz", "expected an (N, 3) array of numbers; got {kind}",
                                   {"kind": type(value).__name__})
@@ -60,6 +65,11 @@ def _xyz(value):
     if bad:
         raise PydanticCustomError("xyz", "{bad} of {n} rows hold NaN or infinite values", {"bad": bad, "n": len(arr)})
     return arr
+
+
+def _has_bool(rows: list) -> bool:
+    """Whether a list of rows holds a JSON true / false (at C speed: a set of element types)."""
+    return bool in set(map(type, itertools.chain.from_iterable(rows)))
 
 
 def _tolist(a):
@@ -127,7 +137,7 @@ def _fail(kind: str, msg: str):
 
 def _check_cloud(name: str, pts: np.ndarray, lim: Limits) -> None:
     if len(pts) > lim.max_points:
-        raise _fail("too_many_points", f"{name}: {len(pts)} points, more than deploy.max_points = {lim.max_points}")
+        raise _fail("value_error", f"{name}: {len(pts)} points, more than deploy.max_points = {lim.max_points}")
     if len(pts) < lim.min_points:
         raise _fail("value_error", f"{name}: {len(pts)} points, fewer than deploy.min_points = {lim.min_points}")
 
@@ -152,9 +162,18 @@ class _Request(BaseModel):
     model_config = ConfigDict(extra="forbid", strict=True, arbitrary_types_allowed=True, frozen=True)
 
 
-Seed = Annotated[int, Field(ge=0, le=2**31 - 1, description="random seed (default: the bundle's); same request "
+def _integral(value):
+    """An integral JSON number (6.0) as its int: JSON Schema's `integer` admits it; 6.5, "6" and true stay refused."""
+    return int(value) if type(value) is float and value.is_integer() else value
+
+
+Int = Annotated[int, BeforeValidator(_integral)]
+Seed = Annotated[Int, Field(ge=0, le=2**31 - 1, description="random seed (default: the bundle's); same request "
                                                             "and seed, same answer")]
 Garment = Annotated[str, Field(min_length=1, max_length=64, description="a garment of the bundle (see /healthz)")]
+
+
+_ONE_STATE = "give exactly one of points (a cloud) or mesh (template-ordered vertices)"
 
 
 class State(_Request):
@@ -163,10 +182,17 @@ class State(_Request):
     points: XYZ | None = Field(None, description="segmented cloth point cloud (N, 3)")
     mesh: XYZ | None = Field(None, description="mesh vertices (V, 3) in template order")
 
+    @model_validator(mode="before")
+    @classmethod
+    def _one_key(cls, data):
+        if isinstance(data, dict) and len({"points", "mesh"} & set(data)) != 1:  # also no `"mesh": null` beside
+            raise _fail("value_error", _ONE_STATE)
+        return data
+
     @model_validator(mode="after")
     def _exactly_one(self):
         if (self.points is None) == (self.mesh is None):
-            raise _fail("value_error", "give exactly one of points (a cloud) or mesh (template-ordered vertices)")
+            raise _fail("value_error", _ONE_STATE)
         return self
 
     def check(self, name: str, g: GarmentLimits, lim: Limits) -> None:
@@ -203,9 +229,9 @@ class Budget(_Request):
     """Planner budget overrides (default: the bundle's plan params), capped by deploy.max_*."""
 
     method: Literal["cem", "mppi"] | None = None
-    iterations: int | None = Field(None, ge=1)
-    samples: int | None = Field(None, ge=2)
-    horizon: int | None = Field(None, ge=1)
+    iterations: Int | None = Field(None, ge=1)
+    samples: Int | None = Field(None, ge=2)
+    horizon: Int | None = Field(None, ge=1)
 
 
 class PlanRequest(_Request):
@@ -216,8 +242,9 @@ class PlanRequest(_Request):
     history: list[State] = Field(default_factory=list, max_length=64,
                                  description="earlier observations, oldest first (optional)")
     goal: State = Field(..., description="the goal state")
-    embodiment: Literal["gripper", "hand"] = "gripper"
-    held_vertex: int | None = Field(None, ge=0, description="vertex held now: kept until it is near its goal")
+    embodiment: Literal["gripper", "hand"] | None = Field(None, description="the grasp the garment's DDM was "
+                                                                         "trained for (default: that one)")
+    held_vertex: Int | None = Field(None, ge=0, description="vertex held now: kept until it is near its goal")
     budget: Budget = Budget()
     uncertainty: bool = Field(False, description="per-vertex spread of several DDM samples of the plan")
     uncertainty_aware: bool = Field(False, description="penalise the predicted spread while planning (slower)")
@@ -238,7 +265,7 @@ class PlanRequest(_Request):
         for k, h in enumerate(self.history):
             h.check(f"history.{k}", g, lim)
         self.goal.check("goal", g, lim)
-        if self.embodiment != g.embodiment:
+        if self.embodiment is not None and self.embodiment != g.embodiment:
             raise _fail("value_error", f"embodiment: {self.embodiment!r} is not what the bundle's {self.garment} DDM "
                                        f"was trained for ({g.embodiment!r}; retrain with simulate.embodiment: "
                                        f"{self.embodiment} to plan for it)")
@@ -254,7 +281,7 @@ class PlanRequest(_Request):
 
 
 def validate(model: type[BaseModel], obj, limits: Limits):
-    """obj (decoded body) as a request model, or RequestError (413 for too many points, else 422)."""
+    """obj (decoded body) as a request model, or RequestError 422 naming the field."""
     if not isinstance(obj, dict):
         raise RequestError(422, f"body: expected a JSON object with the request's fields, got {type(obj).__name__}")
     try:
@@ -267,7 +294,7 @@ def validate(model: type[BaseModel], obj, limits: Limits):
             msg = "unknown field"
         elif e["type"] == "missing":
             msg = "required field is missing"
-        raise RequestError(413 if e["type"] == "too_many_points" else 422, f"{loc}: {msg}" if loc else msg) from None
+        raise RequestError(422, f"{loc}: {msg}" if loc else msg) from None
 
 
 # ----------------------------------------------------------------------------- responses
