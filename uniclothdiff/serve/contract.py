@@ -120,7 +120,7 @@ def request_schemas(lim: Limits) -> dict:
     seed = _optional({"type": "integer", "minimum": 0, "maximum": SEED_MAX},
                      "random seed (null: the bundle's); same request and seed, same answer")
     out = {
-        "Point": {"type": "array", "prefixItems": axes, "items": False, "minItems": 3, "maxItems": 3,
+        "Point": {"type": "array", "prefixItems": axes, "minItems": 3, "maxItems": 3,
                   "description": "x, y, z in metres, robot base frame (z up), inside the workspace box "
                                  "deploy.workspace_min_m .. workspace_max_m"},
         "Cloud": _rows(lim.min_points, lim.max_points, "segmented cloth point cloud (N, 3), deploy.min_points .. "
