@@ -824,3 +824,14 @@ plots:
       y:
         reports/live/train_template_fit-cloth/plots/metrics/val/mse_m2.tsv: mse_m2
         reports/live/train_template_fit-tshirt/plots/metrics/val/mse_m2.tsv: mse_m2
+
+# The planner bundle as a registry artifact: the robot host fetches a tagged version without a clone,
+# `dvc artifacts get REPO bundle --rev v1.0.0` (the tag bundle@v1.0.0), see docs/deploy.md.
+artifacts:
+  bundle:
+    path: models/bundle
+    type: model
+    desc: DPM + DDM of every garment, templates, planner params and a manifest with every sha256 (deploy stage)
+    labels:
+      - planner
+      - robot-host

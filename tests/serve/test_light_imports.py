@@ -18,10 +18,10 @@ FORBIDDEN = ["uniclothdiff.train.loop", "uniclothdiff.train.fitting", "uniclothd
              "uniclothdiff.planning.stage", "uniclothdiff.perception.raycast", "prefect", "prefect_dask", "dask",
              "distributed", "dvc", "dvclive", "sapien", "open3d", "trimesh", "numba", "matplotlib", "pandas",
              "pyvista", "pyacvd"]
-# The study extra (pyproject.toml): absent from a base install. open3d is a base dependency (voxel grid and
-# ICP of the serving path, PLY / PCD captures), imported only when a cloud is voxelised or aligned.
+# The study and fetch extras (pyproject.toml): absent from a base install. open3d is a base dependency (voxel grid
+# and ICP of the serving path, PLY / PCD captures), imported only when a cloud is voxelised or aligned.
 STUDY_PACKAGES = ["sapien", "prefect", "prefect_dask", "dask", "distributed", "trimesh", "numba", "matplotlib",
-                  "pandas", "dvclive", "pyvista", "pyacvd", "tqdm", "rich"]
+                  "pandas", "dvclive", "pyvista", "pyacvd", "tqdm", "rich", "dvc", "dvc_data", "scmrepo"]
 
 LOADED = """
 import sys
