@@ -5,6 +5,7 @@ first line, stripped). Bound to a non-loopback address without a token, the serv
 """
 from __future__ import annotations
 
+import gc
 import ipaddress
 import os
 import signal
@@ -117,6 +118,10 @@ class Service:
 
     def run(self, on_ready=None) -> None:
         """Serve until stopped; on_ready(url), if given, runs in its own thread once requests are accepted."""
+        # The bundle, torch and the app live as long as the process: frozen, the collector's full passes scan only
+        # what requests allocate (over the ~250k objects of a loaded tiny bundle, one pass held the GIL 120-165 ms).
+        gc.collect()
+        gc.freeze()
         http = threading.Thread(target=self._http, daemon=True, name="uniclothdiff-http")
         http.start()
         while not self.server.started:
