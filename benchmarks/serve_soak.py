@@ -116,25 +116,25 @@ def send(client_of, rec: Recorder, stream: str, path: str, body: bytes | None, c
     rec.add(stream, start - t0, time.perf_counter() - start, status, timing.get("queue_s"), timing.get("total_s"))
 
 
-def capacity(url: str, jobs: list[tuple[str, bytes]], clients: int = 2) -> float:
-    """Requests per second of jobs (path, body) served back to back by `clients` clients (after a warm-up each)."""
-    todo, lock = iter(jobs), threading.Lock()
+def capacity(url: str, jobs: list[tuple[str, bytes]], seconds: float, clients: int = 2) -> float:
+    """Requests per second of jobs (path, body), cycled, served back to back by `clients` clients for `seconds`
+    (after a warm-up of each path)."""
+    k, lock, done = iter(range(10**9)), threading.Lock(), []
 
-    def client() -> None:
+    def client(deadline: float) -> None:
         with httpx.Client(base_url=url, timeout=120) as c:
-            while True:
+            while time.perf_counter() < deadline:
                 with lock:
-                    job = next(todo, None)
-                if job is None:
-                    return
-                c.post(job[0], content=job[1], headers={"Content-Type": JSON}).raise_for_status()
+                    path, body = jobs[next(k) % len(jobs)]
+                c.post(path, content=body, headers={"Content-Type": JSON}).raise_for_status()
+                done.append(time.perf_counter())
 
     for path, body in {p: b for p, b in jobs}.items():
         httpx.post(f"{url}{path}", content=body, headers={"Content-Type": JSON}, timeout=120).raise_for_status()
     t = time.perf_counter()
     with ThreadPoolExecutor(clients) as pool:
-        list(pool.map(lambda _: client(), range(clients)))
-    return len(jobs) / (time.perf_counter() - t)
+        list(pool.map(client, [t + seconds] * clients))
+    return len(done) / (max(done) - t)
 
 
 def schedule(streams: dict, seconds: float, arrivals: str, rng: np.random.Generator):
@@ -174,6 +174,16 @@ def summarise(rec: Recorder, rss: list[tuple[float, float, float]], meta: dict) 
                      "samples_s_mb_load1": [[round(t), round(m, 1), round(la, 2)] for t, m, la in rss]}
     out["load_average_1min"] = {"median": round(float(np.median([la for *_, la in rss])), 2),
                                 "max": round(max(la for *_, la in rss), 2), "cores": os.cpu_count()}
+    minutes = defaultdict(list)
+    for row in by.get("plan", []):
+        minutes[int(row[1] // 60)].append(row)
+    out["plan_per_minute"] = [{"minute": m + 1, "requests": len(rows), "busy_429": sum(r[3] == 429 for r in rows),
+                               "p50_s": percentiles([r[2] for r in rows]).get("p50_s"),
+                               "queue_p50_s": percentiles([r[4] for r in rows if r[4] is not None]).get("p50_s"),
+                               "engine_p50_s": percentiles([r[5] for r in rows if r[5] is not None]).get("p50_s")}
+                              for m, rows in sorted(minutes.items())]
+    wall = max(r[1] + r[2] for r in rec.rows) - min(r[1] for r in rec.rows)
+    out["engine_busy_fraction"] = round(sum(r[5] for r in rec.rows if r[5] is not None) / wall, 3)
     plan = out["endpoints"].get("plan", {})
     out["plan_p99_over_p50"] = round(plan["p99_s"] / plan["p50_s"], 2) if plan.get("p50_s") else None
     out["server_errors"] = sum(n for e in out["endpoints"].values() for s, n in e["statuses"].items()
@@ -188,7 +198,8 @@ def markdown(s: dict) -> str:
         lines.append(f"| {name} | {e['requests']} | {e['p50_s']:.3f} | {e['p95_s']:.3f} | {e['p99_s']:.3f} | {st} |")
     r = s["rss_mb"]
     lines.append(f"\nRSS {r['start']} MB at start, {r['minute_2']} MB at minute 2, {r['end']} MB at the end "
-                 f"({r['growth_after_minute_2_pct']:+.2f}%); /v1/plan p99 / p50 = {s['plan_p99_over_p50']}; "
+                 f"({r['growth_after_minute_2_pct']:+.2f}%); /v1/plan p99 / p50 = {s['plan_p99_over_p50']}; engine "
+                 f"busy {100 * s['engine_busy_fraction']:.0f}% of the time; "
                  f"5xx or dropped: {s['server_errors']}; machine load average {s['load_average_1min']['median']} "
                  f"(median of the samples) on {s['load_average_1min']['cores']} cores")
     return "\n".join(lines)
@@ -205,7 +216,7 @@ def main() -> None:
     ap.add_argument("--budget", default=None, metavar="ITERATIONS,SAMPLES,HORIZON",
                     help="the plans' planner budget (default: the bundle's plan params; the tiny test bundle's 1 x 2, "
                          "horizon 2, is far below a real planner's: 2,8,5 is the default study's)")
-    ap.add_argument("--capacity-requests", type=int, default=60)
+    ap.add_argument("--capacity-s", type=float, default=30.0, help="how long the capacity is measured")
     ap.add_argument("--out", type=Path, default=None, help="also write the JSON summary here")
     args = ap.parse_args()
     if not (args.bundle / "manifest.json").exists():
@@ -237,8 +248,8 @@ def main() -> None:
         bad = hostile(garment, np.asarray(obs.get("points", goal.get("mesh")), dtype=np.float32), health["limits"])
         plan_share = 0.75 if estimates else 1.0  # three plans to one estimate
         mix = [("/v1/estimate", estimates[k % len(estimates)]) if k % 4 == 3 and estimates
-               else ("/v1/plan", plans[k % len(plans)]) for k in range(args.capacity_requests)]
-        cap = capacity(url, mix)
+               else ("/v1/plan", plans[k % len(plans)]) for k in range(16)]
+        cap = capacity(url, mix, args.capacity_s)
         streams = {"plan": args.load * plan_share * cap, "hostile": 2.0, "healthz": 1.0}
         if estimates:
             streams["estimate"] = args.load * (1 - plan_share) * cap

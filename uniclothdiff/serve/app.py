@@ -139,12 +139,16 @@ def create_app(engine, token: str | None = None) -> FastAPI:
         log.error("unexpected error on %s %s", request.method, request.url.path, exc_info=exc)
         return JSONResponse({"detail": "internal error (logged on the server)"}, status_code=500)
 
+    def busy() -> None:
+        if state["pending"] >= b.deploy.max_pending:
+            raise RequestError(429, f"busy: {state['pending']} requests waiting (deploy.max_pending); retry later")
+
     async def serve(request: Request, parse, run):
+        busy()  # before decoding too: under overload a refusal costs no decoding (the CPU the engine needs)
         body = await request.body()
         obj = await run_in_threadpool(decode_body, body, request.headers.get("content-type"), b.deploy.max_body_bytes)
         req = await run_in_threadpool(parse, obj)
-        if state["pending"] >= b.deploy.max_pending:
-            raise RequestError(429, f"busy: {state['pending']} requests waiting (deploy.max_pending); retry later")
+        busy()
         state["pending"] += 1
         try:
             result = await run_in_threadpool(run, req)
