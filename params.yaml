@@ -173,8 +173,8 @@ plan:                     # closed-loop MPC trials in the simulator (sized for t
   thresholds_mm: [10.0, 20.0, 30.0, 45.0, 60.0, 80.0]
   emd_points: 256
 deploy:                   # the robot-host bundle (models/bundle) and `uniclothdiff serve`
-  max_points: 200000      # points per cloud in a request (413 above)
-  min_points: 64          # fewest points, also after the fuse.voxel_m grid (422 below)
+  max_points: 200000      # points per cloud in a request (422 above: the schema's maxItems)
+  min_points: 64          # fewest points (rows) of a cloud in a request (422 below)
   max_body_bytes: 33554432  # 32 MiB request body (413 above)
   max_pending: 32         # requests waiting for the engine (429 above)
   max_history: 8          # previous observations a plan request may carry
