@@ -143,6 +143,8 @@ evaluate:
   emd_points: 512         # exact EMD on this many vertices (the same indices in both sets)
   max_items: 0            # 0: every held-out item
   samples: 4              # samples per diffusion prediction: the first is scored, all give mean and spread
+  projection_sweeps: 64   # rows "<method>, projected": the estimate's triangles strain-limited to 1 -/+
+                          # simulate.max_stretch (the simulator's STRAIN_SWEEPS); 0: no such rows
 plan:                     # closed-loop MPC trials in the simulator (sized for the default study's time budget;
                           # params/paper.yaml has the paper's planner: 5 iterations x 16 samples)
   tasks:

@@ -148,6 +148,8 @@ evaluate:
   emd_points: 1024
   max_items: 0
   samples: 4              # samples per diffusion prediction: the first is scored, all give mean and spread
+  projection_sweeps: 64   # rows "<method>, projected": the estimate's triangles strain-limited to 1 -/+
+                          # simulate.max_stretch (the simulator's STRAIN_SWEEPS); 0: no such rows
 plan:
   tasks:
     cloth: [lift, fold_corner, fold_half, rotate, pull]

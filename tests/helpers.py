@@ -72,3 +72,30 @@ def overfit_losses(loss_fn, parameters, steps: int, lr: float = 1e-3) -> list[fl
         opt.step()
         losses.append(loss.item())
     return losses
+
+
+class LookupPerception:
+    """A perception 'model' whose estimate of a cloud is a given mesh: lookup maps a cloud's bytes to it."""
+
+    variant, stochastic = "regression", False
+
+    def __init__(self, lookup):
+        self.lookup = lookup
+
+    def predict(self, points, samples=1, generator=None):
+        import numpy as np
+        import torch
+
+        return torch.from_numpy(np.stack([self.lookup[p.numpy().tobytes()] for p in points]))[None]
+
+
+def perception_observation(index: int, positions, rng):
+    """A held-out perception Observation of the mesh positions (V, 3): 64 of its vertices, 1 mm of noise."""
+    import numpy as np
+
+    from uniclothdiff.data.observations import Observation
+
+    pos = np.asarray(positions, np.float32)
+    pts = (pos[rng.integers(0, len(pos), 64)] + rng.normal(0, 1e-3, (64, 3))).astype(np.float32)
+    return Observation(pts, pos, "self", np.full(6, np.nan), np.eye(4)[None], np.eye(4)[None], 1.0, "cloth",
+                       "perception", index, -1, "test", 0)

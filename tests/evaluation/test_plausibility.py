@@ -4,9 +4,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
-import torch
 
-from uniclothdiff.data.observations import Observation
+from helpers import LookupPerception, perception_observation
 from uniclothdiff.evaluation.perception import perception_table
 from uniclothdiff.evaluation.plausibility import (HISTOGRAM_BINS, histogram, plausibility, self_intersecting,
                                                   template_edge_ratios as edge_ratios)
@@ -111,31 +110,12 @@ def test_histograms_share_fixed_bins_and_count_every_edge(cloth_template):
     assert cols[0, 0] == pytest.approx(0.01) and cols[-1, 1] == pytest.approx(10.0)
 
 
-class _Lookup:
-    """A perception 'model' whose estimate of a cloud is a given mesh."""
-
-    variant, stochastic = "regression", False
-
-    def __init__(self, lookup):
-        self.lookup = lookup
-
-    def predict(self, points, samples=1, generator=None):
-        return torch.from_numpy(np.stack([self.lookup[p.numpy().tobytes()] for p in points]))[None]
-
-
-def _observation(index, positions, rng):
-    pos = positions.astype(np.float32)
-    pts = (pos[rng.integers(0, len(pos), 64)] + rng.normal(0, 1e-3, (64, 3))).astype(np.float32)
-    return Observation(pts, pos, "self", np.full(6, np.nan), np.eye(4)[None], np.eye(4)[None], 1.0, "cloth",
-                       "perception", index, -1, "test", 0)
-
-
 def test_the_perception_table_carries_plausibility_per_row_and_the_report_renders_it(cloth_template):
     t = cloth_template
     rng = np.random.default_rng(0)
-    obs = [_observation(k, _rigid(t.vertices, k), rng) for k in range(3)]
-    exact = _Lookup({o.points.tobytes(): o.positions for o in obs})
-    clumps = _Lookup({o.points.tobytes(): _rigid(_collapsed(t), k).astype(np.float32) for k, o in enumerate(obs)})
+    obs = [perception_observation(k, _rigid(t.vertices, k), rng) for k in range(3)]
+    exact = LookupPerception({o.points.tobytes(): o.positions for o in obs})
+    clumps = LookupPerception({o.points.tobytes(): _rigid(_collapsed(t), k).astype(np.float32) for k, o in enumerate(obs)})
     table = perception_table({"dpm": clumps, "template_fit": exact}, obs, emd_points=64, samples=1,
                              template=t)
     plaus = table["plausibility"]

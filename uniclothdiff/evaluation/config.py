@@ -12,6 +12,9 @@ class EvaluateParams(Section):
     max_items: int = Field(..., ge=0, le=1_000_000, description="test items evaluated per table (0: all)")
     samples: int = Field(..., ge=1, le=256, description="samples per prediction of a diffusion model (DPM, DDM): "
                                                       "the first is scored, all give the mean and the spread")
+    projection_sweeps: int = Field(..., ge=0, le=10_000, description="most Gauss-Seidel sweeps of the strain "
+                                   "projection of each perception method's estimate, a row of its own "
+                                   "(evaluation/projection.py; 0: no projected rows)")
 
     @model_validator(mode="after")
     def _positive_horizons(self):

@@ -4,7 +4,8 @@ Every method sees the same held-out observations. A diffusion model's row scores
 sample, its `<name>_mean` row the mean of its samples; the samples' spread gives the uncertainty block. Real-world columns need captures (no
 ground-truth mesh): they compare the estimate with the captured cloud itself. Given the template, the
 plausibility block says of every row's estimates, and of the truth as a reference, how many of their edges
-collapsed or tore and how many self-intersect (plausibility.py).
+collapsed or tore and how many self-intersect (plausibility.py). With a projection (projection.py), each
+method's first sample projected onto the simulator's strain limits is a row of its own, `<name>_projected`.
 """
 from __future__ import annotations
 
@@ -41,12 +42,14 @@ def capture_scores(estimates: np.ndarray, clouds: list[np.ndarray], emd_points: 
 
 def perception_table(methods: dict, observations: list, emd_points: int, samples: int, seed: int = 0,
                      captures: list | None = None, estimates: dict | None = None, reference: str | None = None,
-                     template=None) -> dict:
+                     template=None, project=None) -> dict:
     """Rows of every method on the held-out perception observations (plus captures if given).
 
     If `estimates` is a dict, it receives each method's scored estimates (N, V, 3). With a reference
     method, table["ratios"] holds every other method's MSE over its, paired per observation. With the
     template, table["plausibility"] holds plausibility.plausibility of the truth and of every row's estimates.
+    With project (meshes -> meshes), every method also gets the row `<name>_projected` of its projected
+    first sample (also in `estimates`).
     """
     clouds = np.stack([o.points for o in observations])
     truth = np.stack([o.positions for o in observations])
@@ -60,8 +63,10 @@ def perception_table(methods: dict, observations: list, emd_points: int, samples
     for name, predictor in methods.items():
         est = estimate(predictor, clouds, samples, seed)
         rows = {name: est[0]}
+        if project is not None:
+            rows[f"{name}_projected"] = project(est[0])
         if estimates is not None:
-            estimates[name] = est[0]
+            estimates.update(rows)
         if est.shape[0] > 1:
             table["uncertainty"][name] = uncertainty(est, truth)
             rows[f"{name}_mean"] = est.mean(axis=0)

@@ -25,6 +25,7 @@ from ..models.rollouts import LearnedDynamics, constant_velocity, no_motion
 from .dynamics import case_arrays, dynamics_table, make_cases
 from .examples import dynamics_examples, perception_examples
 from .perception import estimate, perception_table
+from .projection import StrainProjection
 from .plausibility import HISTOGRAM_BINS, histogram, plausibility, template_edge_ratios
 from .scoring import METRICS
 
@@ -94,8 +95,10 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
         raise ValueError(f"{fuse_dir}: no held-out perception observations (simulate.test_fraction = 0?)")
     captures = list(read_observations(captures_dir)) if captures_dir else None
     estimates: dict = {}
+    project = StrainProjection(template, params.simulate.max_stretch, ev.projection_sweeps) \
+        if ev.projection_sweeps else None
     percep = perception_table(perception, held_out, ev.emd_points, ev.samples, seed, captures,
-                              estimates, reference="dpm", template=template)
+                              estimates, reference="dpm", template=template, project=project)
     examples = perception_examples(held_out, estimates)
 
     history = max(p.history for p in dynamics.values())

@@ -18,6 +18,9 @@ LABELS = {"ddm": "DDM", "dpm": "DPM", "transformer": "Transformer", "gnn": "GNN"
           "analytical": "Analytical sim.", "no_motion": "No motion", "constant_velocity": "Constant velocity",
           "ddm_mean": "DDM (sample mean)", "dpm_mean": "DPM (sample mean)", "truth": "Ground truth",
           "dpm_perceived_history": "DPM, perceived histories"}
+PROJECTED = "_projected"  # a perception method's estimate after the strain projection (evaluation/projection.py)
+for _m in ("dpm", "transformer", "template_fit"):
+    COLORS[_m + PROJECTED], LABELS[_m + PROJECTED] = COLORS[_m], f"{LABELS[_m]}, projected"
 REFERENCES = ("no_motion", "constant_velocity")  # dashed in the curves, left out of the example figures
 STYLE = {"figure.dpi": 110, "savefig.dpi": 110, "font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9,
          "legend.fontsize": 8, "axes.grid": True, "grid.alpha": 0.3, "axes.spines.top": False,
@@ -187,7 +190,7 @@ def edge_ratio_distribution(histograms: dict, band: tuple[float, float], path: P
                 counts = df[m].to_numpy(float)
                 share = counts / max(counts.sum(), 1.0)
                 style = {"color": COLORS.get(m), "label": LABELS.get(m, m), "lw": 1.6 if m == "truth" else 1.2,
-                         "ls": "--" if m == "dpm_perceived_history" else "-"}
+                         "ls": "--" if m == "dpm_perceived_history" else "-." if m.endswith(PROJECTED) else "-"}
                 axes[0, j].stairs(share * 100.0, edges, **style)
                 axes[1, j].plot(np.append(lo[0], hi), np.append(0.0, np.cumsum(share)) * 100.0, **style)
             for ax in axes[:, j]:

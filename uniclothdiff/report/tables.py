@@ -14,8 +14,10 @@ from ..metrics import wilson_interval as wilson
 from . import paper
 
 PERCEPTION_NAMES = {"garmentnets": "GarmentNets", "medor": "MEDOR", "template_fit": "Template fit (TRTM-style)",
-                    "transformer": "Transformer (DPM w/o diffusion)", "dpm": "**DPM**",
-                    "dpm_mean": "DPM, mean of the samples"}
+                    "template_fit_projected": "Template fit, strain-projected",
+                    "transformer": "Transformer (DPM w/o diffusion)",
+                    "transformer_projected": "Transformer, strain-projected", "dpm": "**DPM**",
+                    "dpm_mean": "DPM, mean of the samples", "dpm_projected": "DPM, strain-projected"}
 DYNAMICS_NAMES = {"gnn": "GNN (AdaptiGraph-style)", "transformer": "Transformer (DDM w/o diffusion)",
                   "ddm": "**DDM**", "ddm_mean": "DDM, mean of the samples", "analytical": "Analytical simulator",
                   "no_motion": "No motion (reference)", "constant_velocity": "Constant velocity (reference)"}
@@ -286,6 +288,11 @@ RATIOS = [  # (label, table key, numerator, denominator)
     ("Transformer / DPM, state estimation", "perception", "transformer", "dpm"),
     ("Template fit / DPM, state estimation", "perception", "template_fit", "dpm"),
 ]
+# Ours over ours, not a claim of the paper (reports/summary.md leaves them out): below 1, the strain projection
+# of the estimates (evaluation/projection.py) lowered the error.
+OPTION_RATIOS = [("DPM strain-projected / DPM, state estimation", "perception", "dpm_projected", "dpm"),
+                 ("Transformer strain-projected / DPM, state estimation", "perception", "transformer_projected",
+                  "dpm")]
 
 
 PAPER_MSE = {"perception": paper.TABLE1, "dynamics_gt": paper.TABLE4, "dynamics_perceived": paper.TABLE5}
@@ -312,7 +319,7 @@ def ratios(results: dict) -> str:
     for g in results:
         header += [f"{g} (ours) [95% CI]", f"{g} paper"]
     rows = []
-    for label, key, a, b in RATIOS:
+    for label, key, a, b in RATIOS + OPTION_RATIOS:
         row = [label]
         for g, r in results.items():
             their = paper_ratio(key, g, a, b)
