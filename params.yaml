@@ -171,6 +171,7 @@ plan:                     # closed-loop MPC trials in the simulator (sized for t
   uncertainty_samples: 4
   sample_steps: 3         # DDIM steps of the DDM inside the planner (5 before the 30-minute rebalance)
   step_budget_factor: 1.5
+  stall_replans: 3        # a trial ends as a stall after this many replans in a row chose the hold
   success_emd_mm: 45.0
   thresholds_mm: [10.0, 20.0, 30.0, 45.0, 60.0, 80.0]
   emd_points: 256

@@ -176,6 +176,7 @@ plan:
   uncertainty_samples: 4
   sample_steps: 10
   step_budget_factor: 1.5
+  stall_replans: 3        # a trial ends as a stall after this many replans in a row chose the hold
   success_emd_mm: 20.0
   thresholds_mm: [5.0, 10.0, 15.0, 20.0, 30.0, 45.0, 60.0, 80.0]
   emd_points: 1024

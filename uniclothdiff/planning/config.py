@@ -38,6 +38,8 @@ class PlanParams(Section):
     uncertainty_samples: int = Field(..., ge=2, le=256, description="DDM samples per candidate when spread counts")
     sample_steps: int = Field(..., ge=1, le=10_000, description="DDIM steps of the DDM inside the planner")
     step_budget_factor: float = Field(..., gt=0.0, le=100.0, description="action budget / scripted actions")
+    stall_replans: int = Field(..., ge=1, le=1000, description="a trial ends as a stall after this many "
+                                                               "consecutive replans that chose the hold")
     success_emd_mm: float = Field(..., gt=0.0, le=10_000.0)
     thresholds_mm: list[float] = Field(..., min_length=1)
     emd_points: int = Field(..., ge=8, le=100_000)

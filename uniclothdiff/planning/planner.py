@@ -5,6 +5,11 @@ informed direction, then for a few iterations draw N sequences, push all of them
 dynamics model in one batch, score the predicted final states and refit the sampling
 distribution (CEM: mean/std of the elites; MPPI: exponentially weighted mean). Actions are
 clipped to the per-step bound and so that the grasped vertex stays above the table.
+
+Every population holds the current mean and the hold: the all-zero sequence, which leaves the
+garment where it is. The hold is scored like any other candidate (and may be an elite), so a
+planner at its goal can choose to stay; Plan.hold says it did (the trials count such replans as
+ones without predicted improvement).
 """
 from __future__ import annotations
 
@@ -66,6 +71,7 @@ class Plan:
     cost: float
     predicted: np.ndarray  # (T, V, 3) m, mean over samples of the best sequence
     costs_per_iteration: list
+    hold: bool  # the best sequence is the hold (all zeros): no candidate was predicted to beat staying
 
 
 def clip_actions(actions: np.ndarray, start: np.ndarray, max_step_m: float, floor_m: float) -> np.ndarray:
@@ -111,14 +117,15 @@ class Planner:
         for _ in range(c.iterations):
             acts = clip_actions(mu + std * rng.standard_normal((c.samples, c.horizon, 3)), current[grasp],
                                 c.action_max_m, c.floor_m)
-            acts[0] = clip_actions(mu, current[grasp], c.action_max_m, c.floor_m)  # keep the current mean
+            acts[0] = 0.0  # the hold, unclipped (staying is always allowed); first, so it wins a tie
+            acts[1] = clip_actions(mu, current[grasp], c.action_max_m, c.floor_m)  # keep the current mean
             pred = self.dynamics(hist, grasps, acts)
             cost = plan_costs(pred[:, :, -1], goal, acts, c.weights)
             cost = np.where(np.isfinite(cost), cost, np.inf)  # a diverged prediction never wins
             k = int(np.argmin(cost))
             trace.append(float(cost[k]))
             if best is None or cost[k] < best_cost:
-                best_cost, best = float(cost[k]), (acts[k].copy(), pred[:, k].mean(axis=0))
+                best_cost, best = float(cost[k]), (acts[k].copy(), pred[:, k].mean(axis=0), k == 0)
             if c.method == "cem":
                 elite = acts[np.argsort(cost)[:c.elites]]
                 mu, std = elite.mean(axis=0), np.maximum(elite.std(axis=0), c.min_std_m)
@@ -126,4 +133,4 @@ class Planner:
                 w = np.exp(-(cost - cost.min()) / c.mppi_lambda)
                 w /= w.sum()
                 mu = np.einsum("n,ntd->td", w, acts)
-        return Plan(grasp, best[0], best_cost, best[1], trace)
+        return Plan(grasp, best[0], best_cost, best[1], trace, best[2])

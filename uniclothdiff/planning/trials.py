@@ -5,8 +5,14 @@ task's scripted moves from that same state (planning/tasks.py). Each step render
 observation of the true state (the fuse stage's sensor model, with the trial's occlusion
 setting), estimates the mesh with the perception model, replans from the last H estimates and
 executes the first action; it keeps the held vertex until its estimate is within
-`plan.regrasp_m` of its goal, then samples a new grasp. The controller stops when its *estimate* is within the threshold
-of the goal; success is judged on the *true* final state (after release and settling).
+`plan.regrasp_m` of its goal, then samples a new grasp. A replan that chose the hold (planner.py)
+executes no move: the end effector stays, with whatever it holds.
+
+Before each action the trial may end (trial_stop): "goal" when the true state is within
+`plan.success_emd_mm` of the goal (the judge's call, as an operator ends a real trial), "estimate"
+when the controller's own estimate is, "stall" after `plan.stall_replans` replans in a row that
+chose the hold (no candidate was predicted to beat staying), "budget" when the action budget is
+spent. Success is judged on the *true* final state (after release and settling).
 """
 from __future__ import annotations
 
@@ -47,6 +53,18 @@ def initial_scene(template, sim, rng, embodiment: str):
     return scene
 
 
+def trial_stop(true_emd_mm: float, estimate_emd_mm: float, holds: int, steps: int, budget: int, pp) -> str | None:
+    """Why a trial ends before its next action (None: it goes on), the first that holds of: the true state
+    reached the goal, the estimate did, the last `pp.stall_replans` replans chose the hold, the budget is spent."""
+    if true_emd_mm < pp.success_emd_mm:
+        return "goal"
+    if estimate_emd_mm < pp.success_emd_mm:
+        return "estimate"
+    if holds >= pp.stall_replans:
+        return "stall"
+    return "budget" if steps >= budget else None
+
+
 _GOALS: dict = {}
 
 
@@ -69,7 +87,8 @@ def trial_goal(spec: TrialSpec, garment: str, template, sim, seed: int) -> tuple
 
 def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynamics, planner_config,
               record: bool = False) -> dict:
-    """One closed-loop trial; returns the EMD per step (true state), the final EMD and success.
+    """One closed-loop trial; returns the EMD per step (true state), why it stopped (trial_stop) after how many
+    actions ("steps"), the best and the final EMD, how far it ended from its best ("walked_away_mm") and success.
 
     With record=True the result also has "record" (arrays): the goal; the true states before each
     action, after the last one and after the final release and settling (steps + 2); the estimates
@@ -91,18 +110,20 @@ def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynam
     est = [look()] * h
     curve = [emd_mm(scene.x, goal, pp.emd_points)]
     states, grasps, actions = [scene.x.astype(np.float32)], [], []
-    steps = 0
-    for _ in range(budget):
-        if emd_mm(est[-1], goal, pp.emd_points) < pp.success_emd_mm:
-            break
+    steps = holds = 0
+    while not (stop := trial_stop(curve[-1], emd_mm(est[-1], goal, pp.emd_points), holds, steps, budget, pp)):
         if hasattr(dynamics, "rigid_geometry"):  # the analytical model sees the current rigid scene
             dynamics.rigid_geometry = scene.world.geometry()
         held = scene.grasp_vertex
         keep = keeps_grasp(held, est[-1], goal, pp.regrasp_m)
         plan = planner.plan(np.stack(est[-h:]), goal, rng, grasp=held if keep else None)
-        if scene.grasped is not None and scene.grasp_vertex != plan.grasp:
-            scene.release()  # regrasp elsewhere
-        scene.apply_action(plan.grasp, plan.actions[0], sim.substeps)
+        holds = holds + 1 if plan.hold else 0
+        if plan.hold:
+            scene.move(np.zeros(3), sim.substeps)  # stay: no regrasp, the end effector keeps what it holds
+        else:
+            if scene.grasped is not None and scene.grasp_vertex != plan.grasp:
+                scene.release()  # regrasp elsewhere
+            scene.apply_action(plan.grasp, plan.actions[0], sim.substeps)
         steps += 1
         curve.append(emd_mm(scene.x, goal, pp.emd_points))
         est.append(look())
@@ -114,6 +135,7 @@ def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynam
         scene.release()
         scene.settle(0.5)
     final = emd_mm(scene.x, goal, pp.emd_points)
+    best = min(curve + [final])  # the closest the true state came to the goal, the final state included
     extra = {}
     if record:
         extra["record"] = {"goal": goal.astype(np.float32), "states": np.stack(states + [scene.x.astype(np.float32)]),
@@ -122,5 +144,6 @@ def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynam
                            "actions": np.array(actions, dtype=np.float32).reshape(-1, 3)}
     return {**extra, "task": spec.task, "index": spec.index, "occlusion": spec.occlusion, "dynamics": spec.dynamics,
             "perception": spec.perception, "embodiment": spec.embodiment, "spread_weight": spec.spread_weight,
-            "steps": steps, "budget": budget, "scripted_steps": scripted, "emd_per_step_mm": curve,
-            "start_emd_mm": curve[0], "final_emd_mm": final, "success": bool(final < pp.success_emd_mm)}
+            "steps": steps, "budget": budget, "scripted_steps": scripted, "stop": stop, "emd_per_step_mm": curve,
+            "start_emd_mm": curve[0], "best_emd_mm": best, "final_emd_mm": final, "walked_away_mm": final - best,
+            "success": bool(final < pp.success_emd_mm)}
