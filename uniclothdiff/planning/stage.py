@@ -27,6 +27,8 @@ from .trials import TrialSpec, run_trial
 PERCEPTION = ("dpm", "transformer")  # roles (registry.py): the paper's Table 3 variants
 DYNAMICS = DYNAMICS_ROLES
 MAIN = ("ddm", "dpm", "gripper", 0.0)  # the paper's system: DDM + DPM on a gripper
+STOPS = ("goal", "estimate", "stall", "budget")  # why a trial ended (trials.trial_stop)
+WALK_AWAY_SHARE = 0.2  # a trial walked away: it ended farther from its goal than its best by > 20% of the threshold
 
 
 def trial_specs(pp, garment: str) -> list[TrialSpec]:
@@ -105,24 +107,34 @@ def run_plan_job(job: PlanJob) -> list[dict]:
     return out
 
 
-def _rate(rows: list[dict]) -> dict:
+def walked_away(r: dict, pp) -> bool:
+    """Whether trial r ended farther from its goal than the best it reached by more than WALK_AWAY_SHARE of the
+    success threshold (the issue-40 case of a planner that drifts off a reached goal)."""
+    return r["walked_away_mm"] > WALK_AWAY_SHARE * pp.success_emd_mm
+
+
+def _rate(rows: list[dict], pp) -> dict:
+    """A cell of trials: successes, mean final EMD, how many ended for each reason (STOPS), the mean number of
+    actions taken and how many walked away."""
     n = len(rows)
     k = sum(r["success"] for r in rows)
     return {"success": k, "trials": n, "rate": k / n if n else None,
-            "final_emd_mm": float(np.mean([r["final_emd_mm"] for r in rows])) if n else None}
+            "final_emd_mm": float(np.mean([r["final_emd_mm"] for r in rows])) if n else None,
+            "stops": {s: sum(r["stop"] == s for r in rows) for s in STOPS},
+            "mean_steps": float(np.mean([r["steps"] for r in rows])) if n else None,
+            "walked_away": sum(walked_away(r, pp) for r in rows)}
 
 
-def _success_differences(main: list[dict], variants: dict[str, list[dict]], seed: int) -> dict:
-    """The main system's fold success minus each other variant's, paired by trial (the variants of a trial
-    index start from the same state), with a bootstrap 95% interval."""
-    ours = {r["index"]: float(r["success"]) for r in main}
+def _differences(pairs: dict[str, tuple[list, list, str]], value: str, seed: int) -> dict:
+    """name: (trials a, trials b, bootstrap stream) -> the mean of `value` over a minus over b, paired by trial
+    index (the variants of a trial index start from the same state), with a bootstrap 95% interval
+    (metrics.paired_difference on seeds.bootstrap(seed, stream)); names without common trials are left out."""
     out = {}
-    for name, rows in variants.items():
-        theirs = {r["index"]: float(r["success"]) for r in rows}
-        both = sorted(set(ours) & set(theirs))
+    for name, (a, b, stream) in pairs.items():
+        x, y = ({r["index"]: float(r[value]) for r in rows} for rows in (a, b))
+        both = sorted(set(x) & set(y))
         if both:
-            out[f"ddm+dpm_minus_{name}"] = paired_difference(
-                [ours[i] for i in both], [theirs[i] for i in both], seeds.bootstrap(seed, f"plan/{name}"))
+            out[name] = paired_difference([x[i] for i in both], [y[i] for i in both], seeds.bootstrap(seed, stream))
     return out
 
 
@@ -135,25 +147,33 @@ def tables(pp, garment: str, results: list[dict], seed: int) -> dict:
     first = lambda rows: [r for r in rows if r["index"] < n_var and r["task"] == fold]  # noqa: E731
     cycled = lambda r: r["occlusion"] == pp.occlusions[r["index"] % len(pp.occlusions)]  # noqa: E731
     cells = [r for r in main if r["index"] < pp.trials and cycled(r)]  # Table 2's own trials
-    table2 = {t: {o: _rate([r for r in cells if r["task"] == t and r["occlusion"] == o]) for o in pp.occlusions}
+    table2 = {t: {o: _rate([r for r in cells if r["task"] == t and r["occlusion"] == o], pp) for o in pp.occlusions}
               for t in pp.tasks[garment]}
     for t in table2:
-        table2[t]["all"] = _rate([r for r in cells if r["task"] == t])
-    out = {"success_emd_mm": pp.success_emd_mm, "trials": len(results), "table2_task_occlusion": table2}
+        table2[t]["all"] = _rate([r for r in cells if r["task"] == t], pp)
+    out = {"success_emd_mm": pp.success_emd_mm, "trials": len(results), "table2_task_occlusion": table2,
+           "walked_away": {"trials": sum(walked_away(r, pp) for r in results), "of": len(results),
+                           "share_of_threshold": WALK_AWAY_SHARE}}
     if n_var:
         fold_main = [r for r in first(main) if cycled(r)]
         variants = {f"{d}+{p}": fold_main if (d, p) == MAIN[:2] else
                     first([r for r in results if key(r) == (d, p, "gripper", 0.0)])
                     for d in DYNAMICS for p in PERCEPTION}
-        out["table3_variants"] = {v: _rate(rows) for v, rows in variants.items()}
-        out["table3_differences"] = _success_differences(
-            fold_main, {v: rows for v, rows in variants.items() if v != "ddm+dpm"}, seed)
-        out["embodiment"] = {"gripper": _rate(fold_main),
-                             "hand": _rate(first([r for r in results if key(r) == ("ddm", "dpm", "hand", 0.0)]))}
+        others = {v: rows for v, rows in variants.items() if v != "ddm+dpm"}
+        hand = first([r for r in results if key(r) == ("ddm", "dpm", "hand", 0.0)])
+        out["table3_variants"] = {v: _rate(rows, pp) for v, rows in variants.items()}
+        # Success: DDM + DPM minus the variant; final EMD (mm): the variant minus DDM + DPM (positive: it ends farther).
+        out["table3_differences"] = _differences(
+            {f"ddm+dpm_minus_{v}": (fold_main, rows, f"plan/{v}") for v, rows in others.items()}, "success", seed)
+        out["embodiment"] = {"gripper": _rate(fold_main, pp), "hand": _rate(hand, pp)}
+        pairs = {**{f"{v}_minus_ddm+dpm": (rows, fold_main) for v, rows in others.items()},
+                 "hand_minus_gripper": (hand, fold_main)}
         if pp.uncertainty_weight > 0:
-            out["uncertainty_aware"] = {
-                "off": _rate(fold_main),
-                "on": _rate(first([r for r in results if key(r) == ("ddm", "dpm", "gripper", pp.uncertainty_weight)]))}
+            aware = first([r for r in results if key(r) == ("ddm", "dpm", "gripper", pp.uncertainty_weight)])
+            out["uncertainty_aware"] = {"off": _rate(fold_main, pp), "on": _rate(aware, pp)}
+            pairs["aware_minus_plain"] = (aware, fold_main)
+        out["final_emd_differences"] = _differences(
+            {k: (a, b, f"plan/final_emd/{k}") for k, (a, b) in pairs.items()}, "final_emd_mm", seed)
     finals = np.array([r["final_emd_mm"] for r in cells])
     out["success_vs_threshold"] = {f"{t:g}mm": float(np.mean(finals < t)) if len(finals) else None
                                    for t in pp.thresholds_mm}
