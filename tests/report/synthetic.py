@@ -105,7 +105,9 @@ def write_garment(root: Path, p, g: str, rng: np.random.Generator):
             "dpm_perceived_history": np.exp(-(np.log(centre) / 0.9) ** 2)}
     _csv(rep / "plots" / g / "edge_ratios.csv", ["ratio_lo", "ratio_hi", *hist],
          [[bins[k], bins[k + 1], *(int(round(1000 * h[k])) for h in hist.values())] for k in range(len(centre))])
-    cell = lambda k, n: {"success": k, "trials": n, "rate": k / n, "final_emd_mm": 40.0}  # noqa: E731
+    cell = lambda k, n: {"success": k, "trials": n, "rate": k / n, "final_emd_mm": 40.0,  # noqa: E731
+                         "stops": {"goal": k, "estimate": 0, "stall": n - k, "budget": 0}, "mean_steps": 2.0,
+                         "walked_away": n - k}
     trials = [{"task": "pull", "index": i, "occlusion": OCC[i % 3], "dynamics": d, "perception": "dpm",
                "embodiment": "gripper", "spread_weight": 0.0, "success": i % 2 == 0, "final_emd_mm": 40.0,
                "emd_per_step_mm": [90.0, 60.0, 40.0]} for d in ("ddm", "gnn") for i in range(3)]
@@ -118,6 +120,14 @@ def write_garment(root: Path, p, g: str, rng: np.random.Generator):
         "table3_differences": {"ddm+dpm_minus_gnn+dpm": {"difference": 0.5, "ci95_lo": 0.0, "ci95_hi": 1.0, "n": 2},
                                "ddm+dpm_minus_transformer+dpm": {"difference": 0.0, "ci95_lo": None,
                                                                  "ci95_hi": None, "n": 1}},
+        "final_emd_differences": {"gnn+dpm_minus_ddm+dpm": {"difference": 20.1, "ci95_lo": 4.9, "ci95_hi": 40.0,
+                                                            "n": 2},
+                                  "transformer+dpm_minus_ddm+dpm": {"difference": -3.0, "ci95_lo": None,
+                                                                    "ci95_hi": None, "n": 1},
+                                  "hand_minus_gripper": {"difference": 0.0, "ci95_lo": -1.5, "ci95_hi": 2.5, "n": 2},
+                                  "aware_minus_plain": {"difference": -7.25, "ci95_lo": -12.0, "ci95_hi": -1.0,
+                                                        "n": 2}},
+        "walked_away": {"trials": 1, "of": 6, "share_of_threshold": 0.2},
         "embodiment": {"gripper": cell(1, 2), "hand": cell(0, 2)},
         "uncertainty_aware": {"off": cell(1, 2), "on": cell(2, 2)},
         "success_vs_threshold": {"10mm": 0.0, "45mm": 0.4}})

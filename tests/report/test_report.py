@@ -111,10 +111,29 @@ def test_manipulation_tables(study):
     assert t2["Self"][2:4] == ["3/4 [30%, 95%]", "9"] and t2["Comb."][5] == "3"
     assert t2["Self"][4].startswith("1/1") and t2["Ext."][4].startswith("0/1")  # GNN trials by occlusion
     t3 = {r[0]: r for r in _rows(md, "## Table 3")}
-    assert t3["**DDM + DPM**"][1:] == ["1/2 [9%, 91%]", "—", "9"]
+    assert t3["**DDM + DPM**"][1:] == ["1/2 [9%, 91%]", "—", "—", "9"]
     assert t3["GNN + DPM"][2] == "0.500 [0.000, 1.00]"  # paired by trial, bootstrap interval
-    assert t3["Transformer + DPM"][2] == "0.000 (n = 1)"
+    assert t3["GNN + DPM"][3] == "20.1 [4.90, 40.0]"  # its final EMD minus DDM + DPM's, paired, mm
+    assert t3["Transformer + DPM"][2:4] == ["0.000 (n = 1)", "-3.00 (n = 1)"]
+    assert t3["GNN + Transformer"][3] == "n/a"  # no paired trials in the metrics
+    extras = _rows(md, "## Planning: embodiment")[0]
+    assert extras == ["cloth", "1/2 [9%, 91%]", "0/2 [0%, 66%]", "0.000 [-1.50, 2.50]", "1/2 [9%, 91%]",
+                      "2/2 [34%, 100%]", "-7.25 [-12.0, -1.00]"]
+    tasks = _rows(md, "Our trials by task:")[0]
+    assert tasks[-2:] == ["goal 4, stall 6", "6"]  # why the trials ended; how many walked away
     assert "| cloth | 0% | 40% |" in md
+
+
+def test_metrics_from_before_the_final_emd_pairing_say_so_in_tables_2_and_3():
+    from types import SimpleNamespace
+
+    plan = {"table3_variants": {"gnn+dpm": {"success": 1, "trials": 2}}, "embodiment": {"gripper": {}},
+            "success_vs_threshold": {"45mm": 0.5}}
+    notes = T.Notes()
+    t3 = T.table3({"cloth": SimpleNamespace(plan=plan)}, notes)
+    row = next(ln for ln in t3.splitlines() if ln.startswith("| GNN + DPM"))
+    assert "| not measured [1] |" in row and "paired no final EMD" in notes.items[0]
+    assert "| not measured [1] |" in T.planning_extras({"cloth": SimpleNamespace(plan=plan)}, notes)
 
 
 def test_header_and_figure_links(study):

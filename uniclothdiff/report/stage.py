@@ -127,7 +127,7 @@ def render_tables(params, results: dict, figure_paths: dict, reports: Path, data
         "",
         "## Planning: embodiment, uncertainty-aware planning, threshold",
         "",
-        tables.planning_extras(results),
+        tables.planning_extras(results, notes),
         "",
         "## Figures",
         "",

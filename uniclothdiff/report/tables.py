@@ -249,23 +249,44 @@ def table2(results: dict, notes: Notes) -> str:
     return md_table(header, rows)
 
 
+def stops(cell: dict) -> str:
+    """How many trials of a cell ended for each reason (planning.trials.trial_stop), as 'goal 2, stall 1'."""
+    got = cell.get("stops")
+    return (", ".join(f"{k} {n}" for k, n in got.items() if n) or "none") if got else "n/a"
+
+
 def table2_tasks(results: dict) -> str:
-    """Our per-task breakdown of Table 2 (the paper's trials are real-world and not split by task)."""
-    header = ["Garment", "Task", *OCCLUSIONS.values(), "all", "mean final EMD mm"]
+    """Our per-task breakdown of Table 2 (the paper's trials are real-world and not split by task), with why the
+    trials ended and how many walked away from a goal they had come closer to."""
+    header = ["Garment", "Task", *OCCLUSIONS.values(), "all", "mean final EMD mm",
+              "ended (why: trials)", "walked away"]
     rows = []
     for g, r in results.items():
         for task, cells in r.plan["table2_task_occlusion"].items():
-            rows.append([g, task, *(rate(cells.get(o)) for o in OCCLUSIONS), rate(cells["all"]),
-                         number(cells["all"]["final_emd_mm"])])
+            a = cells["all"]
+            rows.append([g, task, *(rate(cells.get(o)) for o in OCCLUSIONS), rate(a), number(a["final_emd_mm"]),
+                         stops(a), str(a["walked_away"]) if "walked_away" in a else "n/a"])
     return md_table(header, rows)
 
 
+NO_FINAL_EMD = "the plan stage that wrote these metrics paired no final EMD (`dvc repro plan` with the current code)."
+
+
+def final_emd_difference(plan: dict, name: str, notes: Notes) -> str:
+    """The plan stage's paired final-EMD difference `name` (mm, bootstrap 95% interval), 'n/a' where it paired no
+    trials, or a note where the metrics predate the measure."""
+    diffs = plan.get("final_emd_differences")
+    return f"not measured {notes(NO_FINAL_EMD)}" if diffs is None else interval(diffs.get(name), "difference")
+
+
 def table3(results: dict, notes: Notes) -> str:
-    """Success of each dynamics + perception variant on the fold task, and the paper's system's success
-    minus the variant's, paired by trial (bootstrap 95% interval)."""
+    """Success of each dynamics + perception variant on the fold task, the paper's system's success minus the
+    variant's and the variant's final EMD minus the paper's system's (mm), both paired by trial (bootstrap 95%
+    interval)."""
     header = ["Dynamics + Perception"]
     for g in results:
-        header += [f"{g} (ours)", f"{g}: DDM + DPM minus this", f"{g} paper /10"]
+        header += [f"{g} (ours)", f"{g}: DDM + DPM minus this", f"{g}: final EMD mm, this minus DDM + DPM",
+                   f"{g} paper /10"]
     rows = []
     for v, label in VARIANT_NAMES.items():
         row = [label]
@@ -273,7 +294,12 @@ def table3(results: dict, notes: Notes) -> str:
             t3 = r.plan.get("table3_variants")
             row.append(rate(t3.get(v)) if t3 else f"not run {notes(NO_VARIANTS)}")
             diff = r.plan.get("table3_differences", {}).get(f"ddm+dpm_minus_{v}")
-            row.append("—" if v == "ddm+dpm" else interval(diff, "difference") if t3 else "not run")
+            if v == "ddm+dpm":
+                row += ["—", "—"]
+            elif t3:
+                row += [interval(diff, "difference"), final_emd_difference(r.plan, f"{v}_minus_ddm+dpm", notes)]
+            else:
+                row += ["not run", "not run"]
             pub = paper.TABLE3.get(g)
             row.append(str(pub[v]) if pub else NOT_IN_PAPER)
         rows.append(row)
@@ -343,14 +369,18 @@ def uncertainty(results: dict) -> str:
     return md_table(header, rows)
 
 
-def planning_extras(results: dict) -> str:
-    """Gripper vs hand, uncertainty-aware planning, success against the EMD threshold."""
-    header = ["Garment", "gripper", "hand", "uncertainty-aware off", "uncertainty-aware on"]
+def planning_extras(results: dict, notes: Notes) -> str:
+    """Gripper vs hand and uncertainty-aware planning (success, and the paired final-EMD difference in mm), success
+    against the EMD threshold."""
+    header = ["Garment", "gripper", "hand", "final EMD mm, hand minus gripper", "uncertainty-aware off",
+              "uncertainty-aware on", "final EMD mm, aware minus plain"]
     rows = []
     for g, r in results.items():
         e, u = r.plan.get("embodiment", {}), r.plan.get("uncertainty_aware", {})
         rows.append([g, rate(e.get("gripper")), rate(e.get("hand")),
-                     rate(u.get("off")) if u else "not run", rate(u.get("on")) if u else "not run"])
+                     final_emd_difference(r.plan, "hand_minus_gripper", notes) if e else "not run",
+                     rate(u.get("off")) if u else "not run", rate(u.get("on")) if u else "not run",
+                     final_emd_difference(r.plan, "aware_minus_plain", notes) if u else "not run"])
     out = md_table(header, rows)
     thr = list(next(iter(results.values())).plan["success_vs_threshold"])
     rows = [[g, *(f"{r.plan['success_vs_threshold'].get(t, float('nan')):.0%}" for t in thr)]
