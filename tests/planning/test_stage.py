@@ -25,7 +25,7 @@ def plan():
     d["plan"].update(occlusions=["self"], trials=3, variant_trials=3, uncertainty_weight=1.0, success_emd_mm=45.0)
     pp = parse_params(d).plan
     results = [trial(k, i, f, walked=10.0 if (k[0], i) == ("gnn", 2) else 5.0,  # 20% of 45 mm = 9 mm
-                     stop="goal" if f < 45.0 else "stall" if i == 1 else "budget")
+                     stop="estimate" if f < 45.0 else "stall" if i == 1 else "budget")
                for k, finals in FINALS.items() for i, f in enumerate(finals)]
     others = [(dy, pe) for dy in DYNAMICS for pe in PERCEPTION if (dy, pe) not in (("ddm", "dpm"), ("gnn", "dpm"))]
     results += [trial((dy, pe, "gripper", 0.0), i, 70.0) for dy, pe in others for i in range(2)]  # two only
@@ -50,7 +50,7 @@ def test_the_final_emd_is_paired_by_trial_variant_minus_the_papers_system(plan):
 def test_cells_count_why_trials_ended_and_the_trials_that_walked_away(plan):
     pp, out = plan
     cell = out["table2_task_occlusion"]["pull"]["all"]
-    assert cell["stops"] == {"goal": 1, "estimate": 0, "stall": 1, "budget": 1} and cell["mean_steps"] == 4.0
+    assert cell["stops"] == {"estimate": 1, "stall": 1, "budget": 1} and cell["mean_steps"] == 4.0
     assert cell["walked_away"] == 0 and out["table3_variants"]["gnn+dpm"]["walked_away"] == 1
     assert out["walked_away"] == {"trials": 1, "of": len(FINALS) * 3 + 8, "share_of_threshold": 0.2}
     assert not [v for v in _leaves(out) if isinstance(v, str)]  # DVC metrics: numbers only

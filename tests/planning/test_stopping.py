@@ -1,4 +1,4 @@
-"""Stopping and staying (issue 40): the hold candidate, a trial that ends at its goal or stalls, the paired
+"""Stopping and staying (issue 40): the hold candidate, a trial that ends at its goal (by its estimate) or stalls, the paired
 final-EMD differences and the walked-away count of the plan stage."""
 from types import SimpleNamespace
 
@@ -91,10 +91,10 @@ def run_toy(monkeypatch, model, goal, stall_replans=3, scripted=8):
     return trials.run_trial(spec, "cloth", template, params, None, model, config()), world
 
 
-def test_a_trial_that_reaches_its_goal_ends_there_as_success(monkeypatch):
+def test_a_trial_whose_estimate_reaches_the_goal_ends_there_as_success(monkeypatch):
     r, _ = run_toy(monkeypatch, Shift(), GRID + [0.08, 0.0, 0.0])  # 80 mm away, 30 mm per action
     curve, k = r["emd_per_step_mm"], r["steps"]
-    assert r["stop"] == "goal" and r["success"] and 2 <= k < r["budget"] == 16
+    assert r["stop"] == "estimate" and r["success"] and 2 <= k < r["budget"] == 16
     assert curve[k] < 45.0 <= min(curve[:k]) and len(curve) == k + 1  # the first action at the goal is the last
     assert r["best_emd_mm"] == min(curve) and r["walked_away_mm"] == pytest.approx(0.0)
 
@@ -107,11 +107,10 @@ def test_a_trial_where_nothing_beats_staying_ends_as_a_stall_after_n_replans(mon
 
 def test_the_stop_reasons_come_in_order():
     pp = SimpleNamespace(success_emd_mm=45.0, stall_replans=3)
-    assert trials.trial_stop(44.0, 10.0, 3, 9, 9, pp) == "goal"  # the true state first, whatever else holds
-    assert trials.trial_stop(50.0, 44.0, 3, 9, 9, pp) == "estimate"
-    assert trials.trial_stop(50.0, 50.0, 3, 9, 9, pp) == "stall"
-    assert trials.trial_stop(50.0, 50.0, 2, 9, 9, pp) == "budget"
-    assert trials.trial_stop(50.0, 50.0, 2, 8, 9, pp) is None
+    assert trials.trial_stop(44.0, 3, 9, 9, pp) == "estimate"  # the estimate first, whatever else holds
+    assert trials.trial_stop(50.0, 3, 9, 9, pp) == "stall"
+    assert trials.trial_stop(50.0, 2, 9, 9, pp) == "budget"
+    assert trials.trial_stop(50.0, 2, 8, 9, pp) is None
 
 
 def test_stall_replans_out_of_range_is_a_one_line_error():

@@ -106,7 +106,7 @@ def write_garment(root: Path, p, g: str, rng: np.random.Generator):
     _csv(rep / "plots" / g / "edge_ratios.csv", ["ratio_lo", "ratio_hi", *hist],
          [[bins[k], bins[k + 1], *(int(round(1000 * h[k])) for h in hist.values())] for k in range(len(centre))])
     cell = lambda k, n: {"success": k, "trials": n, "rate": k / n, "final_emd_mm": 40.0,  # noqa: E731
-                         "stops": {"goal": k, "estimate": 0, "stall": n - k, "budget": 0}, "mean_steps": 2.0,
+                         "stops": {"estimate": k, "stall": n - k, "budget": 0}, "mean_steps": 2.0,
                          "walked_away": n - k}
     trials = [{"task": "pull", "index": i, "occlusion": OCC[i % 3], "dynamics": d, "perception": "dpm",
                "embodiment": "gripper", "spread_weight": 0.0, "success": i % 2 == 0, "final_emd_mm": 40.0,

@@ -120,7 +120,7 @@ def test_manipulation_tables(study):
     assert extras == ["cloth", "1/2 [9%, 91%]", "0/2 [0%, 66%]", "0.000 [-1.50, 2.50]", "1/2 [9%, 91%]",
                       "2/2 [34%, 100%]", "-7.25 [-12.0, -1.00]"]
     tasks = _rows(md, "Our trials by task:")[0]
-    assert tasks[-2:] == ["goal 4, stall 6", "6"]  # why the trials ended; how many walked away
+    assert tasks[-2:] == ["estimate 4, stall 6", "6"]  # why the trials ended; how many walked away
     assert "| cloth | 0% | 40% |" in md
 
 

@@ -27,7 +27,7 @@ from .trials import TrialSpec, run_trial
 PERCEPTION = ("dpm", "transformer")  # roles (registry.py): the paper's Table 3 variants
 DYNAMICS = DYNAMICS_ROLES
 MAIN = ("ddm", "dpm", "gripper", 0.0)  # the paper's system: DDM + DPM on a gripper
-STOPS = ("goal", "estimate", "stall", "budget")  # why a trial ended (trials.trial_stop)
+STOPS = ("estimate", "stall", "budget")  # why a trial ended (trials.trial_stop)
 WALK_AWAY_SHARE = 0.2  # a trial walked away: it ended farther from its goal than its best by > 20% of the threshold
 
 

@@ -8,11 +8,11 @@ executes the first action; it keeps the held vertex until its estimate is within
 `plan.regrasp_m` of its goal, then samples a new grasp. A replan that chose the hold (planner.py)
 executes no move: the end effector stays, with whatever it holds.
 
-Before each action the trial may end (trial_stop): "goal" when the true state is within
-`plan.success_emd_mm` of the goal (the judge's call, as an operator ends a real trial), "estimate"
-when the controller's own estimate is, "stall" after `plan.stall_replans` replans in a row that
-chose the hold (no candidate was predicted to beat staying), "budget" when the action budget is
-spent. Success is judged on the *true* final state (after release and settling).
+Before each action the trial may end (trial_stop), on what the controller itself knows: "estimate"
+when its estimate is within `plan.success_emd_mm` of the goal, "stall" after `plan.stall_replans`
+replans in a row that chose the hold (no candidate was predicted to beat staying), "budget" when the
+action budget is spent. Nothing ends a trial on the true state: success is judged on the *true*
+final state (after release and settling), so a planner that walks off a reached goal fails.
 """
 from __future__ import annotations
 
@@ -53,11 +53,9 @@ def initial_scene(template, sim, rng, embodiment: str):
     return scene
 
 
-def trial_stop(true_emd_mm: float, estimate_emd_mm: float, holds: int, steps: int, budget: int, pp) -> str | None:
-    """Why a trial ends before its next action (None: it goes on), the first that holds of: the true state
-    reached the goal, the estimate did, the last `pp.stall_replans` replans chose the hold, the budget is spent."""
-    if true_emd_mm < pp.success_emd_mm:
-        return "goal"
+def trial_stop(estimate_emd_mm: float, holds: int, steps: int, budget: int, pp) -> str | None:
+    """Why a trial ends before its next action (None: it goes on), the first that holds of: the controller's
+    estimate reached the goal, the last `pp.stall_replans` replans chose the hold, the budget is spent."""
     if estimate_emd_mm < pp.success_emd_mm:
         return "estimate"
     if holds >= pp.stall_replans:
@@ -111,7 +109,7 @@ def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynam
     curve = [emd_mm(scene.x, goal, pp.emd_points)]
     states, grasps, actions = [scene.x.astype(np.float32)], [], []
     steps = holds = 0
-    while not (stop := trial_stop(curve[-1], emd_mm(est[-1], goal, pp.emd_points), holds, steps, budget, pp)):
+    while not (stop := trial_stop(emd_mm(est[-1], goal, pp.emd_points), holds, steps, budget, pp)):
         if hasattr(dynamics, "rigid_geometry"):  # the analytical model sees the current rigid scene
             dynamics.rigid_geometry = scene.world.geometry()
         held = scene.grasp_vertex

@@ -250,7 +250,7 @@ def table2(results: dict, notes: Notes) -> str:
 
 
 def stops(cell: dict) -> str:
-    """How many trials of a cell ended for each reason (planning.trials.trial_stop), as 'goal 2, stall 1'."""
+    """How many trials of a cell ended for each reason (planning.trials.trial_stop), as 'estimate 2, stall 1'."""
     got = cell.get("stops")
     return (", ".join(f"{k} {n}" for k, n in got.items() if n) or "none") if got else "n/a"
 
