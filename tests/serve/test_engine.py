@@ -38,3 +38,30 @@ def test_only_the_last_history_frames_count_and_uncertainty_aware_planning_runs(
     np.testing.assert_array_equal(a.waypoints, b.waypoints)
     aware = _plan(engine, {**body, "uncertainty_aware": True, "uncertainty": True})
     assert np.isfinite(aware.cost) and aware.uncertainty.spread_m.shape == (len(aware.actions), 64)
+
+
+def test_the_serving_thread_hands_freed_memory_back_once_the_queue_runs_dry(engine, study, monkeypatch):
+    import threading
+    import time
+
+    import uniclothdiff.serve.engine as E
+
+    trims = []
+    monkeypatch.setattr(E, "MALLOC_TRIM", lambda pad: trims.append(pad))
+    stop = threading.Event()
+    worker = threading.Thread(target=engine.serve_forever, args=(stop,), kwargs={"poll_s": 0.01})
+    worker.start()
+    try:
+        while engine._jobs is None:
+            time.sleep(0.01)
+        assert trims == []  # idle from the start: nothing freed, nothing to hand back
+        body = {"garment": "cloth", "points": study.cloud}
+        engine.estimate(engine.estimate_request(body))
+        engine.estimate(engine.estimate_request(body))
+        deadline = time.time() + 5
+        while len(trims) < 2 and time.time() < deadline:
+            time.sleep(0.01)
+        assert trims == [0, 0]  # after each request, once the queue ran dry; never while idle
+    finally:
+        stop.set()
+        worker.join()

@@ -24,6 +24,8 @@ the same plan took about 1.7x longer when driven from a worker thread than from 
 """
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import queue
 import threading
 import time
@@ -42,6 +44,25 @@ from .alignment import AlignConfig, align_to_cloud
 from .bundle import code_sha256
 from .schema import (Alignment, EstimateRequest, EstimateResponse, Grasp, Limits, PlanBudget, PlanRequest,
                      PlanResponse, RequestError, Timing, Uncertainty, validate)
+
+
+def _libc_trim():
+    """glibc's malloc_trim, or None where the C library has none (musl, macOS)."""
+    try:
+        return ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return None
+
+
+MALLOC_TRIM = _libc_trim()
+
+
+def release_free_memory() -> None:
+    """Hand the C heap's free pages back to the OS. Requests allocate and free arrays of every size (clouds up
+    to deploy.max_points, meshes, candidate batches); glibc keeps the freed memory, so a long-running service's
+    RSS climbed in steps (the soak with the default study's bundle: +7.3% from minute 2 to 10 without this)."""
+    if MALLOC_TRIM is not None:
+        MALLOC_TRIM(0)
 
 
 def spread_m(samples: np.ndarray) -> np.ndarray:
@@ -65,15 +86,21 @@ class Engine:
             torch.set_num_threads(threads)
 
     def serve_forever(self, stop: threading.Event, poll_s: float = 0.05) -> None:
-        """Run every request's model work on the calling thread until stop is set."""
+        """Run every request's model work on the calling thread until stop is set; once the queue runs dry after
+        work, the freed C heap goes back to the OS (release_free_memory: idle time, not a request's)."""
         jobs: queue.Queue = queue.Queue()
         self._jobs, self._worker = jobs, threading.current_thread()
+        worked = False
         try:
             while not stop.is_set():
                 try:
-                    fn, req, since, future = jobs.get(timeout=poll_s)
+                    fn, req, since, future = jobs.get(timeout=0.0 if worked else poll_s)
                 except queue.Empty:
+                    if worked:
+                        release_free_memory()
+                    worked = False
                     continue
+                worked = True
                 if future.set_running_or_notify_cancel():
                     try:
                         future.set_result(self._locked(fn, req, since=since))
