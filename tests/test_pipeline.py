@@ -55,8 +55,11 @@ def test_baselines_are_trained_and_evaluate_writes_every_table(finished_study):
         assert (project / "models" / kind / "cloth" / "model.safetensors").exists()
     metrics = project / "reports" / "metrics" / "cloth"
     perception = json.loads((metrics / "perception.json").read_text())
-    # A diffusion model's row scores its first sample; <name>_mean scores the mean of its samples.
-    assert set(perception["methods"]) == {"dpm", "dpm_mean", "transformer", "template_fit"}
+    # A diffusion model's row scores its first sample; <name>_mean scores the mean of its samples; <name>_projected
+    # its first sample strain-projected (evaluate.projection_sweeps > 0 in the tiny params, as in the default).
+    methods = {"dpm", "transformer", "template_fit"}
+    assert set(perception["methods"]) == {"dpm_mean", *methods, *(f"{m}_projected" for m in methods)}
+    assert set(perception["plausibility"]) == {"truth", *perception["methods"]}
     assert "real_world" not in perception  # no captures ingested
     references = {"no_motion", "constant_velocity"}
     for key, methods in (("dynamics_gt", {"ddm", "ddm_mean", "transformer", "gnn", *references}),
