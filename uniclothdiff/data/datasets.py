@@ -249,12 +249,18 @@ class DynamicsWindows(torch.utils.data.Dataset):
         self.stats = stats or self._stats()
 
     def _stats(self) -> DynamicsStats:
+        """Displacement and action statistics of these episodes; the clip range (target_lo / target_hi)
+        leaves out the vertices the prior pins to the action (their targets are known, never sampled)."""
         disp = np.concatenate([np.diff(e.positions, axis=0).reshape(-1, 3) for e in self.episodes])
         acts = np.concatenate([e.actions for e in self.episodes])
         rel = np.concatenate([(e.positions - e.positions.mean(axis=1, keepdims=True)).reshape(-1, 3)
                               for e in self.episodes])
         mean, std = disp.mean(0), np.maximum(disp.std(0), 1e-6)
         norm = (disp - mean) / std
+        if self.prior.pin_grasp:
+            free = np.concatenate([1.0 - np.stack([grasp_mask(e.positions[t], int(e.grasp[t]), self.hand_radius_m)
+                                                   for t in range(e.n_steps)]).reshape(-1) for e in self.episodes])
+            norm = norm[free > 0] if (free > 0).any() else norm
         return DynamicsStats(mean, std, np.maximum(acts.std(0), 1e-6), float(rel.std()) or 1.0,
                              norm.min(0), norm.max(0))
 

@@ -121,7 +121,8 @@ def as_eps_fn(model_fn: EpsFn, schedule: NoiseSchedule, prediction: str = "eps")
 def diffusion_loss(model_fn: EpsFn, schedule: NoiseSchedule, x0: torch.Tensor,
                    generator: torch.Generator | None = None, prediction: str = "eps",
                    weighting: str = "uniform", snr_gamma: float = 5.0,
-                   x0_penalty: Callable[[torch.Tensor], torch.Tensor] | None = None) -> torch.Tensor:
+                   x0_penalty: Callable[[torch.Tensor], torch.Tensor] | None = None,
+                   weight: torch.Tensor | None = None) -> torch.Tensor:
     """MSE of the network's target (epsilon, x0 or v) at a uniformly drawn timestep per sample.
 
     weighting "min_snr" weights each sample by min(SNR, gamma) in x0 units, i.e. min(SNR, gamma) / SNR
@@ -129,6 +130,8 @@ def diffusion_loss(model_fn: EpsFn, schedule: NoiseSchedule, x0: torch.Tensor,
     x0_penalty: a per-sample penalty (B,) of the network's x0 estimate, added weighted by abar_t: the
     nearly clean steps, whose estimate must be a real sample, carry it; the noisiest, whose best estimate
     is a blurred mean, do not.
+    weight: 0/1 (or any non-negative) weights broadcasting against x0; the loss is the weighted mean, so
+    entries of weight 0 (values the sampler is told, not asked for) neither count nor dilute the rest.
     """
     _check("prediction", prediction, PREDICTIONS)
     _check("weighting", weighting, WEIGHTINGS)
@@ -139,16 +142,24 @@ def diffusion_loss(model_fn: EpsFn, schedule: NoiseSchedule, x0: torch.Tensor,
     a = schedule.abar(t, x0)
     target = {"eps": noise, "x0": x0, "v": a.sqrt() * noise - (1.0 - a).sqrt() * x0}[prediction]
     if weighting == "uniform":
-        loss = F.mse_loss(out, target)
+        loss = weighted_mean((out - target) ** 2, weight)
     else:
         snr = a / (1.0 - a)
         w = snr.clamp(max=snr_gamma) / {"eps": snr, "x0": torch.ones_like(snr), "v": snr + 1.0}[prediction]
-        loss = (w * (out - target) ** 2).mean()
+        loss = weighted_mean(w * (out - target) ** 2, weight)
     if x0_penalty is None:
         return loss
     x0_hat = {"eps": lambda: schedule.predict_x0(x_t, t, out), "x0": lambda: out,
               "v": lambda: a.sqrt() * x_t - (1.0 - a).sqrt() * out}[prediction]()
     return loss + (a.flatten() * x0_penalty(x0_hat)).mean()
+
+
+def weighted_mean(values: torch.Tensor, weight: torch.Tensor | None = None) -> torch.Tensor:
+    """The mean of values, or their weighted mean for weights broadcasting against them."""
+    if weight is None:
+        return values.mean()
+    w = weight.to(values.dtype).expand_as(values)
+    return (values * w).sum() / w.sum().clamp_min(1e-12)
 
 
 def _x0_and_eps(eps_fn: EpsFn, schedule: NoiseSchedule, x_t: torch.Tensor, t: torch.Tensor,

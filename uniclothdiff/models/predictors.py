@@ -12,13 +12,14 @@ import sys
 
 import numpy as np
 import torch
-import torch.nn.functional as F
 
 from ..data.datasets import DynamicsPrior, DynamicsStats, PerceptionStats, grasp_masks, history_centre
 from .config import DiffusionParams
-from .diffusion import PREDICTIONS, NoiseSchedule, as_eps_fn, ddim_sample, ddpm_sample, diffusion_loss
+from .diffusion import (PREDICTIONS, NoiseSchedule, as_eps_fn, ddim_sample, ddpm_sample, diffusion_loss,
+                        weighted_mean)
 
-REGRESSION_LOSSES = {"mse": F.mse_loss, "l1": F.l1_loss}  # params: dpm/ddm.regression.loss
+# Elementwise losses of the regression variant (params: dpm/ddm.regression.loss), averaged by weighted_mean.
+REGRESSION_LOSSES = {"mse": lambda out, target: (out - target) ** 2, "l1": lambda out, target: (out - target).abs()}
 
 
 _FREED_MEMORY_KEPT = False
@@ -73,11 +74,11 @@ class Diffusion:
         if prediction not in PREDICTIONS:
             raise ValueError(f"prediction = {prediction!r}: must be one of {PREDICTIONS}")
 
-    def loss(self, model_fn, x0, generator, penalty=None):
+    def loss(self, model_fn, x0, generator, penalty=None, weight=None):
         """The diffusion loss; penalty(x0 estimate) -> (B,), if given, is added on the estimate (weighted
-        by abar_t, diffusion_loss)."""
+        by abar_t, diffusion_loss); weight (broadcasting against x0) makes it a weighted mean."""
         return diffusion_loss(model_fn, self.schedule, x0, generator, self.prediction, self.weighting,
-                              x0_penalty=penalty)
+                              x0_penalty=penalty, weight=weight)
 
     def sample(self, model_fn, shape, sample_steps, eta, generator, device, clip_x0):
         return _sample(as_eps_fn(model_fn, self.schedule, self.prediction), self.schedule, shape,
@@ -103,10 +104,11 @@ class Regression:
             raise ValueError(f"regression loss = {loss!r}: must be one of {sorted(REGRESSION_LOSSES)}")
         self.fn = REGRESSION_LOSSES[loss]
 
-    def loss(self, model_fn, target, generator, penalty=None):
-        """The loss of the prediction; penalty(prediction) -> (B,), if given, is added (its mean)."""
+    def loss(self, model_fn, target, generator, penalty=None, weight=None):
+        """The loss of the prediction (a weighted mean with weight, broadcasting against the target);
+        penalty(prediction) -> (B,), if given, is added (its mean)."""
         out = model_fn(torch.zeros_like(target), target.new_zeros(len(target)))
-        return self.fn(out, target) + (0.0 if penalty is None else penalty(out).mean())
+        return weighted_mean(self.fn(out, target), weight) + (0.0 if penalty is None else penalty(out).mean())
 
     def predict(self, denoiser, shape, samples, sample_steps, eta, generator, device, clip_x0):
         """(1, *shape): the one prediction."""
@@ -194,17 +196,44 @@ class DynamicsPredictor:
     def future(self) -> int:
         return self.net.n_future
 
-    def _clip(self):
+    def _clip(self, pinned=None, known=None, copies: int = 1):
         """x0 bounds of the sampler: the training targets' per-axis range with 10% margin (else +-CLIP_X0);
-        for a residual model, the widest change between two targets."""
+        for a residual model, the widest change between two targets. With pinned (B, F, V, 1) vertices and
+        their known targets (B, F, V, 3) (_pinned), both bounds are the known value there: the sampler is
+        told what it is not asked for (repeated for `copies` samples)."""
         s = self.stats
         if s.target_lo is None:
-            return CLIP_X0
-        lo, hi = np.asarray(s.target_lo, np.float32), np.asarray(s.target_hi, np.float32)
-        if self.prior.residual_velocity:
-            lo, hi = lo - hi, hi - lo
-        pad = 0.1 * (hi - lo)
-        return torch.from_numpy(lo - pad), torch.from_numpy(hi + pad)
+            lo, hi = torch.tensor(-CLIP_X0), torch.tensor(CLIP_X0)
+        else:
+            lo, hi = np.asarray(s.target_lo, np.float32), np.asarray(s.target_hi, np.float32)
+            if self.prior.residual_velocity:
+                lo, hi = lo - hi, hi - lo
+            pad = 0.1 * (hi - lo)
+            lo, hi = torch.from_numpy(lo - pad), torch.from_numpy(hi + pad)
+        if pinned is None:
+            return (lo, hi) if s.target_lo is not None else CLIP_X0
+        rep = (copies,) + (1,) * (known.dim() - 1)
+        pinned, known = pinned.repeat(rep), known.repeat(rep)
+        return torch.where(pinned, known, lo.to(known)), torch.where(pinned, known, hi.to(known))
+
+    def _pinned(self, hist, mask, acts):
+        """Where the prior pins vertices to the action (pin_grasp): (pinned (B, F, V, 1) bool, their
+        targets (B, F, V, 3) in target units, the action's step less the reference), else (None, None).
+        Normalised history, grasp masks (B, F, V) (or one per window, (B, V)) and normalised actions
+        (B, F, 3), as the network gets them.
+
+        A pinned vertex's prediction is overwritten by the action, so its target is known: it is out of
+        the loss, out of the clip statistics (DynamicsWindows) and given to the sampler as known."""
+        if not self.prior.pin_grasp:
+            return None, None
+        s = self.stats
+        if mask.dim() == 2:
+            mask = mask[:, None].expand(-1, acts.shape[1], -1)
+        step = acts * torch.as_tensor(s.action_std, dtype=acts.dtype, device=acts.device)
+        known = (step[:, :, None] - torch.as_tensor(s.disp_mean, dtype=acts.dtype, device=acts.device)) \
+            / torch.as_tensor(s.disp_std, dtype=acts.dtype, device=acts.device)
+        known = (known - self._reference(hist)).expand(-1, -1, mask.shape[2], -1)
+        return (mask > 0)[..., None], known
 
     def _reference(self, hist: torch.Tensor) -> torch.Tensor | float:
         """What the network's output is added to, in target units (B, 1, V, 3): the last observed
@@ -223,7 +252,11 @@ class DynamicsPredictor:
             hist = hist + noise * (self.history_noise_m / self.stats.pos_scale)
         target = target - self._reference(hist)
         cond = (hist, batch["grasp_mask"], batch["actions"])
-        return self.objective.loss(lambda x, t: net(x, t, *cond), target, generator)
+        pinned, known = self._pinned(hist, batch["grasp_mask"], batch["actions"])
+        weight = None
+        if pinned is not None:  # pinned vertices: their known target, and no weight in the loss
+            target, weight = torch.where(pinned, known, target), (~pinned).to(target.dtype)
+        return self.objective.loss(lambda x, t: net(x, t, *cond), target, generator, weight=weight)
 
     def _inputs(self, history_world, grasp, actions_world):
         """Normalised history (B, H, V, 3), grasp masks (B, F, V) on the last frame, normalised actions."""
@@ -258,8 +291,10 @@ class DynamicsPredictor:
         self.net.eval()
         hist, mask, acts = self._inputs(history_world, grasp, actions_world)
         b, f, v = hist.shape[0], acts.shape[1], hist.shape[2]
+        pinned, known = self._pinned(hist, mask, acts)
         disp = self.objective.predict(lambda copies: self._denoiser(hist, mask, acts, copies), (b, f, v, 3), samples,
-                                      sample_steps, eta, generator, hist.device, self._clip())
+                                      sample_steps, eta, generator, hist.device,
+                                      self._clip(pinned, known, samples))
         mean = torch.as_tensor(self.stats.disp_mean, dtype=disp.dtype, device=disp.device)
         std = torch.as_tensor(self.stats.disp_std, dtype=disp.dtype, device=disp.device)
         disp = (disp + self._reference(hist)) * std + mean
