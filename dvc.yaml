@@ -284,11 +284,13 @@ stages:
       - uniclothdiff/data/episodes.py
       - uniclothdiff/data/npz.py
       - uniclothdiff/data/observations.py
+      - uniclothdiff/data/perceived.py
       - uniclothdiff/evaluation/__init__.py
       - uniclothdiff/evaluation/config.py
       - uniclothdiff/kinds/__init__.py
       - uniclothdiff/kinds/config.py
       - uniclothdiff/kinds/ddm.py
+      - uniclothdiff/kinds/perceived.py
       - uniclothdiff/models/__init__.py
       - uniclothdiff/models/blocks.py
       - uniclothdiff/models/config.py
@@ -298,6 +300,7 @@ stages:
       - uniclothdiff/models/networks.py
       - uniclothdiff/models/point_encoder.py
       - uniclothdiff/models/predictors.py
+      - uniclothdiff/models/rollouts.py
       - uniclothdiff/models/shape.py
       - uniclothdiff/models/tokenizer.py
       - uniclothdiff/perception/__init__.py
@@ -314,6 +317,8 @@ stages:
       - uniclothdiff/train
       - data/assets/${item.garment}.npz
       - data/simulate/${item.garment}
+      - data/fuse/${item.garment}
+      - models/dpm/${item.garment}-diffusion
     params:
       - seed
       - train_subset
@@ -334,6 +339,9 @@ stages:
       - ddm.log_every
       - ddm.val_fraction
       - ddm.history_noise_m
+      - ddm.perceived_share
+      - ddm.commit
+      - evaluate.horizon
       - ddm.${item.variant}
       - dynamics_prior
       - simulate.embodiment
@@ -377,16 +385,21 @@ stages:
         - uniclothdiff/data/episodes.py
         - uniclothdiff/data/npz.py
         - uniclothdiff/data/observations.py
+        - uniclothdiff/data/perceived.py
         - uniclothdiff/evaluation/__init__.py
         - uniclothdiff/evaluation/config.py
         - uniclothdiff/kinds/__init__.py
         - uniclothdiff/kinds/config.py
         - uniclothdiff/kinds/gnn.py
+        - uniclothdiff/kinds/perceived.py
         - uniclothdiff/models/__init__.py
         - uniclothdiff/models/config.py
         - uniclothdiff/models/decoder.py
+        - uniclothdiff/models/diffusion.py
         - uniclothdiff/models/embeddings.py
         - uniclothdiff/models/point_encoder.py
+        - uniclothdiff/models/predictors.py
+        - uniclothdiff/models/rollouts.py
         - uniclothdiff/models/shape.py
         - uniclothdiff/models/tokenizer.py
         - uniclothdiff/perception/__init__.py
@@ -403,12 +416,17 @@ stages:
         - uniclothdiff/train
         - data/assets/${item}.npz
         - data/simulate/${item}
+        - data/fuse/${item}
+        - models/dpm/${item}-diffusion
       params:
         - seed
         - train_subset
         - gnn
         - dynamics_prior
         - ddm.future
+        - ddm.perceived_share
+        - ddm.commit
+        - evaluate.horizon
         - simulate.embodiment
         - simulate.hand_radius_m
       outs:
@@ -516,6 +534,7 @@ stages:
         - uniclothdiff/data/episodes.py
         - uniclothdiff/data/npz.py
         - uniclothdiff/data/observations.py
+        - uniclothdiff/data/perceived.py
         - uniclothdiff/evaluation
         - uniclothdiff/kinds
         - uniclothdiff/metrics.py

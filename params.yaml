@@ -109,6 +109,7 @@ ddm:                      # Diffusion Dynamics Model (and its regression ablatio
   regression: {loss: mse}   # the regression variant's (mse or l1)
   history: 3
   history_noise_m: 0.0      # training noise on the history positions (against rollout drift)
+  perceived_share: 1.0      # every dynamics model: share of training histories with the DPM's errors
   future: 5
   commit: 5
   steps: 250

@@ -92,15 +92,22 @@ def cmd_ingest(args) -> int:
 
 def cmd_train(args) -> int:
     """Train one model of a kind (args.kind, registry.KINDS) for one garment (and variant)."""
-    from .registry import KINDS, ModelRef
-    from .train.fitting import fit, summary
+    from .registry import KINDS, ModelRef, stage_name
+    from .train.fitting import PerceptionSource, fit, summary
 
     record = KINDS[args.kind]
     ref = ModelRef(args.kind, args.garment, getattr(args, "variant", None))
     data = Path(args.data) / args.garment
-    params, template, _ = _garment_inputs(args, {str(data / "manifest.json"): ref.input_stage})
+    upstream, source = {str(data / "manifest.json"): ref.input_stage}, None
+    if not record.perception:  # a dynamics model: the DPM's estimates of the episodes' frames
+        dpm = ModelRef("dpm", args.garment, "diffusion")
+        source = PerceptionSource(Path(args.perception) / dpm.item, Path(args.fuse) / args.garment)
+        upstream.update({str(source.fuse_dir / "manifest.json"): stage_name("fuse", args.garment),
+                         str(source.dpm_dir / "model.safetensors"): dpm.stage})
+    params, template, _ = _garment_inputs(args, upstream)
     m = fit(params, args.kind, args.garment, ref.variant or record.train_variants[0], template, data,
-            Path(args.out) / ref.item, Path(args.metrics), Path(args.live), Path(".checkpoints") / ref.checkpoint_name)
+            Path(args.out) / ref.item, Path(args.metrics), Path(args.live), Path(".checkpoints") / ref.checkpoint_name,
+            perception=source)
     if m:  # rank 0
         args.stage_timings = {"train_samples_per_s": m["train_samples_per_s"]}
         print(summary(ref, m))

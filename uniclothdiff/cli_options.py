@@ -22,11 +22,15 @@ def train_options(kind) -> tuple:
     """The options of the train verb of a kind (registry.Kind): its variants, data, outputs."""
     variant = (opt("--variant", required=True, choices=list(kind.variants),
                    help="the diffusion model or its regression ablation"),) if kind.variants else ()
+    perceived = () if kind.perception else (
+        opt("--fuse", default="data/fuse", help="fuse stage output (reads the episode frames of <fuse>/<garment>)"),
+        opt("--perception", default="models/dpm", help="DPM models (reads <perception>/<garment>-diffusion): "
+                                                       "the perceived histories"))
     return GARMENT + variant + (
         opt("--data", default=f"data/{kind.input_stage}", help="training data (reads <data>/<garment>)"),
         opt("--out", default=f"models/{kind.name}", help="writes <out>/<garment>[-<variant>]/model.*"),
         opt("--metrics", required=True, help="metrics JSON to write"),
-        opt("--live", required=True, help="dvclive folder"))
+        opt("--live", required=True, help="dvclive folder")) + perceived
 
 
 OPTIONS = {

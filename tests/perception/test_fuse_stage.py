@@ -6,6 +6,7 @@ from helpers import tiny_params_dict
 from uniclothdiff.assets import build_template, save_template
 from uniclothdiff.config import parse_params
 from uniclothdiff.data import read_observations
+from uniclothdiff.data.episodes import read_episodes
 from uniclothdiff.perception.stage import fuse_garment
 from uniclothdiff.perception.figure import example_figure
 from uniclothdiff.sim.stage import simulate_garment
@@ -36,12 +37,16 @@ def fused(simulated):
     return root / "one" / "cloth"
 
 
-def test_every_perception_state_and_the_first_test_episode_frames_are_observed(fused, simulated):
-    t, _ = simulated
+def test_every_perception_state_and_the_first_frames_of_every_episode_are_observed(fused, simulated):
+    t, root = simulated
     obs = list(read_observations(fused))
-    # 2 perception states + 2 first frames of the 1 held-out episode.
+    # 2 perception states + 2 first frames of every episode (training ones too: perceived-input training),
+    # each observation carrying its episode's split.
     assert [o.source for o in obs].count("perception") == 2
-    assert [(o.source, o.frame) for o in obs if o.source == "episode"] == [("episode", 0), ("episode", 1)]
+    episodes = list(read_episodes(root / "sim" / "cloth"))
+    assert {e.split for e in episodes} == {"train", "test"}
+    assert [(o.index, o.frame, o.split) for o in obs if o.source == "episode"] == [
+        (e.index, f, e.split) for e in episodes for f in (0, 1)]
     for o in obs:
         assert o.points.shape == (256, 3) and o.points.dtype == np.float32
         assert o.positions.shape == (t.n_vertices, 3)

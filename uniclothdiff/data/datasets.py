@@ -247,6 +247,18 @@ class DynamicsWindows(torch.utils.data.Dataset):
             raise ValueError(f"no episode is long enough for {history} history frames and {future} future steps")
         self.windows = [(k, s) for k, e in enumerate(self.episodes) for s in range(e.n_steps - (history - 1 + future) + 1)]
         self.stats = stats or self._stats()
+        self.augment = None  # what the training loss applies to each batch (augment_batch): use_perceived
+
+    def use_perceived(self, errors) -> None:
+        """Train on perceived histories (data.perceived.PerceivedErrors, applied per batch by augment_batch);
+        the clip range of the statistics widens to the targets they add."""
+        self.augment = errors if errors else None
+        if self.augment:
+            self.stats = errors.widened(self.stats)
+
+    def augment_batch(self, batch: dict, generator=None) -> dict:
+        """A collated batch of this dataset's windows, with perceived histories if use_perceived said so."""
+        return self.augment(batch, self.stats, generator) if self.augment else batch
 
     def _stats(self) -> DynamicsStats:
         """Displacement and action statistics of these episodes; the clip range (target_lo / target_hi)

@@ -13,19 +13,12 @@ import numpy as np
 import torch
 
 from ..metrics import chamfer_mm, emd_mm, summary
+from ..models.predictors import estimates as mesh_estimates
 from .plausibility import plausibility
 from .scoring import paired_ratios, row, score_many, uncertainty
 
+
 @torch.no_grad()
-def estimate(predictor, clouds: np.ndarray, samples: int = 1, seed: int = 0, batch: int = 16) -> np.ndarray:
-    """Mesh estimates (S, N, V, 3) of fused clouds (N, P, 3), in metres (S = 1 for a regression)."""
-    g = torch.Generator().manual_seed(seed)
-    s = samples if predictor.stochastic else 1
-    out = [predictor.predict(torch.from_numpy(np.ascontiguousarray(clouds[a:a + batch])), samples=s,
-                             generator=g).numpy() for a in range(0, len(clouds), batch)]
-    return np.concatenate(out, axis=1)
-
-
 def capture_scores(estimates: np.ndarray, clouds: list[np.ndarray], emd_points: int, seed: int = 0) -> dict:
     """CD and EMD of mesh estimates against the captured (partial) clouds they came from.
 
@@ -61,7 +54,7 @@ def perception_table(methods: dict, observations: list, emd_points: int, samples
     if template is not None:
         table["plausibility"] = {"truth": plausibility(truth, template)}
     for name, predictor in methods.items():
-        est = estimate(predictor, clouds, samples, seed)
+        est = mesh_estimates(predictor, clouds, samples, seed)
         rows = {name: est[0]}
         if project is not None:
             rows[f"{name}_projected"] = project(est[0])
@@ -77,7 +70,7 @@ def perception_table(methods: dict, observations: list, emd_points: int, samples
             if template is not None:
                 table["plausibility"][key] = plausibility(meshes, template)
         if captures:
-            cap = estimate(predictor, np.stack([c.points for c in captures]), 1, seed)[0]
+            cap = mesh_estimates(predictor, np.stack([c.points for c in captures]), 1, seed)[0]
             real[name] = capture_scores(cap, [c.points for c in captures], emd_points, seed)
     if reference is not None:
         table["ratios"] = paired_ratios(per_item_mse, reference, seed, "perception")

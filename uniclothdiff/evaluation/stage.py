@@ -19,12 +19,13 @@ from ..baselines.analytical import AnalyticalDynamics, start_crossings
 from ..data.episodes import read_episodes
 from ..data.npz import write_json, write_npz, write_text
 from ..data.observations import read_observations
+from ..kinds.perceived import episode_estimates
 from ..train.saved import load_predictor
 from ..registry import dynamics_models, perception_models
 from ..models.rollouts import LearnedDynamics, constant_velocity, no_motion
 from .dynamics import case_arrays, dynamics_table, make_cases
 from .examples import dynamics_examples, perception_examples
-from .perception import estimate, perception_table
+from .perception import perception_table
 from .projection import StrainProjection
 from .plausibility import HISTOGRAM_BINS, histogram, plausibility, template_edge_ratios
 from .scoring import METRICS
@@ -38,15 +39,7 @@ def _pick(items: list, max_items: int) -> list:
 
 def perceived_histories(dpm, observations, cases, seed: int) -> np.ndarray:
     """DPM estimates (B, start+1, V, 3) of each case's first frames, from the fused episode observations."""
-    by_key = {(o.index, o.frame): o for o in observations if o.source == "episode"}
-    frames = range(cases[0].start + 1)
-    missing = [(c.episode.index, f) for c in cases for f in frames if (c.episode.index, f) not in by_key]
-    if missing:
-        raise ValueError(f"fuse output lacks episode {missing[0][0]} frame {missing[0][1]}: perceived-input "
-                         f"evaluation needs fuse.dynamics_first_frames >= {cases[0].start + 1}")
-    clouds = np.stack([by_key[(c.episode.index, f)].points for c in cases for f in frames])
-    est = estimate(dpm, clouds, samples=1, seed=seed)[0]
-    return est.reshape(len(cases), len(frames), *est.shape[1:])
+    return episode_estimates(dpm, observations, [c.episode for c in cases], cases[0].start + 1, seed)
 
 
 def _curves_csv(curves: dict) -> str:

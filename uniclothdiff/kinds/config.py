@@ -25,6 +25,8 @@ class DPMParams(ModelTrainParams):
 class DDMParams(ModelTrainParams):
     history: int = Field(..., ge=1, le=32)
     history_noise_m: float = Field(..., ge=0.0, le=0.1, description="training noise on the history positions")
+    perceived_share: float = Field(..., ge=0.0, le=1.0, description="share of every dynamics model's training "
+                                   "windows whose history carries the DPM's errors (data/perceived.py)")
     future: int = Field(..., ge=1, le=64)
     commit: int = Field(..., ge=1, le=64, description="steps committed per autoregressive rollout step")
 

@@ -9,6 +9,8 @@ from ..data.datasets import DynamicsPrior, DynamicsStats, DynamicsWindows, dynam
 from ..models.config import NetParams
 from ..models.networks import DynamicsNet, build_preset_net
 from ..models.predictors import DynamicsPredictor, objective_of
+from .perceived import rollout_validation  # noqa: F401 (the kind's validation, train/fitting.py)
+from .perceived import use_perceived as _use_perceived
 
 STATS = DynamicsStats
 
@@ -45,3 +47,9 @@ def training_data(params, data_dir, template, hand_radius_m: float):
     return dynamics_splits(data_dir, mp.history, mp.future, mp.val_fraction, hand_radius_m,
                            DynamicsWindows, DynamicsPrior.from_section(params.dynamics_prior),
                            train_subset=params.train_subset)
+
+
+def use_perceived(params, dpm, observations, train_ds, val_ds):
+    """Train on perceived histories of ddm.history frames (kinds/perceived.py); the validation episodes'
+    DPM estimates."""
+    return _use_perceived(params, params.ddm.history, dpm, observations, train_ds, val_ds)

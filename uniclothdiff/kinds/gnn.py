@@ -7,6 +7,8 @@ import numpy as np
 
 from ..baselines.gnn import GNNPredictor, GNNWindows, ParticleGNN
 from ..data.datasets import DynamicsPrior, DynamicsStats, dynamics_splits
+from .perceived import rollout_validation  # noqa: F401 (the kind's validation, train/fitting.py)
+from .perceived import use_perceived as _use_perceived
 
 STATS = DynamicsStats
 SIZES = ("particles", "radius_m", "topk", "hidden", "message_steps", "history", "rollout_steps")
@@ -35,3 +37,9 @@ def training_data(params, data_dir, template, hand_radius_m: float):
     return dynamics_splits(data_dir, mp.history, mp.rollout_steps, mp.val_fraction, hand_radius_m, GNNWindows,
                            DynamicsPrior.from_section(params.dynamics_prior), val_future=params.ddm.future,
                            train_subset=params.train_subset)
+
+
+def use_perceived(params, dpm, observations, train_ds, val_ds):
+    """Train on perceived histories of gnn.history frames (kinds/perceived.py); the validation episodes'
+    DPM estimates."""
+    return _use_perceived(params, params.gnn.history, dpm, observations, train_ds, val_ds)

@@ -166,6 +166,17 @@ def estimate(perception, observation_points: np.ndarray, seed: int) -> np.ndarra
     return perception.predict(points, generator=g)[0, 0].numpy()
 
 
+@torch.no_grad()
+def estimates(predictor, clouds: np.ndarray, samples: int = 1, seed: int = 0, batch: int = 16) -> np.ndarray:
+    """Mesh estimates (S, N, V, 3) of fused clouds (N, P, 3), in metres (S = 1 for a regression), from one
+    generator of the seed in cloud order (the evaluate stage's and the dynamics validation's estimates)."""
+    g = torch.Generator().manual_seed(seed)
+    s = samples if predictor.stochastic else 1
+    out = [predictor.predict(torch.from_numpy(np.ascontiguousarray(clouds[a:a + batch])), samples=s,
+                             generator=g).numpy() for a in range(0, len(clouds), batch)]
+    return np.concatenate(out, axis=1)
+
+
 class DynamicsPredictor:
     """The DDM (or its regression ablation): history + grasp + actions -> future meshes.
 

@@ -49,7 +49,7 @@ class FuseParams(Section):
     voxel_m: float = Field(..., ge=0.0, le=0.05)
     points: int = Field(..., ge=16, le=200_000)
     occlusion: OcclusionMix
-    dynamics_first_frames: int = Field(..., ge=0, le=100, description="frames fused at the start of each test episode")
+    dynamics_first_frames: int = Field(..., ge=0, le=100, description="frames fused at the start of each episode (perceived histories)")
     observations_per_shard: int = Field(..., ge=1, le=100_000)
     workspace_min_m: tuple[float, float, float]
     workspace_max_m: tuple[float, float, float]

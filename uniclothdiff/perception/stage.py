@@ -1,5 +1,6 @@
-"""The fuse stage: render every perception state (and the first frames of held-out episodes)
-with randomised virtual depth cameras, fuse and augment, write observation shards."""
+"""The fuse stage: render every perception state (and the first frames of every episode: the perceived
+histories of the dynamics models' training, validation and test) with randomised virtual depth cameras,
+fuse and augment, write observation shards."""
 from __future__ import annotations
 
 import time
@@ -106,12 +107,12 @@ def run_fuse_job(job: FuseJob) -> list:
 
 
 def states_to_observe(sim_dir: Path, first_frames: int) -> list[State]:
-    """Every perception state, then the first frames of every held-out dynamics episode."""
+    """Every perception state, then the first frames of every dynamics episode (each with its split)."""
     states = [State(s.positions, s.rigid_geometry, "perception", s.index, -1, s.split)
               for s in read_perception_states(sim_dir)]
-    for ep in read_episodes(sim_dir, split="test"):
+    for ep in read_episodes(sim_dir):
         for f in range(min(first_frames, len(ep.positions))):
-            states.append(State(ep.positions[f], ep.rigid_geometry[f], "episode", ep.index, f, "test"))
+            states.append(State(ep.positions[f], ep.rigid_geometry[f], "episode", ep.index, f, ep.split))
     return states
 
 

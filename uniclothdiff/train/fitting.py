@@ -7,6 +7,7 @@ training loop. Nothing here names a kind: a kind's record (registry.KINDS) and m
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 import json
 import os
 import shutil
@@ -20,8 +21,18 @@ from ..data.npz import sha256_file, write_json
 from ..models.shape import edge_ratios, outside_share
 from ..registry import KINDS, kind_module
 from .checkpoint import code_fingerprint
+from ..data.observations import read_observations
 from .loop import ADAM_BETAS, TrainConfig, train
-from .saved import make_net, make_predictor, model_config, save_model
+from .saved import load_predictor, make_net, make_predictor, model_config, save_model
+
+
+@dataclass(frozen=True)
+class PerceptionSource:
+    """Where a dynamics train stage finds the DPM (its model folder) and the garment's fused observations:
+    the perceived histories of its training and validation (its kind's use_perceived)."""
+
+    dpm_dir: Path
+    fuse_dir: Path
 
 
 def train_config(mp, seed: int) -> TrainConfig:
@@ -92,16 +103,22 @@ def _fresh_checkpoints(work: Path, fingerprint: dict) -> None:
 
 
 def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path, model_dir: Path,
-        metrics_path: Path, live_dir: Path, work_dir: Path) -> dict:
+        metrics_path: Path, live_dir: Path, work_dir: Path, perception: PerceptionSource | None = None) -> dict:
     """Train one model; write model_dir/model.{safetensors,json}, the metrics JSON and dvclive logs.
 
     kind is one of registry.KINDS; variant one of its train_variants (diffusion or regression for the DPM and
     DDM, regression otherwise). The initial weights come from the study seed (seeds.init of the kind,
-    garment and variant).
+    garment and variant). A dynamics model given the perception source trains on perceived histories
+    (ddm.perceived_share of its windows) and validates with the evaluate stage's protocol from true and
+    perceived histories (val_rollout_* metrics).
     """
     mp, record, module = getattr(params, kind), KINDS[kind], kind_module(kind)
     hand = params.simulate.hand_radius_m if params.simulate.embodiment == "hand" else 0.0
     train_ds, val_ds, test_ds = module.training_data(params, data_dir, template, hand)
+    val_estimates = None
+    if perception is not None and hasattr(module, "use_perceived"):  # the DPM's errors in the histories
+        val_estimates = module.use_perceived(params, load_predictor(perception.dpm_dir, template),
+                                             read_observations(perception.fuse_dir), train_ds, val_ds)
     config = model_config(params, kind, garment, variant, template, hand)
     net = initial_net(params, kind, garment, variant, template, train_ds.stats)
     predictor = make_predictor(net, train_ds.stats, config, params, template)
@@ -109,7 +126,10 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     unread = {"commit"} | (set(record.train_variants) - {variant})
     fingerprint = {"kind": kind, "params": mp.model_dump(mode="json", exclude=unread), "seed": params.seed,
                    "variant": variant, "net": config["net"],
-                   "data": sha256_file(Path(data_dir) / "manifest.json"), "code": code_fingerprint()}
+                   "data": sha256_file(Path(data_dir) / "manifest.json"), "code": code_fingerprint(),
+                   "perception": None if perception is None else
+                   [sha256_file(Path(perception.dpm_dir) / "model.safetensors"),
+                    sha256_file(Path(perception.fuse_dir) / "manifest.json"), params.ddm.perceived_share]}
     if int(os.environ.get("RANK", "0")) == 0:
         _fresh_checkpoints(work_dir, fingerprint)
     loss = predictor.loss
@@ -129,6 +149,11 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
                "parameters": sum(p.numel() for p in net.parameters())}
     if not record.perception:  # the training data's size in the paper's unit (the scaling study's axis)
         metrics["train_transitions"] = int(sum(e.n_steps for e in train_ds.episodes))
+        horizon = params.evaluate.horizon.get(garment)
+        if val_ds and horizon and hasattr(module, "rollout_validation"):  # the evaluate stage's protocol
+            rolled = module.rollout_validation(wrap(result.model), val_ds.episodes, val_estimates, horizon,
+                                               params.ddm.commit, params.seed)
+            metrics.update({f"val_rollout_{k}": v for k, v in rolled.items()})
     metrics_path.parent.mkdir(parents=True, exist_ok=True)
     write_json(metrics_path, metrics)
     # Throughput is a measured time, not a result: it goes to the stage's timing file (a resumed run's

@@ -1,0 +1,77 @@
+"""What the dynamics kinds (ddm, gnn) take from perception: the DPM's estimates of the episodes' first frames.
+
+The fuse stage observes the first fuse.dynamics_first_frames frames of every episode. The DPM (the
+garment's diffusion model, trained on perception states only, so these frames are new to it) estimates
+them; the estimates of the training episodes minus the truth are the pool of error histories that
+perceived-input training draws from (data/perceived.py), and those of the validation episodes are the
+perceived half of the validation: the evaluate stage's protocol (every episode rolled out from frame H-1
+over evaluate.horizon actions, from the true and from the perceived history) on the validation split.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..data.perceived import PerceivedErrors
+from ..models.predictors import estimates
+from ..models.rollouts import LearnedDynamics, no_motion
+
+
+def episode_estimates(dpm, observations, episodes, frames: int, seed: int) -> np.ndarray:
+    """DPM estimates (E, frames, V, 3) of the first `frames` frames of each episode, from the fused episode
+    observations (one generator of the seed over the clouds in episode, then frame order)."""
+    episodes = list(episodes)
+    by_key = {(o.index, o.frame): o for o in observations if o.source == "episode"}
+    missing = [(e.index, f) for e in episodes for f in range(frames) if (e.index, f) not in by_key]
+    if missing:
+        raise ValueError(f"fuse output lacks episode {missing[0][0]} frame {missing[0][1]}: perceived histories "
+                         f"need fuse.dynamics_first_frames >= {frames}")
+    clouds = np.stack([by_key[(e.index, f)].points for e in episodes for f in range(frames)])
+    est = estimates(dpm, clouds, samples=1, seed=seed)[0]
+    return est.reshape(len(episodes), frames, *est.shape[1:])
+
+
+def error_histories(estimated: np.ndarray, episodes) -> np.ndarray:
+    """(E, frames, V, 3) float32: each episode's estimates minus its true first frames (m)."""
+    truth = np.stack([e.positions[:estimated.shape[1]] for e in episodes])
+    return (estimated - truth).astype(np.float32)
+
+
+def use_perceived(params, history: int, dpm, observations, train_ds, val_ds) -> np.ndarray | None:
+    """The DPM's estimates of the training and validation episodes' first `history` frames: the training
+    windows draw from the training episodes' errors for a share ddm.perceived_share of their histories
+    (data/perceived.py); returns the validation episodes' estimates (None without validation episodes)."""
+    episodes = list(train_ds.episodes) + (list(val_ds.episodes) if val_ds else [])
+    est = episode_estimates(dpm, observations, episodes, history, params.seed)
+    n = len(train_ds.episodes)
+    train_ds.use_perceived(PerceivedErrors(error_histories(est[:n], train_ds.episodes), params.ddm.perceived_share,
+                                           params.dynamics_prior.height))
+    return est[n:] if val_ds else None
+
+
+def rollout_validation(predictor, episodes, estimated: np.ndarray | None, horizon: int, commit: int,
+                       seed: int) -> dict:
+    """The evaluate stage's dynamics protocol on validation episodes: each rolled out from frame H-1 (H the
+    model's history) over min(horizon, shortest episode's room) actions, from the true first frames and,
+    given the DPM's estimates (E, >= H, V, 3), from the perceived ones. Mean over episodes of the mean
+    over steps of the per-vertex squared distance (m^2), as the evaluate stage's mse_mm2 rows (one sample
+    of a diffusion model), with no motion on the same histories as the reference."""
+    episodes = list(episodes)
+    h = predictor.history
+    start = h - 1
+    steps = min(horizon, min(e.n_steps for e in episodes) - start)
+    if steps < 1:
+        return {}
+    grasp = np.stack([e.grasp[start:start + steps] for e in episodes])
+    actions = np.stack([e.actions[start:start + steps] for e in episodes])
+    truth = np.stack([e.positions[start + 1:start + 1 + steps] for e in episodes])
+    histories = {"gt": np.stack([e.positions[:h] for e in episodes])}
+    if estimated is not None:
+        histories["perceived"] = estimated[:, :h]
+    out = {"horizon": int(steps), "episodes": len(episodes)}
+    for name, hist in histories.items():
+        model = LearnedDynamics(predictor, samples=1, commit=commit, seed=seed)
+        for label, pred in ((name, model(hist, grasp, actions)[0]), (f"{name}_no_motion",
+                                                                    no_motion(hist, grasp, actions)[0])):
+            per_step = np.mean(np.sum((pred - truth) ** 2, axis=-1), axis=-1)  # (E, T)
+            out[f"{label}_mse_m2"] = float(per_step.mean(axis=1).mean())
+    return out
