@@ -142,3 +142,39 @@ def test_scoring_many_items_on_every_core_gives_the_one_by_one_scores():
         for j in range(4):
             one = score(pred[i, j], truth[i, j], 32, 5)
             assert all(many[m][i, j] == one[m] for m in METRICS)  # bit for bit, in item order
+
+
+class _Damped:
+    """A deterministic dynamics model: each vertex keeps half its last displacement (history 3, window 2)."""
+
+    history, future, stochastic = 3, 2, False
+
+    def rollout(self, hist, grasp, actions, commit=None, samples=1, generator=None, **_):
+        frames = list(hist.unbind(1))
+        out = []
+        for _t in range(actions.shape[1]):
+            frames.append(frames[-1] + 0.5 * (frames[-1] - frames[-2]) + 0.1 * actions[:, _t][:, None])
+            out.append(frames[-1])
+        return torch.stack(out, dim=1)[None]
+
+
+def test_the_dynamics_validation_is_the_evaluate_stages_protocol_on_its_episodes():
+    """kinds/perceived.rollout_validation on validation episodes gives the evaluate stage's mse_mm2 row for the
+    same episodes as held-out cases, from the true and from perceived histories, with no motion beside it."""
+    from uniclothdiff.kinds.perceived import rollout_validation
+    from uniclothdiff.models.rollouts import LearnedDynamics
+
+    eps = [_episode(k, 9 + k % 3, seed=5) for k in range(5)]
+    perceived = np.stack([e.positions[:3] for e in eps]) + np.random.default_rng(2).normal(0, 0.01, (5, 3, V, 3))
+    val = rollout_validation(_Damped(), eps, perceived.astype(np.float32), horizon=8, commit=2, seed=0)
+    cases, h = make_cases(eps, 3, 8)
+    assert val["horizon"] == h == 7 and val["episodes"] == 5  # the shortest episode has 9 steps, from frame 2
+    grasp, actions = np.stack([c.grasp for c in cases]), np.stack([c.actions for c in cases])
+    for name, hist in (("gt", np.stack([c.episode.positions[:3] for c in cases])), ("perceived", perceived)):
+        rollouts = {"model": LearnedDynamics(_Damped(), 1, 2, 0)(hist, grasp, actions),
+                    "no_motion": no_motion(hist, grasp, actions)}
+        table, _ = dynamics_table(rollouts, cases, emd_points=16)
+        assert val[f"{name}_mse_m2"] * 1e6 == pytest.approx(table["methods"]["model"]["mse_mm2"]["mean"], rel=1e-6)
+        assert val[f"{name}_no_motion_mse_m2"] * 1e6 == pytest.approx(
+            table["methods"]["no_motion"]["mse_mm2"]["mean"], rel=1e-6)
+    assert val["perceived_mse_m2"] > val["gt_mse_m2"]
