@@ -340,7 +340,6 @@ stages:
       - ddm.val_fraction
       - ddm.history_noise_m
       - ddm.perceived_share
-      - ddm.commit
       - evaluate.horizon
       - ddm.${item.variant}
       - dynamics_prior
@@ -425,7 +424,6 @@ stages:
         - dynamics_prior
         - ddm.future
         - ddm.perceived_share
-        - ddm.commit
         - evaluate.horizon
         - simulate.embodiment
         - simulate.hand_radius_m

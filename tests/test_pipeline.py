@@ -15,8 +15,8 @@ def test_dvc_repro_runs_the_study_and_a_second_repro_is_a_no_op(finished_study):
     assert "Traceback" not in out and "ERROR" not in out
     episodes = list(read_episodes(project / "data" / "simulate" / "cloth"))
     assert len(episodes) == 4
-    # Two perception states, plus the first two frames of the one held-out episode.
-    assert len(list(read_observations(project / "data" / "fuse" / "cloth"))) == 2 + 2
+    # Two perception states, plus the first two frames of every episode (perceived histories of all splits).
+    assert len(list(read_observations(project / "data" / "fuse" / "cloth"))) == 2 + 4 * 2
     assert "Running stage" not in finished_study.second_repro
 
 
@@ -224,11 +224,13 @@ def test_an_inference_knob_reruns_only_evaluation_planning_and_what_follows(stud
     assert _out_of_date(study_copy) == {"evaluate@long-sleeve", "plan@cloth", "plan@long-sleeve", "deploy", "report"}
 
 
-def test_a_diffusion_recipe_change_retrains_no_regression_model(study_copy):
+def test_a_diffusion_recipe_change_retrains_no_regression_dpm(study_copy):
     out = run(["dvc", "exp", "run", "-S", "dpm.diffusion.schedule=cosine", "train_dpm@cloth-diffusion"], study_copy)
     assert stages_run(out) == {"train_dpm@cloth-diffusion"}
-    # The other garment's diffusion DPM, and what reads the new model: no regression model, no other kind.
-    assert _out_of_date(study_copy) == {"train_dpm@long-sleeve-diffusion", *DOWNSTREAM}
+    # The other garment's diffusion DPM, and what reads the new model: the garment's dynamics models (they
+    # train on its estimates, kinds/perceived.py), evaluation and what follows; no regression DPM, no template fit.
+    dynamics = {"train_ddm@cloth-diffusion", "train_ddm@cloth-regression", "train_gnn@cloth"}
+    assert _out_of_date(study_copy) == {"train_dpm@long-sleeve-diffusion", *dynamics, *DOWNSTREAM}
 
 
 def test_metrics_are_study_numbers_without_timings_or_strings(finished_study):

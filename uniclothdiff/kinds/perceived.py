@@ -48,13 +48,15 @@ def use_perceived(params, history: int, dpm, observations, train_ds, val_ds) -> 
     return est[n:] if val_ds else None
 
 
-def rollout_validation(predictor, episodes, estimated: np.ndarray | None, horizon: int, commit: int,
+def rollout_validation(predictor, episodes, estimated: np.ndarray | None, horizon: int, commit: int | None,
                        seed: int) -> dict:
     """The evaluate stage's dynamics protocol on validation episodes: each rolled out from frame H-1 (H the
     model's history) over min(horizon, shortest episode's room) actions, from the true first frames and,
     given the DPM's estimates (E, >= H, V, 3), from the perceived ones. Mean over episodes of the mean
     over steps of the per-vertex squared distance (m^2), as the evaluate stage's mse_mm2 rows (one sample
-    of a diffusion model), with no motion on the same histories as the reference."""
+    of a diffusion model), with no motion on the same histories as the reference. commit: steps kept per
+    window (None: the model's whole window; the train stages use that, so that ddm.commit stays an
+    inference knob; its default commits the whole window, the same protocol)."""
     episodes = list(episodes)
     h = predictor.history
     start = h - 1

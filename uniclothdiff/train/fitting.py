@@ -152,7 +152,7 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
         horizon = params.evaluate.horizon.get(garment)
         if val_ds and horizon and hasattr(module, "rollout_validation"):  # the evaluate stage's protocol
             rolled = module.rollout_validation(wrap(result.model), val_ds.episodes, val_estimates, horizon,
-                                               params.ddm.commit, params.seed)
+                                               None, params.seed)
             metrics.update({f"val_rollout_{k}": v for k, v in rolled.items()})
     metrics_path.parent.mkdir(parents=True, exist_ok=True)
     write_json(metrics_path, metrics)
