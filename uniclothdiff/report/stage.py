@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from ..data.npz import write_text
-from . import figures, provenance, summary, tables
+from . import figures, provenance, summary, tables, validation
 from .inputs import load_garment
 from .timings import TABLE as TIMINGS  # the wall times, apart from the results (they differ on every rerun)
 
@@ -116,6 +116,14 @@ def render_tables(params, results: dict, figure_paths: dict, reports: Path, data
         tables.dynamics_protocol(results, "dynamics_perceived"),
         "",
         tables.table5(results),
+        "",
+        "## Validation against the test (dynamics)",
+        "",
+        "Each dynamics model's validation with the evaluate stage's protocol (its episodes rolled out from the same "
+        "frame over the same horizon, one sample; the validation episodes are the last `val_fraction` of the "
+        "training episodes), beside its held-out test MSE of Tables 4 and 5. Mean over steps, then episodes.",
+        "",
+        validation.validation_table(results),
         "",
         "## Ratios (unitless: ours and the paper's compare directly)",
         "",
