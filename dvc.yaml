@@ -188,6 +188,7 @@ stages:
       - uniclothdiff/cli_options.py
       - uniclothdiff/config.py
       - uniclothdiff/data/__init__.py
+      - uniclothdiff/data/cases.py
       - uniclothdiff/data/config.py
       - uniclothdiff/data/datasets.py
       - uniclothdiff/data/episodes.py
@@ -279,6 +280,7 @@ stages:
       - uniclothdiff/cli_options.py
       - uniclothdiff/config.py
       - uniclothdiff/data/__init__.py
+      - uniclothdiff/data/cases.py
       - uniclothdiff/data/config.py
       - uniclothdiff/data/datasets.py
       - uniclothdiff/data/episodes.py
@@ -379,6 +381,7 @@ stages:
         - uniclothdiff/cli_options.py
         - uniclothdiff/config.py
         - uniclothdiff/data/__init__.py
+        - uniclothdiff/data/cases.py
         - uniclothdiff/data/config.py
         - uniclothdiff/data/datasets.py
         - uniclothdiff/data/episodes.py
@@ -461,6 +464,7 @@ stages:
         - uniclothdiff/cli_options.py
         - uniclothdiff/config.py
         - uniclothdiff/data/__init__.py
+        - uniclothdiff/data/cases.py
         - uniclothdiff/data/config.py
         - uniclothdiff/data/datasets.py
         - uniclothdiff/data/episodes.py
@@ -527,6 +531,7 @@ stages:
         - uniclothdiff/cli_options.py
         - uniclothdiff/config.py
         - uniclothdiff/data/__init__.py
+        - uniclothdiff/data/cases.py
         - uniclothdiff/data/config.py
         - uniclothdiff/data/datasets.py
         - uniclothdiff/data/episodes.py

@@ -128,7 +128,6 @@ gnn:                      # particle-GNN dynamics baseline (AdaptiGraph-style); 
   hidden: 150
   message_steps: 3
   history: 3
-  rollout_steps: 3
   steps: 250
   batch_size: 8
 template_fit:             # template-fit perception baseline (TRTM-style); same data and budget as the DPM

@@ -26,7 +26,8 @@ from uniclothdiff.assets import load_template
 from uniclothdiff.config import load_params
 from uniclothdiff.data.episodes import read_episodes
 from uniclothdiff.data.observations import read_observations
-from uniclothdiff.evaluation.dynamics import case_arrays, dynamics_table, make_cases
+from uniclothdiff.data.cases import case_arrays, make_cases
+from uniclothdiff.evaluation.dynamics import dynamics_table
 from uniclothdiff.evaluation.plausibility import plausibility
 from uniclothdiff.evaluation.projection import StrainProjection
 from uniclothdiff.evaluation.stage import _pick, perceived_histories

@@ -131,7 +131,6 @@ gnn:                      # particle-GNN dynamics baseline (AdaptiGraph-style)
   hidden: 150
   message_steps: 3
   history: 3
-  rollout_steps: 3
   steps: 100000
   batch_size: 256
 template_fit:             # template-fit perception baseline (TRTM-style)

@@ -50,7 +50,7 @@ def tiny_params_dict() -> dict:
         d[kind]["net"] = {"preset": "tiny", "overrides": {}}
         d[kind]["diffusion"].update(steps=10, sample_steps=2)
     d["ddm"].update(history=2, future=2, commit=2)
-    d["gnn"].update(particles=16, hidden=16, message_steps=2, history=2, rollout_steps=2)
+    d["gnn"].update(particles=16, hidden=16, message_steps=2, history=2)
     d["template_fit"].update(hidden=16, layers=2, groups=8, group_size=8)
     d["evaluate"].update(emd_points=64)
     d["plan"].update(tasks={"cloth": ["pull"], "tshirt": ["pull"]}, occlusions=["self"], trials=1,

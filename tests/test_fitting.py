@@ -321,3 +321,22 @@ def test_the_regression_variant_reads_its_own_loss_and_saves_no_diffusion_recipe
         Regression("huber")
     with pytest.raises(ValueError, match="variant = 'ema'"):
         objective_of({**config, "variant": "ema"})
+
+
+def test_a_training_steps_flops_are_its_matmuls_forward_and_backward():
+    """fitting.step_flops: for y = x W (no bias) on B items, forward 2*B*in*out and the weight's gradient as
+    many again (the input needs none), scaled to the batch when the dataset is smaller; the network and
+    torch's global RNG are untouched."""
+    from uniclothdiff.train.fitting import step_flops
+
+    net = torch.nn.Linear(4, 3, bias=False)
+    data = [{"x": torch.randn(4), "y": torch.randn(3)} for _ in range(6)]
+
+    def loss(n, batch, gen):
+        return ((n(batch["x"]) - batch["y"]) ** 2).mean() + 0 * torch.rand(1, generator=gen)
+
+    before, state = torch.random.get_rng_state(), {k: v.clone() for k, v in net.state_dict().items()}
+    assert step_flops(net, data, loss, 4, seed=0) == 2 * (2 * 4 * 4 * 3)
+    assert step_flops(net, data, loss, 12, seed=0) == 2 * (2 * 12 * 4 * 3)  # 6 items, counted for 12
+    assert torch.equal(torch.random.get_rng_state(), before) and net.weight.grad is None
+    assert all(torch.equal(v, state[k]) for k, v in net.state_dict().items())

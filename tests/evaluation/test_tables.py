@@ -5,7 +5,8 @@ import torch
 
 from uniclothdiff.data.episodes import Episode
 from uniclothdiff.data.observations import Observation
-from uniclothdiff.evaluation.dynamics import dynamics_table, make_cases
+from uniclothdiff.data.cases import make_cases
+from uniclothdiff.evaluation.dynamics import dynamics_table
 from uniclothdiff.evaluation.perception import perception_table
 from uniclothdiff.evaluation.stage import _curves_csv, perceived_histories
 from uniclothdiff.models.rollouts import constant_velocity, no_motion
@@ -178,3 +179,23 @@ def test_the_dynamics_validation_is_the_evaluate_stages_protocol_on_its_episodes
         assert val[f"{name}_no_motion_mse_m2"] * 1e6 == pytest.approx(
             table["methods"]["no_motion"]["mse_mm2"]["mean"], rel=1e-6)
     assert val["perceived_mse_m2"] > val["gt_mse_m2"]
+
+
+def test_the_validation_rolls_out_over_the_tests_horizon_and_selects_on_the_mean_of_its_histories():
+    """The train stages validate at the test's horizon (evaluate.horizon capped by the shortest test episode,
+    kinds/perceived.evaluated_horizon), not at the validation episodes' own cap; mse_m2, the score a train
+    stage keeps its best checkpoint by, is the mean over the true and perceived histories."""
+    from uniclothdiff.kinds.perceived import evaluated_horizon, rollout_validation
+
+    val_eps = [_episode(k, 14, seed=5) for k in range(3)]
+    test_eps = [_episode(10 + k, 7 + k, seed=6) for k in range(3)]
+    h = evaluated_horizon(test_eps, 3, 15)
+    assert h == 5 == make_cases(test_eps, 3, 15)[1]  # the shortest test episode has 7 steps, from frame 2
+    assert evaluated_horizon(test_eps, 3, 4) == 4 and evaluated_horizon([], 3, 15) == 15
+    perceived = np.stack([e.positions[:3] for e in val_eps]) + 0.01
+    val = rollout_validation(_Damped(), val_eps, perceived.astype(np.float32), h, None, seed=0)
+    assert val["horizon"] == 5 and val["episodes"] == 3
+    assert val["mse_m2"] == pytest.approx((val["gt_mse_m2"] + val["perceived_mse_m2"]) / 2, rel=1e-12)
+    gt_only = rollout_validation(_Damped(), val_eps, None, h, None, seed=0)
+    assert gt_only["mse_m2"] == gt_only["gt_mse_m2"] and "perceived_mse_m2" not in gt_only
+    assert rollout_validation(_Damped(), [_episode(0, 2)], None, h, None, seed=0) == {}

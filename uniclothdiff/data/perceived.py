@@ -34,6 +34,9 @@ class PerceivedErrors:
         if self.errors.ndim != 4 or self.errors.shape[-1] != 3 or not len(self.errors):
             raise ValueError(f"perceived errors: expected (N, H, V, 3) with N >= 1, got {self.errors.shape}")
 
+        # The pool as a tensor once (not per batch), in the dtype the windows have.
+        object.__setattr__(self, "_pool", torch.from_numpy(np.ascontiguousarray(self.errors, np.float32)))
+
     def __bool__(self):
         return self.share > 0
 
@@ -57,7 +60,7 @@ class PerceivedErrors:
         kw = dict(generator=generator, device=hist.device)
         use = (torch.rand(b, **kw) < self.share).to(hist.dtype)
         pick = torch.randint(len(self.errors), (b,), **kw)
-        err = torch.from_numpy(self.errors[:, -h:]).to(hist)[pick] * use[:, None, None, None]  # (B, H, V, 3) m
+        err = self._pool[pick, -h:].to(hist) * use[:, None, None, None]  # (B, H, V, 3) m
         shift = err[:, -1].mean(dim=1)  # the perceived last frame's centroid moves by this
         if self.height:
             shift = torch.cat([shift[:, :2], torch.zeros_like(shift[:, 2:])], dim=1)

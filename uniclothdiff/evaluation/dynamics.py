@@ -7,53 +7,11 @@ an episode, then reports the mean and 95% CI over episodes.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
+from ..data.cases import Case
 from ..metrics import summary
 from .scoring import METRICS, paired_ratios, row, score_many, uncertainty
-
-
-@dataclass(frozen=True)
-class Case:
-    """One held-out rollout: history frames up to `start`, then `horizon` actions."""
-
-    episode: object  # data.episodes.Episode
-    start: int
-    horizon: int
-
-    @property
-    def grasp(self) -> np.ndarray:
-        return self.episode.grasp[self.start:self.start + self.horizon]
-
-    @property
-    def actions(self) -> np.ndarray:
-        return self.episode.actions[self.start:self.start + self.horizon]
-
-    @property
-    def truth(self) -> np.ndarray:
-        return self.episode.positions[self.start + 1:self.start + 1 + self.horizon]
-
-
-def make_cases(episodes, history: int, horizon: int) -> tuple[list[Case], int]:
-    """Cases of the episodes, all starting at frame history-1 and sharing one horizon: the
-    requested one, capped by the shortest episode. Returns (cases, horizon)."""
-    episodes = list(episodes)
-    if not episodes:
-        raise ValueError("no held-out episodes to evaluate (simulate.test_fraction = 0?)")
-    start = history - 1
-    room = min(e.n_steps for e in episodes) - start
-    if room < 1:
-        raise ValueError(f"held-out episodes have {room + start} steps: too short for {history} history frames "
-                         f"(raise simulate.steps_min)")
-    h = min(horizon, room)
-    return [Case(e, start, h) for e in episodes], h
-
-
-def case_arrays(cases: list[Case]) -> tuple[np.ndarray, np.ndarray]:
-    """Grasp (B, T) and actions (B, T, 3) of the cases, for a model behind uniclothdiff.models.rollouts."""
-    return np.stack([c.grasp for c in cases]), np.stack([c.actions for c in cases])
 
 
 def dynamics_table(rollouts: dict, cases: list[Case], emd_points: int, seed: int = 0, reference: str | None = None,

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..baselines.analytical import AnalyticalDynamics, start_crossings
+from ..data.cases import case_arrays, make_cases
 from ..data.episodes import read_episodes
 from ..data.npz import write_json, write_npz, write_text
 from ..data.observations import read_observations
@@ -23,7 +24,7 @@ from ..kinds.perceived import episode_estimates
 from ..train.saved import load_predictor
 from ..registry import dynamics_models, perception_models
 from ..models.rollouts import LearnedDynamics, constant_velocity, no_motion
-from .dynamics import case_arrays, dynamics_table, make_cases
+from .dynamics import dynamics_table
 from .examples import dynamics_examples, perception_examples
 from .perception import perception_table
 from .projection import StrainProjection

@@ -46,7 +46,6 @@ class GNNParams(TrainParams):
     hidden: int = Field(..., ge=8, le=4096)
     message_steps: int = Field(..., ge=1, le=32, description="propagation steps per prediction")
     history: int = Field(..., ge=2, le=32, description="frames of history (relative-position features)")
-    rollout_steps: int = Field(..., ge=1, le=64, description="steps of the multi-step training rollout")
 
 
 class TemplateFitParams(TrainParams):

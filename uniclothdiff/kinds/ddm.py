@@ -9,7 +9,7 @@ from ..data.datasets import DynamicsPrior, DynamicsStats, DynamicsWindows, dynam
 from ..models.config import NetParams
 from ..models.networks import DynamicsNet, build_preset_net
 from ..models.predictors import DynamicsPredictor, objective_of
-from .perceived import rollout_validation  # noqa: F401 (the kind's validation, train/fitting.py)
+from .perceived import evaluated_horizon, rollout_validation  # noqa: F401 (the kind's validation, train/fitting.py)
 from .perceived import use_perceived as _use_perceived
 
 STATS = DynamicsStats

@@ -1,21 +1,24 @@
 """The particle-GNN dynamics baseline (AdaptiGraph-style, baselines/gnn.py): the DDM's inputs in, one step
-at a time on farthest-point particles, trained on multi-step rollouts of the same episodes and validated
-on the DDM's windows."""
+at a time on farthest-point particles. It trains on the DDM's windows (ddm.future steps, reached by
+rolling itself out one step at a time, errors carried forward), so that every dynamics model is supervised
+on the same future frames of the same histories: one training protocol (docs/decisions.md#one-protocol)."""
 from __future__ import annotations
 
 import numpy as np
 
 from ..baselines.gnn import GNNPredictor, GNNWindows, ParticleGNN
 from ..data.datasets import DynamicsPrior, DynamicsStats, dynamics_splits
-from .perceived import rollout_validation  # noqa: F401 (the kind's validation, train/fitting.py)
+from .perceived import evaluated_horizon, rollout_validation  # noqa: F401 (the kind's validation, train/fitting.py)
 from .perceived import use_perceived as _use_perceived
 
 STATS = DynamicsStats
-SIZES = ("particles", "radius_m", "topk", "hidden", "message_steps", "history", "rollout_steps")
+SIZES = ("particles", "radius_m", "topk", "hidden", "message_steps", "history")
 
 
 def net_config(params) -> dict:
-    return {**{k: getattr(params.gnn, k) for k in SIZES}, "prior": params.dynamics_prior.model_dump()}
+    """The network's sizes and prior; rollout_steps (the training windows' length, ddm.future) for the record."""
+    return {**{k: getattr(params.gnn, k) for k in SIZES}, "rollout_steps": params.ddm.future,
+            "prior": params.dynamics_prior.model_dump()}
 
 
 def build_net(cfg: dict, template, stats: DynamicsStats) -> ParticleGNN:
@@ -31,12 +34,11 @@ def make_predictor(net, stats: DynamicsStats, saved: dict, params=None, template
 
 
 def training_data(params, data_dir, template, hand_radius_m: float):
-    """Training windows of gnn.rollout_steps steps; validation and test windows of the DDM's ddm.future
-    steps, so that every dynamics model validates on the same windows."""
+    """Training, validation and test windows of the DDM's ddm.future steps: every dynamics model trains and
+    validates on the same windows."""
     mp = params.gnn
-    return dynamics_splits(data_dir, mp.history, mp.rollout_steps, mp.val_fraction, hand_radius_m, GNNWindows,
-                           DynamicsPrior.from_section(params.dynamics_prior), val_future=params.ddm.future,
-                           train_subset=params.train_subset)
+    return dynamics_splits(data_dir, mp.history, params.ddm.future, mp.val_fraction, hand_radius_m, GNNWindows,
+                           DynamicsPrior.from_section(params.dynamics_prior), train_subset=params.train_subset)
 
 
 def use_perceived(params, dpm, observations, train_ds, val_ds):

@@ -5,12 +5,13 @@ garment's diffusion model, trained on perception states only, so these frames ar
 them; the estimates of the training episodes minus the truth are the pool of error histories that
 perceived-input training draws from (data/perceived.py), and those of the validation episodes are the
 perceived half of the validation: the evaluate stage's protocol (every episode rolled out from frame H-1
-over evaluate.horizon actions, from the true and from the perceived history) on the validation split.
+over the test's horizon, from the true and from the perceived history) on the validation split.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from ..data.cases import case_arrays, make_cases, room
 from ..data.perceived import PerceivedErrors
 from ..models.predictors import estimates
 from ..models.rollouts import LearnedDynamics, no_motion
@@ -50,30 +51,40 @@ def use_perceived(params, history: int, dpm, observations, train_ds, val_ds) -> 
 
 def rollout_validation(predictor, episodes, estimated: np.ndarray | None, horizon: int, commit: int | None,
                        seed: int) -> dict:
-    """The evaluate stage's dynamics protocol on validation episodes: each rolled out from frame H-1 (H the
-    model's history) over min(horizon, shortest episode's room) actions, from the true first frames and,
-    given the DPM's estimates (E, >= H, V, 3), from the perceived ones. Mean over episodes of the mean
-    over steps of the per-vertex squared distance (m^2), as the evaluate stage's mse_mm2 rows (one sample
-    of a diffusion model), with no motion on the same histories as the reference. commit: steps kept per
-    window (None: the model's whole window; the train stages use that, so that ddm.commit stays an
-    inference knob; its default commits the whole window, the same protocol)."""
+    """The evaluate stage's dynamics protocol (data/cases.make_cases) on validation episodes: each rolled out
+    from frame H-1 (H the model's history) over `horizon` actions (the train stages pass the test's own,
+    evaluated_horizon), capped by the shortest episode's room, from the true first frames and, given the DPM's
+    estimates (E, >= H, V, 3), from the perceived ones. Mean over episodes of the mean over steps of the
+    per-vertex squared distance (m^2), as the evaluate stage's mse_mm2 rows (one sample of a diffusion
+    model), with no motion on the same histories as the reference; mse_m2 is the mean over the histories
+    (the score a train stage keeps its best checkpoint by). commit: steps kept per window (None: the model's
+    whole window; the train stages use that, so that ddm.commit stays an inference knob; its default
+    commits the whole window, the same protocol). {} when the episodes are too short for the history."""
     episodes = list(episodes)
-    h = predictor.history
-    start = h - 1
-    steps = min(horizon, min(e.n_steps for e in episodes) - start)
-    if steps < 1:
+    if not episodes or room(episodes, predictor.history) < 1:
         return {}
-    grasp = np.stack([e.grasp[start:start + steps] for e in episodes])
-    actions = np.stack([e.actions[start:start + steps] for e in episodes])
-    truth = np.stack([e.positions[start + 1:start + 1 + steps] for e in episodes])
-    histories = {"gt": np.stack([e.positions[:h] for e in episodes])}
+    cases, steps = make_cases(episodes, predictor.history, horizon)
+    grasp, actions = case_arrays(cases)
+    truth = np.stack([c.truth for c in cases])
+    histories = {"gt": np.stack([c.episode.positions[:c.start + 1] for c in cases])}
     if estimated is not None:
-        histories["perceived"] = estimated[:, :h]
-    out = {"horizon": int(steps), "episodes": len(episodes)}
+        histories["perceived"] = estimated[:, :predictor.history]
+    out = {"horizon": int(steps), "episodes": len(cases)}
     for name, hist in histories.items():
         model = LearnedDynamics(predictor, samples=1, commit=commit, seed=seed)
         for label, pred in ((name, model(hist, grasp, actions)[0]), (f"{name}_no_motion",
                                                                     no_motion(hist, grasp, actions)[0])):
             per_step = np.mean(np.sum((pred - truth) ** 2, axis=-1), axis=-1)  # (E, T)
             out[f"{label}_mse_m2"] = float(per_step.mean(axis=1).mean())
+    out["mse_m2"] = float(np.mean([out[f"{name}_mse_m2"] for name in histories]))
     return out
+
+
+def evaluated_horizon(test_episodes, history: int, horizon: int) -> int:
+    """The horizon the evaluate stage rolls the test episodes out over (evaluate.horizon capped by the
+    shortest test episode; with evaluate.max_items 0, every test episode): the validation's, so that
+    validation and test score the same number of steps. Only the episodes' lengths are read."""
+    episodes = list(test_episodes)
+    if not episodes or room(episodes, history) < 1:
+        return horizon
+    return make_cases(episodes, history, horizon)[1]

@@ -309,9 +309,8 @@ class DynamicsPredictor:
         mean = torch.as_tensor(self.stats.disp_mean, dtype=disp.dtype, device=disp.device)
         std = torch.as_tensor(self.stats.disp_std, dtype=disp.dtype, device=disp.device)
         disp = (disp + self._reference(hist)) * std + mean
-        if self.prior.pin_grasp:  # grasped vertices move with the end effector
-            pinned = mask[None, ..., None] > 0
-            disp = torch.where(pinned, actions_world[None, :, :, None, :].to(disp), disp)
+        if pinned is not None:  # grasped vertices move with the end effector
+            disp = torch.where(pinned[None], actions_world[None, :, :, None, :].to(disp), disp)
         # Per-step displacements summed into positions, starting from the last observed frame.
         return history_world[None, :, -1:] + torch.cumsum(disp, dim=2)
 

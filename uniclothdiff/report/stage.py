@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 from ..data.npz import write_text
-from . import figures, provenance, summary, tables, validation
+from . import budgets, figures, provenance, summary, tables, validation
 from .inputs import load_garment
 from .timings import TABLE as TIMINGS  # the wall times, apart from the results (they differ on every rerun)
 
@@ -124,6 +124,17 @@ def render_tables(params, results: dict, figure_paths: dict, reports: Path, data
         "training episodes), beside its held-out test MSE of Tables 4 and 5. Mean over steps, then episodes.",
         "",
         validation.validation_table(results),
+        "",
+        "## Training budgets",
+        "",
+        "Every model trains with the same loop (AdamW, warm-up and cosine decay, EMA weights) and keeps the "
+        "checkpoint its validation scores best: a dynamics model by the rollout protocol above (mean of its true- "
+        "and perceived-history MSE), a perception model by the held-out MSE of one estimate per validation item. "
+        "Every dynamics model is supervised on the same `ddm.future` frames after each history. FLOPs: one step's "
+        "forward and backward as torch's flop counter counts them (matrix products, convolutions, attention), "
+        "times the steps. Wall times are in [timings.md](timings.md).",
+        "",
+        budgets.budget_table(results),
         "",
         "## Ratios (unitless: ours and the paper's compare directly)",
         "",

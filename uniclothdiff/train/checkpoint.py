@@ -25,6 +25,8 @@ TRAIN_FORMAT = "uniclothdiff-train/1"
 CHECKPOINT_DIR = "checkpoint"
 CHECKPOINT_FILES = ("model.safetensors", "ema.safetensors", "optimizer.safetensors",
                     "rng.safetensors", "state.json")
+# The EMA weights of the best validation so far, when the loop selects a checkpoint (train(select=...)).
+BEST_FILE = "best.safetensors"
 STATS_PREFIX = "stats."
 # Flags that describe how the optimizer runs, not what it learned: the current
 # process's choice (fused on CUDA, foreach on CPU) wins over the saved one.
@@ -319,14 +321,16 @@ def remove_stale(out_dir) -> None:
 
 
 def save_training(out_dir, *, model: torch.nn.Module, ema: torch.nn.Module, optimizer: torch.optim.Optimizer,
-                  scheduler, state: dict) -> Path:
-    """Atomically write out_dir/checkpoint/: weights, EMA, optimizer, RNG and state.json."""
+                  scheduler, state: dict, best: Mapping[str, torch.Tensor] | None = None) -> Path:
+    """Atomically write out_dir/checkpoint/: weights, EMA, optimizer, RNG and state.json; with best, also
+    the best validation's EMA weights (BEST_FILE)."""
     opt_tensors, opt_meta = optimizer_to_tensors(optimizer)
     return write_checkpoint(out_dir, {
         "model.safetensors": model.state_dict(),
         "ema.safetensors": ema.state_dict(),
         "optimizer.safetensors": opt_tensors,
         "rng.safetensors": rng_tensors(),
+        **({BEST_FILE: best} if best is not None else {}),
         "state.json": {"format": TRAIN_FORMAT, **state, "scheduler": scheduler.state_dict(),
                        "optimizer": opt_meta},
     })
@@ -349,6 +353,16 @@ def load_training(folder: Path, state: dict, *, model: torch.nn.Module, ema: tor
                            folder / "optimizer.safetensors")
     scheduler.load_state_dict(state["scheduler"])
     restore_rng(read_tensors(folder / "rng.safetensors"))
+
+
+def read_best(folder: Path, state: dict) -> dict[str, torch.Tensor] | None:
+    """The best validation's EMA weights a checkpoint holds (None if its run selected none yet)."""
+    if not state.get("best"):
+        return None
+    if not (folder / BEST_FILE).is_file():
+        raise CheckpointError(f"{folder} records a best step ({state['best']['step']}) but has no {BEST_FILE}; "
+                              f"delete the checkpoint to start afresh")
+    return read_tensors(folder / BEST_FILE)
 
 
 def code_fingerprint() -> str:

@@ -6,6 +6,7 @@ training loop. Nothing here names a kind: a kind's record (registry.KINDS) and m
 """
 from __future__ import annotations
 
+import copy
 import dataclasses
 from dataclasses import dataclass
 import json
@@ -17,6 +18,7 @@ import numpy as np
 import torch
 
 from .. import seeds
+from ..data.cases import room
 from ..data.npz import sha256_file, write_json
 from ..models.shape import edge_ratios, outside_share
 from ..registry import KINDS, kind_module
@@ -90,6 +92,20 @@ def validate(perception: bool, predictor, dataset, batch: int = 16, generator_se
     return out
 
 
+def step_flops(net, dataset, loss_fn, batch_size: int, seed: int) -> int:
+    """FLOPs of one training step (forward and backward of the loss on batch_size items) as torch's flop
+    counter counts them: matrix products, convolutions and attention, not elementwise work. On a copy of the
+    network, from the dataset's first items, with torch's global RNG left as it was."""
+    from torch.utils.data import default_collate
+    from torch.utils.flop_counter import FlopCounterMode
+
+    n = min(batch_size, len(dataset))
+    model = copy.deepcopy(net).train()
+    with torch.random.fork_rng(devices=[]), FlopCounterMode(display=False) as counter:
+        loss_fn(model, default_collate([dataset[i] for i in range(n)]), torch.Generator().manual_seed(seed)).backward()
+    return int(round(counter.get_total_flops() * batch_size / n))
+
+
 def _fresh_checkpoints(work: Path, fingerprint: dict) -> None:
     """Keep a checkpoint folder only if it belongs to this exact run (params, data); else empty it.
 
@@ -109,8 +125,11 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     kind is one of registry.KINDS; variant one of its train_variants (diffusion or regression for the DPM and
     DDM, regression otherwise). The initial weights come from the study seed (seeds.init of the kind,
     garment and variant). A dynamics model given the perception source trains on perceived histories
-    (ddm.perceived_share of its windows) and validates with the evaluate stage's protocol from true and
-    perceived histories (val_rollout_* metrics).
+    (ddm.perceived_share of its windows). Every dynamics model validates with the evaluate stage's protocol
+    at the test's horizon, from true and (given the perception source) perceived histories (val_rollout_*
+    metrics). Each model is the checkpoint (EMA weights) its validation scores lowest (selected_step): the
+    rollout MSE's mean over the histories for a dynamics model, the held-out MSE of one prediction per item
+    for perception.
     """
     mp, record, module = getattr(params, kind), KINDS[kind], kind_module(kind)
     hand = params.simulate.hand_radius_m if params.simulate.embodiment == "hand" else 0.0
@@ -136,24 +155,38 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     if getattr(train_ds, "augment", None):  # the DPM's augmentation draws from the step's generator
         loss = lambda n, batch, gen: predictor.loss(n, train_ds.augment_batch(batch, gen), gen)  # noqa: E731
     wrap = lambda n: make_predictor(n, train_ds.stats, config)  # noqa: E731
-    result = train(net, train_ds, loss, train_config(mp, params.seed), work_dir,
-                   val_fn=lambda ema: validate(record.perception, wrap(ema), val_ds, template=template),
-                   live_dir=live_dir)
+    horizon = params.evaluate.horizon.get(garment)
+    rollout = (not record.perception and val_ds is not None and horizon is not None
+               and hasattr(module, "rollout_validation") and room(val_ds.episodes, predictor.history) >= 1)
+    if rollout:  # the evaluate stage's protocol on the validation episodes, at the test's horizon
+        horizon = module.evaluated_horizon(test_ds.episodes if test_ds else [], predictor.history, horizon)
+
+    def val_fn(model) -> dict:
+        scores = validate(record.perception, wrap(model), val_ds, template=template)
+        if rollout:
+            scores.update({f"rollout_{k}": v for k, v in module.rollout_validation(
+                wrap(model), val_ds.episodes, val_estimates, horizon, None, params.seed).items()})
+        return scores
+
+    # Every model keeps the checkpoint its validation scores best: the rollout protocol's mean over true and
+    # perceived histories where there is one, else the held-out MSE of one prediction per item.
+    select = None if not val_ds else "rollout_mse_m2" if rollout else "mse_m2"
+    flops = step_flops(net, train_ds, loss, mp.batch_size, params.seed)
+    result = train(net, train_ds, loss, train_config(mp, params.seed), work_dir, val_fn=val_fn if val_ds else None,
+                   live_dir=live_dir, select=select)
     if int(os.environ.get("RANK", "0")) != 0:
         return {}
-    val = validate(record.perception, wrap(result.model), val_ds, template=template)
+    val = val_fn(result.model) if val_ds else {}
     save_model(model_dir, result.model, config, train_ds.stats)
     metrics = {"val_mse_m2": val.get("mse_m2"), **({"val_edges_outside": val["edges_outside"]} if "edges_outside" in val else {}), "final_train_loss": result.final_loss, "steps": result.steps_done,
+               "selected_step": result.selected["step"] if result.selected else None,
                "train_items": len(train_ds), "val_items": len(val_ds) if val_ds else 0,
                "test_items": len(test_ds) if test_ds else 0,
-               "parameters": sum(p.numel() for p in net.parameters())}
+               "parameters": sum(p.numel() for p in net.parameters()),
+               "batch_size": mp.batch_size, "train_step_flops": flops, "train_flops": flops * result.steps_done}
     if not record.perception:  # the training data's size in the paper's unit (the scaling study's axis)
         metrics["train_transitions"] = int(sum(e.n_steps for e in train_ds.episodes))
-        horizon = params.evaluate.horizon.get(garment)
-        if val_ds and horizon and hasattr(module, "rollout_validation"):  # the evaluate stage's protocol
-            rolled = module.rollout_validation(wrap(result.model), val_ds.episodes, val_estimates, horizon,
-                                               None, params.seed)
-            metrics.update({f"val_rollout_{k}": v for k, v in rolled.items()})
+        metrics.update({f"val_{k}": v for k, v in val.items() if k.startswith("rollout_")})
     metrics_path.parent.mkdir(parents=True, exist_ok=True)
     write_json(metrics_path, metrics)
     # Throughput is a measured time, not a result: it goes to the stage's timing file (a resumed run's

@@ -7,7 +7,10 @@ bf16 autocast, rank-0 checkpoints in ``out_dir/checkpoint/`` (safetensors + JSON
 function of (seed, step, rank, micro-batch): the data order, the generator handed to
 ``loss_fn`` and the global torch RNG (reseeded every step, so dropout is reproducible
 too).  Hence a run resumed from a checkpoint ends with bitwise the same weights as an
-uninterrupted one on the same hardware and world size.  The checkpoint also holds every
+uninterrupted one on the same hardware and world size.  With ``select`` (a key of what
+``val_fn`` returns), the loop keeps the EMA weights of the validation with the lowest value
+(the first of equals; the checkpoint carries them) and returns those: the checkpoint that
+validation chooses, not the last.  The checkpoint also holds every
 logged row, and the dvclive folder is rewritten from them on every run, so the curves
 survive a resume, and a run that finds a finished checkpoint trains nothing but still
 returns the same model, loss and history (and rewrites the same curves).
@@ -34,6 +37,8 @@ from torch.utils.data import Dataset, default_collate
 
 from . import checkpoint as ckpt
 from .checkpoint import CheckpointError, load_weights, save_weights
+from .live import log_row, open_live
+from .selection import Selection
 from ..seeds import derive_seed  # the training streams (seeds.py)
 
 __all__ = ["CheckpointError", "TrainConfig", "TrainResult", "batch_indices", "derive_seed", "ema_decay_at",
@@ -89,6 +94,7 @@ class TrainResult:
     steps_done: int = 0
     resumed_from: int | None = None
     train_s: float = 0.0  # seconds the steps up to the last checkpoint took, summed over resumed runs
+    selected: dict | None = None  # with select: {"step", "value"} of the validation whose weights model holds
 
 
 # ----------------------------------------------------------------------------- pure pieces
@@ -229,30 +235,6 @@ def _check_resume(state: dict, cfg: TrainConfig, folder: Path) -> None:
                               f"use a new out_dir or delete the checkpoint")
 
 
-def _open_live(live_dir, logged: list[dict]):
-    """A fresh dvclive folder holding the rows logged up to the checkpoint (none on a fresh run).
-
-    Curves are always rewritten from the checkpoint's log, never appended to, so a resumed run,
-    a forced rerun of a finished one and an uninterrupted one write the same bytes.
-    """
-    from dvclive import Live  # imports dvc: slow, and only rank 0 with a live_dir needs it
-
-    # resume=False: dvclive deletes the old curves (rows after the checkpoint died with a killed run).
-    # dvcyaml=False: never write dvc.yaml; save_dvc_exp=False: never create a DVC experiment.
-    live = Live(dir=str(live_dir), resume=False, save_dvc_exp=False, dvcyaml=False, report=None)
-    for row in logged:
-        _log_row(live, row)
-    return live
-
-
-def _log_row(live, row: dict) -> None:
-    live.step = row["step"]
-    for k in sorted(row):  # the checkpoint's JSON sorts keys; metrics.json keeps the logging order
-        if k != "step":
-            live.log_metric(k, row[k])
-    live.next_step()
-
-
 def _all_same(value: int, device: torch.device) -> bool:
     t = torch.tensor([value, -value], dtype=torch.int64, device=device)
     dist.all_reduce(t, op=dist.ReduceOp.MAX)
@@ -263,17 +245,21 @@ def _all_same(value: int, device: torch.device) -> bool:
 
 def train(model: torch.nn.Module, dataset: Dataset, loss_fn: LossFn, cfg: TrainConfig, out_dir, *,
           val_fn: Callable[[torch.nn.Module], Mapping[str, float]] | None = None, live_dir=None,
-          device=None, stop_after: int | None = None) -> TrainResult:
-    """Train model in place (resuming from out_dir/checkpoint if present); return the EMA copy."""
+          device=None, stop_after: int | None = None, select: str | None = None) -> TrainResult:
+    """Train model in place (resuming from out_dir/checkpoint if present); return the EMA copy, or with
+    select (a key of val_fn's result, lower is better) the EMA weights of the best validation."""
+    if select is not None and val_fn is None:
+        raise ValueError("select needs a val_fn")
     dd, device = _init_dist(device)
     try:
-        return _train(model, dataset, loss_fn, cfg, Path(out_dir), val_fn, live_dir, device, stop_after, dd)
+        return _train(model, dataset, loss_fn, cfg, Path(out_dir), val_fn, live_dir, device, stop_after, dd,
+                      select)
     finally:
         if dd.owned:
             dist.destroy_process_group()
 
 
-def _train(model, dataset, loss_fn, cfg, out_dir, val_fn, live_dir, device, stop_after, dd) -> TrainResult:
+def _train(model, dataset, loss_fn, cfg, out_dir, val_fn, live_dir, device, stop_after, dd, select) -> TrainResult:
     n_items = len(dataset)
     if n_items < 1:
         raise ValueError("dataset is empty")
@@ -305,7 +291,8 @@ def _train(model, dataset, loss_fn, cfg, out_dir, val_fn, live_dir, device, stop
     history: list[dict] = list(state.get("log", [])) if state else []  # every row logged since step 0
     final_loss = float(state.get("loss", math.nan)) if state else math.nan
     train_s = float(state.get("train_s", 0.0)) if state else 0.0
-    live = _open_live(live_dir, history) if dd.rank == 0 and live_dir is not None else None
+    selection = Selection.resumed(select, found, state)
+    live = open_live(live_dir, history) if dd.rank == 0 and live_dir is not None else None
     if dd.rank == 0:
         out_dir.mkdir(parents=True, exist_ok=True)
         ckpt.remove_stale(out_dir)
@@ -346,18 +333,22 @@ def _train(model, dataset, loss_fn, cfg, out_dir, val_fn, live_dir, device, stop
                 row.update({"train/loss": final_loss, "lr": lr, "grad_norm": float(grad_norm)})
             if is_val and dd.rank == 0:
                 with torch.no_grad():
-                    row.update({f"val/{k}": float(v) for k, v in val_fn(ema.model).items()})
+                    scores = {k: float(v) for k, v in val_fn(ema.model).items()}
+                row.update({f"val/{k}": v for k, v in scores.items()})
                 ema.model.eval()  # in case val_fn switched modes
+                if selection is not None:
+                    selection.offer(scores, done, ema.model)
             if row:
                 history.append({"step": done, **row})
                 if live is not None:
-                    _log_row(live, history[-1])
+                    log_row(live, history[-1])
             if is_ckpt and dd.rank == 0:
                 train_s = time.perf_counter() - t0
                 ckpt.save_training(out_dir, model=raw, ema=ema.model, optimizer=opt, scheduler=sched, state={
                     "step": done, "epoch": done * cfg.batch_size // n_items, "loss": final_loss,
                     "world_size": dd.world, "config": _config_json(cfg), "log": history,
-                    "train_s": train_s})
+                    "train_s": train_s, "best": selection and selection.best},
+                    best=selection and selection.weights)
             bar.update(1)
     finally:
         bar.close()
@@ -371,7 +362,10 @@ def _train(model, dataset, loss_fn, cfg, out_dir, val_fn, live_dir, device, stop
         f"{f' (resumed from {start})' if state else ''}: loss {final_loss:.4g}, global batch "
         f"{cfg.batch_size} = {dd.world} rank(s) x {cfg.grad_accum} micro-batch(es) x "
         f"{micro_batch_size(cfg, dd.world)}, {'bf16' if bf16 else 'fp32'} on {device.type}")})
-    return TrainResult(ema.model, final_loss, history, done, start if state else None, train_s)
+    if selection is None:
+        return TrainResult(ema.model, final_loss, history, done, start if state else None, train_s)
+    return TrainResult(selection.chosen(ema.model, out_dir / ckpt.CHECKPOINT_DIR / ckpt.BEST_FILE), final_loss,
+                       history, done, start if state else None, train_s, selection.best)
 
 
 def _accumulate(fwd, dataset, loss_fn, cfg, step, dd, device, bf16) -> torch.Tensor:
