@@ -12,7 +12,7 @@ class DeployParams(Section):
 
     max_points: int = Field(..., ge=16, le=10_000_000, description="points per cloud in a request")
     min_points: int = Field(..., ge=1, le=1_000_000,
-                            description="fewest points of a cloud, also after the fuse.voxel_m grid")
+                            description="fewest points (rows) of a cloud in a request; fewer get 422")
     max_body_bytes: int = Field(..., ge=1024, le=2**31 - 1, description="request body limit (bytes)")
     max_pending: int = Field(..., ge=1, le=10_000, description="requests waiting for the engine; more get 429")
     max_history: int = Field(..., ge=0, le=64, description="previous observations a plan request may carry")
