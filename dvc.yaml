@@ -247,12 +247,11 @@ stages:
       - dpm.${item.variant}
     outs:
       - models/dpm/${item.garment}-${item.variant}
-      - reports/live/train_dpm-${item.garment}-${item.variant}/plots:
+      - reports/live/train_dpm-${item.garment}-${item.variant}:
           cache: false
-
-    metrics:
       - reports/metrics/train_dpm-${item.garment}-${item.variant}.json:
           cache: false
+
   train_ddm:
     matrix:
       garment: ${garments}
@@ -349,12 +348,11 @@ stages:
       - simulate.hand_radius_m
     outs:
       - models/ddm/${item.garment}-${item.variant}
-      - reports/live/train_ddm-${item.garment}-${item.variant}/plots:
+      - reports/live/train_ddm-${item.garment}-${item.variant}:
           cache: false
-
-    metrics:
       - reports/metrics/train_ddm-${item.garment}-${item.variant}.json:
           cache: false
+
   train_gnn:
     foreach: ${garments}
     do:
@@ -432,12 +430,11 @@ stages:
         - simulate.hand_radius_m
       outs:
         - models/gnn/${item}
-        - reports/live/train_gnn-${item}/plots:
+        - reports/live/train_gnn-${item}:
             cache: false
-
-      metrics:
         - reports/metrics/train_gnn-${item}.json:
             cache: false
+
   train_template_fit:
     foreach: ${garments}
     do:
@@ -501,12 +498,11 @@ stages:
         - template_fit
       outs:
         - models/template_fit/${item}
-        - reports/live/train_template_fit-${item}/plots:
+        - reports/live/train_template_fit-${item}:
             cache: false
-
-      metrics:
         - reports/metrics/train_template_fit-${item}.json:
             cache: false
+
   evaluate:
     foreach: ${garments}
     do:
@@ -583,14 +579,13 @@ stages:
         - evaluate
         - simulate
         - ddm.commit
-      metrics:
+      outs:  # the detail metric files (the study's DVC metrics are headline@<garment>'s)
         - reports/metrics/${item}/perception.json:
             cache: false
         - reports/metrics/${item}/dynamics_gt.json:
             cache: false
         - reports/metrics/${item}/dynamics_perceived.json:
             cache: false
-      outs:  # per-step curves; `dvc plots show` draws them through the top-level plots below
         - reports/plots/${item}/dynamics_gt.csv:
             cache: false
         - reports/plots/${item}/dynamics_perceived.csv:
@@ -676,10 +671,9 @@ stages:
         - simulate
         - fuse
         - ddm.commit
-      metrics:
+      outs:  # the detail metric files (the study's DVC metrics are headline@<garment>'s)
         - reports/metrics/${item}/plan.json:
             cache: false
-      outs:
         - reports/plots/${item}/plan_emd.csv:
             cache: false
         - reports/plots/${item}/plan_emd_mean.csv:
@@ -689,6 +683,63 @@ stages:
         - reports/plots/${item}/plan_trials.json:
             cache: false
         - reports/plots/${item}/plan_example.npz:  # one trial's states, for the report's image strip
+            cache: false
+  headline:  # the paper's claims per garment as numbers: the study's DVC metrics (report/summary.py headline)
+    foreach: ${garments}
+    do:
+      cmd: >-
+        python stages/headline.py --garment ${item} --reports reports
+        --timing reports/timings/headline-${item}.json
+      deps:
+        - stages/_run.py
+        - stages/headline.py
+        - uniclothdiff/__init__.py
+        - uniclothdiff/assets/__init__.py
+        - uniclothdiff/assets/config.py
+        - uniclothdiff/assets/garments.py
+        - uniclothdiff/assets/mesh_clean.py
+        - uniclothdiff/assets/mesh_import.py
+        - uniclothdiff/assets/mesh_quality.py
+        - uniclothdiff/assets/patches.py
+        - uniclothdiff/assets/resample.py
+        - uniclothdiff/assets/template.py
+        - uniclothdiff/cli.py
+        - uniclothdiff/cli_options.py
+        - uniclothdiff/config.py
+        - uniclothdiff/data/__init__.py
+        - uniclothdiff/data/config.py
+        - uniclothdiff/data/episodes.py
+        - uniclothdiff/data/npz.py
+        - uniclothdiff/data/observations.py
+        - uniclothdiff/evaluation/__init__.py
+        - uniclothdiff/evaluation/config.py
+        - uniclothdiff/kinds/__init__.py
+        - uniclothdiff/kinds/config.py
+        - uniclothdiff/metrics.py
+        - uniclothdiff/models/__init__.py
+        - uniclothdiff/models/config.py
+        - uniclothdiff/perception/__init__.py
+        - uniclothdiff/perception/config.py
+        - uniclothdiff/planning/__init__.py
+        - uniclothdiff/planning/config.py
+        - uniclothdiff/registry.py
+        - uniclothdiff/report/__init__.py
+        - uniclothdiff/report/paper.py
+        - uniclothdiff/report/summary.py
+        - uniclothdiff/report/tables.py
+        - uniclothdiff/section.py
+        - uniclothdiff/serve/__init__.py
+        - uniclothdiff/serve/config.py
+        - uniclothdiff/sim/__init__.py
+        - uniclothdiff/sim/config.py
+        - uniclothdiff/train/__init__.py
+        - uniclothdiff/train/config.py
+        - reports/metrics/${item}/perception.json
+        - reports/metrics/${item}/dynamics_gt.json
+        - reports/metrics/${item}/dynamics_perceived.json
+        - reports/metrics/${item}/plan.json
+      metrics:
+        - reports/metrics/${item}/headline.json:
             cache: false
   deploy:  # the robot-host bundle (DPM, DDM, templates, planner params, manifest) checked in a fresh process
     cmd: >-
@@ -715,9 +766,7 @@ stages:
       - models/bundle
       - reports/bundle.json:  # the bundle id, code and params hashes (provenance, not a metric)
           cache: false
-
-    metrics:
-      - reports/deploy.json:
+      - reports/deploy.json:  # the fresh-process check (a detail file: the study's metrics are headline's)
           cache: false
   report:  # the paper's tables and figures from the stages' outputs (no model runs); see reports/README.md
     cmd: >-
@@ -743,8 +792,10 @@ stages:
       - reports/figures/results:
           cache: false
 
-# Long-horizon dynamics MSE per step (the paper's Figure 5), one plot per default garment and input.
-# Columns also hold <method>_cd_mm, <method>_emd_mm and every _ci95 half-width; add entries for other garments.
+# Long-horizon dynamics MSE per step (the paper's Figure 5), one plot per garment of params.yaml and input.
+# Columns also hold <method>_cd_mm, <method>_emd_mm and every _ci95 half-width (DVC's templates draw no band;
+# reports/figures/results/dynamics_mse.png does). tests/test_dvc_yaml.py checks that every garment of params.yaml
+# has every per-garment plot and every model's training curves: add a garment's entries with the garment.
 plots:
   - dynamics_gt_cloth:
       title: "cloth: vertex MSE (mm^2) per step, ground-truth input"
@@ -822,6 +873,14 @@ plots:
         reports/live/train_ddm-cloth-regression/plots/metrics/val/mse_m2.tsv: mse_m2
         reports/live/train_ddm-tshirt-diffusion/plots/metrics/val/mse_m2.tsv: mse_m2
         reports/live/train_ddm-tshirt-regression/plots/metrics/val/mse_m2.tsv: mse_m2
+  - train_ddm_rollout:
+      title: 'DDM: validation by the evaluate protocol (mean of true- and perceived-history rollout MSE, m^2), the checkpoint score'
+      x: step
+      y:
+        reports/live/train_ddm-cloth-diffusion/plots/metrics/val/rollout_mse_m2.tsv: rollout_mse_m2
+        reports/live/train_ddm-cloth-regression/plots/metrics/val/rollout_mse_m2.tsv: rollout_mse_m2
+        reports/live/train_ddm-tshirt-diffusion/plots/metrics/val/rollout_mse_m2.tsv: rollout_mse_m2
+        reports/live/train_ddm-tshirt-regression/plots/metrics/val/rollout_mse_m2.tsv: rollout_mse_m2
   - train_gnn_train:
       title: 'GNN: training loss per step, every garment'
       x: step
@@ -834,6 +893,12 @@ plots:
       y:
         reports/live/train_gnn-cloth/plots/metrics/val/mse_m2.tsv: mse_m2
         reports/live/train_gnn-tshirt/plots/metrics/val/mse_m2.tsv: mse_m2
+  - train_gnn_rollout:
+      title: 'GNN: validation by the evaluate protocol (mean of true- and perceived-history rollout MSE, m^2), the checkpoint score'
+      x: step
+      y:
+        reports/live/train_gnn-cloth/plots/metrics/val/rollout_mse_m2.tsv: rollout_mse_m2
+        reports/live/train_gnn-tshirt/plots/metrics/val/rollout_mse_m2.tsv: rollout_mse_m2
   - train_template_fit_train:
       title: 'template fit: training loss per step, every garment'
       x: step

@@ -41,7 +41,7 @@ def tiny_params_dict() -> dict:
     d["assets"]["n_patches"] = 8
     d["simulate"].update(episodes=4, perception_states=2, episodes_per_shard=2, steps_min=3, steps_max=4,
                          settle_s=0.3)
-    d["fuse"].update(points=256, image_scale=0.25, dynamics_first_frames=2)
+    d["fuse"].update(points=256, image_scale=0.25, dynamics_first_frames=2, manipulation_frames=1)
     shared = dict(warmup_steps=1, checkpoint_every=2, log_every=1, val_fraction=0.0)
     d["training"].update(shared)
     for kind in ("dpm", "ddm", "gnn", "template_fit"):

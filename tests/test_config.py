@@ -175,3 +175,14 @@ def test_the_training_block_is_written_once_and_every_model_merges_it():
     assert all(getattr(default, kind).lr == default.training.lr for kind in KINDS)
     paper = load_params(ROOT / "params" / "paper.yaml")
     assert (paper.ddm.grad_accum, paper.gnn.grad_accum, paper.gnn.lr) == (8, 1, 1e-4)  # per-model overrides
+
+
+def test_mid_manipulation_frames_need_one_validation_split_of_the_episodes():
+    """fuse.manipulation_frames trains the perception models on training episodes: every model must split
+    them alike (one val_fraction), or a dynamics validation episode would have trained the DPM."""
+    d = default_params_dict()
+    d["dpm"]["val_fraction"] = 0.2
+    with pytest.raises(ConfigError, match=r"fuse.manipulation_frames = 2 needs one val_fraction.*dpm.val_fraction = 0.2"):
+        parse_params(d)
+    d["fuse"]["manipulation_frames"] = 0
+    assert parse_params(d).dpm.val_fraction == 0.2

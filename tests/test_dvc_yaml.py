@@ -103,3 +103,50 @@ def test_a_dependency_on_code_it_does_not_import_is_reported(tmp_path):
     stages = _edited_copy(tmp_path, lambda s: s["simulate"]["do"]["deps"].append("uniclothdiff/serve/app.py"))
     assert unused(ROOT, stages) == {"simulate@cloth": ["uniclothdiff/serve/app.py"],
                                     "simulate@tshirt": ["uniclothdiff/serve/app.py"]}
+
+
+def _plot_files() -> dict[str, set[str]]:
+    """Top-level plot id -> the data files it draws."""
+    plots = YAML(typ="safe").load((ROOT / "dvc.yaml").read_text())["plots"]
+    out = {}
+    for entry in plots:
+        (pid, spec), = entry.items()
+        y = spec.get("y", {})
+        out[pid] = set(y) if isinstance(y, dict) else set()
+    return out
+
+
+def test_every_garment_of_params_has_its_plots_and_every_models_curves():
+    """A garment added to params.yaml gets its dynamics, planning and training-curve plots, or this fails."""
+    from uniclothdiff.config import load_params
+    from uniclothdiff.registry import models_of
+
+    plots = _plot_files()
+    drawn = set().union(*plots.values())
+    for g in load_params(ROOT / "params.yaml").garments:
+        for family, csv in (("dynamics_gt", "dynamics_gt"), ("dynamics_perceived", "dynamics_perceived"),
+                            ("plan_threshold", "plan_threshold"), ("plan_emd", "plan_emd_mean")):
+            assert plots.get(f"{family}_{g}") == {f"reports/plots/{g}/{csv}.csv"}, (family, g)
+        for ref in models_of(g):
+            live = f"reports/live/{ref.stage.replace('@', '-')}/plots/metrics"
+            assert {f"{live}/train/loss.tsv", f"{live}/val/mse_m2.tsv"} <= drawn, ref.stage
+            if not ref.record.perception:  # the checkpoint score of a dynamics model
+                assert f"{live}/val/rollout_mse_m2.tsv" in drawn, ref.stage
+
+
+def test_the_studys_metrics_are_the_headline_files_and_every_dvclive_folder_is_an_output():
+    """`dvc metrics show` reads one small headline.json per garment; the detail metric files and each train
+    stage's whole dvclive folder (metrics.json with its plots) are outputs."""
+    with Repo(str(ROOT)) as repo:
+        stages = list(repo.index.stages)
+        metrics = {str(o.def_path) for s in stages for o in s.outs if o.metric}
+        outs = {str(o.def_path) for s in stages for o in s.outs}
+    from uniclothdiff.config import load_params
+
+    garments = load_params(ROOT / "params.yaml").garments
+    assert metrics == {f"reports/metrics/{g}/headline.json" for g in garments}
+    for g in garments:
+        assert {f"reports/metrics/{g}/{f}.json" for f in ("perception", "dynamics_gt", "dynamics_perceived",
+                                                         "plan")} <= outs
+    live = {o for o in outs if o.startswith("reports/live/")}
+    assert live and all(o.count("/") == 2 for o in live)  # reports/live/<stage>, not its plots subfolder

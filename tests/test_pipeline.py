@@ -15,8 +15,10 @@ def test_dvc_repro_runs_the_study_and_a_second_repro_is_a_no_op(finished_study):
     assert "Traceback" not in out and "ERROR" not in out
     episodes = list(read_episodes(project / "data" / "simulate" / "cloth"))
     assert len(episodes) == 4
-    # Two perception states, plus the first two frames of every episode (perceived histories of all splits).
-    assert len(list(read_observations(project / "data" / "fuse" / "cloth"))) == 2 + 4 * 2
+    # Two perception states, plus the first two frames of every episode (perceived histories of all splits),
+    # plus one mid-manipulation frame of every training episode (fuse.manipulation_frames).
+    n_train = sum(e.split == "train" for e in episodes)
+    assert len(list(read_observations(project / "data" / "fuse" / "cloth"))) == 2 + 4 * 2 + n_train
     assert "Running stage" not in finished_study.second_repro
 
 

@@ -161,6 +161,22 @@ def cmd_report(args) -> int:
     return 0
 
 
+def cmd_headline(args) -> int:
+    """The garment's headline claims (reports/metrics/<garment>/headline.json, the study's DVC metrics) from its
+    evaluate and plan metric files."""
+    from .report.summary import FILES, write_headline
+
+    folder = Path(args.reports) / "metrics" / args.garment
+    lacking = [f for f in FILES.values() if not (folder / f).is_file()]
+    if lacking:
+        print(f"error: {folder}: no {', '.join(lacking)} (run the evaluate and plan stages of {args.garment})",
+              file=sys.stderr)
+        return 2
+    out = write_headline(Path(args.reports), args.garment)
+    print(f"headline {args.garment}: -> {out}")
+    return 0
+
+
 def cmd_timings(args) -> int:
     """The wall time per stage (reports/timings.md) from the timing files the stages wrote (reports/timings/)."""
     from .report.timings import TABLE, write_timings
@@ -269,7 +285,8 @@ def stage_table() -> list[tuple]:
     from .registry import KINDS
 
     verbs = {"assets": cmd_assets, "simulate": cmd_simulate, "fuse": cmd_fuse, "evaluate": cmd_evaluate,
-             "plan": cmd_plan, "ingest": cmd_ingest, "report": cmd_report, "timings": cmd_timings,
+             "plan": cmd_plan, "ingest": cmd_ingest, "headline": cmd_headline, "report": cmd_report,
+             "timings": cmd_timings,
              "scaling": cmd_scaling, "provenance": cmd_provenance, "deploy": cmd_deploy, "serve": cmd_serve,
              "plan-once": cmd_plan_once}
     trains = [(f"train_{k.name}", cmd_train, train_options(k), {"kind": k.name, "doc": f"Train {k.title} for one "

@@ -54,6 +54,9 @@ OPTIONS = {
         opt("--garment", required=True, help="template the captures show (for later stages)"),
         opt("--params", default="params.yaml", help="params file (its fuse section)"),
         opt("--out", default="data/captures", help="writes <out>/<garment>/")),
+    "headline": (
+        opt("--garment", required=True, help="garment whose evaluate and plan metrics to read"),
+        opt("--reports", default="reports", help="reads metrics/<garment>/*.json; writes metrics/<garment>/headline.json")),
     "report": (
         PARAMS, opt("--reports", default="reports", help="reads metrics/, plots/; writes tables.md, figures/"),
         opt("--data", default="data", help="reads assets/ and the simulate and fuse manifests")),

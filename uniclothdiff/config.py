@@ -63,6 +63,19 @@ class StudyParams(Section):
         return self
 
     @model_validator(mode="after")
+    def _one_episode_split(self):
+        # Mid-manipulation frames of the training episodes train the perception models; every model splits
+        # those episodes into training and validation by its own val_fraction, so the fractions must agree,
+        # or a dynamics model's validation episode would have trained the DPM that estimates its histories.
+        if self.fuse.manipulation_frames:
+            fractions = {kind: getattr(self, kind).val_fraction for kind in KINDS}
+            if len(set(fractions.values())) > 1:
+                held = ", ".join(f"{k}.val_fraction = {v}" for k, v in fractions.items())
+                raise ValueError(f"fuse.manipulation_frames = {self.fuse.manipulation_frames} needs one val_fraction "
+                                 f"for every model ({held}); set them equal or fuse.manipulation_frames: 0")
+        return self
+
+    @model_validator(mode="after")
     def _training_block_used(self):
         # `dvc exp run -S training.lr=...` rewrites params.yaml with every merged key written out, so the
         # new value would reach no model: a shared value that no model section holds is refused.

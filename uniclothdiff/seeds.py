@@ -38,7 +38,7 @@ import numpy as np
 
 SIMULATION = {"episode": 1, "perception": 2}  # sim items, by kind
 PERCEPTION = 3  # fuse items; by the state's source:
-PERCEPTION_SOURCE = {"perception": 1, "episode": 2}
+PERCEPTION_SOURCE = {"perception": 1, "episode": 2, "manipulation": 3}
 PLANNING = 4
 BOOTSTRAP = 5
 SERVING = {"resample": 0, "dpm": 1, "dpm_spread": 2, "planner": 3, "ddm": 4, "ddm_spread": 5}
@@ -60,7 +60,8 @@ def simulation(seed: int, garment: str, kind: str, index: int, attempt: int) -> 
 
 
 def perception(seed: int, garment: str, source: str, index: int, frame: int, attempt: int) -> np.random.SeedSequence:
-    """One fused observation of a state (source: perception | episode; frame -1 for a perception state)."""
+    """One fused observation of a state (source: perception | episode | manipulation; frame -1 for a perception
+    state)."""
     return np.random.SeedSequence([seed, _garment(garment), PERCEPTION, PERCEPTION_SOURCE[source], index, frame + 1,
                                    attempt])
 

@@ -22,3 +22,33 @@ def test_a_training_subset_is_a_nested_prefix_and_leaves_validation_alone(n):
         assert train == set(sorted(full_train)[:len(train)])
         previous = train
     assert previous == full_train
+
+
+def test_mid_manipulation_frames_split_by_episode_as_the_dynamics_models_split_it(monkeypatch):
+    """perception_splits: a training episode's mid-manipulation frames train the perception models unless the
+    episode is one the dynamics models validate on (then they validate the DPM); perception states split by
+    their own index; the test split stays the held-out perception states."""
+    from types import SimpleNamespace
+
+    import numpy as np
+
+    from uniclothdiff.data import datasets
+
+    def obs(source, index, frame, split):
+        pos = np.full((4, 3), index + frame / 100, np.float32)
+        return SimpleNamespace(source=source, index=index, frame=frame, split=split, points=pos.copy(),
+                               positions=pos)
+
+    states = [obs("perception", i, -1, "train") for i in range(10)] + [obs("perception", 10, -1, "test")]
+    episodes = list(range(20))
+    moving = [obs("manipulation", e, f, "train") for e in episodes for f in (5, 9)]
+    firsts = [obs("episode", e, f, "train") for e in episodes for f in (0, 1, 2)]
+    monkeypatch.setattr(datasets, "read_observations", lambda _: states + firsts + moving)
+    train, val, test = datasets.perception_splits("fuse", 0.1, datasets.PerceptionAugment.none(), train_subset=0.5)
+    _, ep_val = split_train_val(episodes, 0.1, 0.5)  # the dynamics models' validation episodes
+    ep_train, _ = split_train_val(episodes, 0.1, 0.5)
+    assert ep_val == {18, 19} and len(ep_train) == 9
+    key = lambda pairs: sorted(map(tuple, np.round(pairs.positions[:, 0], 4).tolist()))  # noqa: E731
+    assert len(train) == 5 + 2 * 9 and len(val) == 1 + 2 * 2 and len(test) == 1
+    assert key(val) == key(datasets.PerceptionPairs([states[9]] + [m for m in moving if m.index in ep_val]))
+    assert not {o.index for o in moving if o.index in ep_val} & ep_train

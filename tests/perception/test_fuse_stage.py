@@ -7,7 +7,7 @@ from uniclothdiff.assets import build_template, save_template
 from uniclothdiff.config import parse_params
 from uniclothdiff.data import read_observations
 from uniclothdiff.data.episodes import read_episodes
-from uniclothdiff.perception.stage import fuse_garment
+from uniclothdiff.perception.stage import fuse_garment, manipulation_frames
 from uniclothdiff.perception.figure import example_figure
 from uniclothdiff.sim.stage import simulate_garment
 
@@ -15,7 +15,7 @@ from uniclothdiff.sim.stage import simulate_garment
 def _params(**compute):
     d = tiny_params_dict()
     d["compute"].update(compute)
-    d["fuse"].update(points=256, observations_per_shard=3, dynamics_first_frames=2)
+    d["fuse"].update(points=256, observations_per_shard=3, dynamics_first_frames=2, manipulation_frames=2)
     return parse_params(d)
 
 
@@ -47,6 +47,13 @@ def test_every_perception_state_and_the_first_frames_of_every_episode_are_observ
     assert {e.split for e in episodes} == {"train", "test"}
     assert [(o.index, o.frame, o.split) for o in obs if o.source == "episode"] == [
         (e.index, f, e.split) for e in episodes for f in (0, 1)]
+    # Mid-manipulation frames: 2 inside every training episode, after its first frames, the last one its end.
+    moving = [(o.index, o.frame) for o in obs if o.source == "manipulation"]
+    assert moving == [(e.index, f) for e in episodes if e.split == "train"
+                      for f in manipulation_frames(e.n_steps + 1, 2, 2)]
+    assert moving and all(o.split == "train" for o in obs if o.source == "manipulation")
+    last = {e.index: e.n_steps for e in episodes if e.split == "train"}
+    assert all(f >= 2 for _, f in moving) and {i: max(f for j, f in moving if j == i) for i, _ in moving} == last
     for o in obs:
         assert o.points.shape == (256, 3) and o.points.dtype == np.float32
         assert o.positions.shape == (t.n_vertices, 3)
@@ -70,3 +77,10 @@ def test_the_example_figure_is_written_from_a_saved_sample(fused, simulated, tmp
     png = example_figure(fused, t, tmp_path / "fuse.png")
     assert png.stat().st_size > 10_000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_mid_manipulation_frames_spread_after_the_first_frames_to_the_end():
+    assert manipulation_frames(11, 3, 2) == [7, 10]  # 10 steps: frames 3..10 after the first three
+    assert manipulation_frames(11, 3, 1) == [10]
+    assert manipulation_frames(5, 3, 4) == [3, 4]  # a short episode gives what it has, once each
+    assert manipulation_frames(4, 3, 2) == [] and manipulation_frames(11, 3, 0) == []

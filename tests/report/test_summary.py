@@ -101,3 +101,39 @@ def test_the_verb_writes_a_published_profiles_summary_with_links_one_level_up(st
     assert f"-> {dst / SUMMARY}" in capsys.readouterr().out
     assert main([str(tmp_path / "nowhere")]) == 2
     assert "metrics: missing" in capsys.readouterr().err
+
+
+def _flat(d: dict, at: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{at}{k}."))
+        else:
+            out[f"{at}{k}"] = v
+    return out
+
+
+def test_the_headline_file_holds_the_summarys_claims_as_numbers_in_few_rows(study, tmp_path, capsys):
+    """headline.json (the `headline` verb, the study's DVC metrics): the summary's ratios with their intervals,
+    no motion / DDM from perceived input, fold successes and paired differences, the DPM's MSE and EMD; at
+    most 40 values, so `dvc metrics show` stays readable; a garment without its metric files is refused."""
+    from uniclothdiff.cli import main as cli
+    from uniclothdiff.report.summary import HEADLINE, headline
+
+    assert cli(["headline", "--garment", "cloth", "--reports", str(study / "reports")]) == 0
+    got = json.loads((study / "reports" / "metrics" / "cloth" / HEADLINE).read_text())
+    assert got == headline(read_metrics(study / "reports", ["cloth"])["cloth"])
+    flat = _flat(got)
+    assert len(flat) <= 40
+    assert flat["ratios.gnn_over_ddm_gt.ratio"] == pytest.approx(3.0)
+    assert (flat["ratios.gnn_over_ddm_gt.ci95_lo"], flat["ratios.gnn_over_ddm_gt.ci95_hi"]) == pytest.approx((2.4, 3.9))
+    assert flat["ratios.template_fit_over_dpm_perception.ratio"] == pytest.approx(2.43, abs=5e-3)
+    assert (flat["fold.ddm+dpm.success"], flat["fold.ddm+dpm.trials"]) == (1, 2)
+    assert "fold.ddm+dpm_minus_gnn+dpm.difference" in flat and flat["dpm.mse_mm2"] > 0
+    empty = tmp_path / "reports"
+    (empty / "metrics" / "cloth").mkdir(parents=True)
+    assert cli(["headline", "--garment", "cloth", "--reports", str(empty)]) == 2
+    assert "no perception.json" in capsys.readouterr().err
+    # Missing tables give nulls under the same keys, so experiments without them still line up in DVC.
+    missing = _flat(headline(read_metrics(empty, ["cloth"])["cloth"]))
+    assert missing.keys() == flat.keys() and set(missing.values()) == {None}

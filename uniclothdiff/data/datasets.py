@@ -147,13 +147,24 @@ class PerceptionPairs(torch.utils.data.Dataset):
 
 def perception_splits(fuse_dir, val_fraction: float, augment: PerceptionAugment, train_subset: float = 1.0):
     """Train / validation / test DPM datasets of a fuse output (stats from train only; the training
-    split alone augments; train_subset: split_train_val)."""
-    obs = [o for o in read_observations(fuse_dir) if o.source == "perception"]
-    train_idx, val_idx = split_train_val([o.index for o in obs if o.split == "train"], val_fraction, train_subset)
-    train = PerceptionPairs([o for o in obs if o.split == "train" and o.index in train_idx], augment=augment)
+    split alone augments; train_subset: split_train_val).
+
+    Perception states split by their index; mid-manipulation frames (source "manipulation", fused inside
+    training episodes) by their episode's index, as the dynamics models split those episodes
+    (dynamics_splits, with the same val_fraction and train_subset: the schema holds the models' val_fraction
+    equal), so that no frame of a dynamics validation episode trains the DPM. The test split is the
+    held-out perception states."""
+    obs = list(read_observations(fuse_dir))
+    states = [o for o in obs if o.source == "perception"]
+    moving = [o for o in obs if o.source == "manipulation" and o.split == "train"]
+    train_idx, val_idx = split_train_val([o.index for o in states if o.split == "train"], val_fraction, train_subset)
+    ep_train, ep_val = split_train_val([o.index for o in moving], val_fraction, train_subset)
+    train = PerceptionPairs([o for o in states if o.split == "train" and o.index in train_idx]
+                            + [o for o in moving if o.index in ep_train], augment=augment)
     pick = lambda keep: PerceptionPairs(keep, train.stats) if keep else None  # noqa: E731
-    return (train, pick([o for o in obs if o.split == "train" and o.index in val_idx]),
-            pick([o for o in obs if o.split == "test"]))
+    return (train, pick([o for o in states if o.split == "train" and o.index in val_idx]
+                        + [o for o in moving if o.index in ep_val]),
+            pick([o for o in states if o.split == "test"]))
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ class Observation:
     cameras_perturbed: np.ndarray  # (C, 4, 4) the miscalibrated poses used for fusion
     visible_fraction: float  # share of mesh vertices seen by at least one camera (NaN when unknown)
     garment: str
-    source: str  # "perception" | "episode" | "capture"
+    source: str  # "perception" | "episode" (first frames) | "manipulation" (inside a training episode) | "capture"
     index: int  # perception-state or episode index (capture number for real data)
     frame: int  # frame within the episode; -1 otherwise
     split: str  # "train" | "test"

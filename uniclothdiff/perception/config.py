@@ -50,6 +50,8 @@ class FuseParams(Section):
     points: int = Field(..., ge=16, le=200_000)
     occlusion: OcclusionMix
     dynamics_first_frames: int = Field(..., ge=0, le=100, description="frames fused at the start of each episode (perceived histories)")
+    manipulation_frames: int = Field(..., ge=0, le=100, description="frames fused inside each training episode, "
+                                     "after its first frames: states in mid-manipulation the DPM trains on")
     observations_per_shard: int = Field(..., ge=1, le=100_000)
     workspace_min_m: tuple[float, float, float]
     workspace_max_m: tuple[float, float, float]

@@ -106,13 +106,30 @@ def run_fuse_job(job: FuseJob) -> list:
     return out
 
 
-def states_to_observe(sim_dir: Path, first_frames: int) -> list[State]:
-    """Every perception state, then the first frames of every dynamics episode (each with its split)."""
+def manipulation_frames(n_frames: int, first_frames: int, count: int) -> list[int]:
+    """`count` frames of an episode of n_frames frames, evenly spread after its first frames and ending at its
+    last: frame first + round(k (n - 1 - first) / count) for k = 1..count (distinct; fewer if it is short)."""
+    span = n_frames - 1 - first_frames
+    if count < 1 or span < 1:
+        return []
+    return sorted({first_frames + round(k * span / count) for k in range(1, count + 1)})
+
+
+def states_to_observe(sim_dir: Path, first_frames: int, manipulation: int = 0) -> list[State]:
+    """Every perception state, then the first frames of every dynamics episode (each with its split), then
+    `manipulation` frames inside each training episode (source "manipulation": states in mid-manipulation
+    for the DPM; none of the first frames, whose estimates make the dynamics models' perceived histories,
+    and none of a held-out episode)."""
     states = [State(s.positions, s.rigid_geometry, "perception", s.index, -1, s.split)
               for s in read_perception_states(sim_dir)]
-    for ep in read_episodes(sim_dir):
+    episodes = list(read_episodes(sim_dir))
+    for ep in episodes:
         for f in range(min(first_frames, len(ep.positions))):
             states.append(State(ep.positions[f], ep.rigid_geometry[f], "episode", ep.index, f, ep.split))
+    for ep in episodes:
+        if ep.split == "train":
+            for f in manipulation_frames(len(ep.positions), first_frames, manipulation):
+                states.append(State(ep.positions[f], ep.rigid_geometry[f], "manipulation", ep.index, f, ep.split))
     return states
 
 
@@ -120,7 +137,7 @@ def fuse_garment(params, garment: str, template, sim_dir: Path, out_dir: Path) -
     """Fuse one garment's simulated states into observation shards in out_dir; returns the manifest."""
     fp, compute = params.fuse, params.compute
     t0 = time.time()
-    states = states_to_observe(sim_dir, fp.dynamics_first_frames)
+    states = states_to_observe(sim_dir, fp.dynamics_first_frames, fp.manipulation_frames)
     per = fp.observations_per_shard
     jobs = [FuseJob(np.asarray(template.faces), fp, params.seed, garment,
                     tuple(states[a:a + per])) for a in range(0, len(states), per)]
@@ -129,7 +146,8 @@ def fuse_garment(params, garment: str, template, sim_dir: Path, out_dir: Path) -
     manifest = {"garment": garment, "seed": params.seed, "observation_shards": [], "sha256": {}, "rejected": [],
                 "failed": [], "simulate_manifest_sha256": sha256_file(sim_dir / "manifest.json")}
     with publishing(out_dir, manifest) as tmp:
-        counts = {"observations": 0, "perception": 0, "episode": 0, "self": 0, "external": 0, "combined": 0}
+        counts = {"observations": 0, "perception": 0, "episode": 0, "manipulation": 0, "self": 0, "external": 0,
+                  "combined": 0}
         visible, dropout = [], []
         for job, items in zip(jobs, results):
             rows = [r for r, _ in items if r is not None]
@@ -159,5 +177,5 @@ def summary(garment: str, m: dict) -> str:
     """The fuse stage's one-line report of a manifest."""
     c = m["counts"]
     return (f"fuse {garment}: {c['observations']} observations ({c['perception']} perception states, {c['episode']} "
-            f"episode frames; self {c['self']}, external {c['external']}, combined {c['combined']}), mean visible "
+            f"episode frames, {c.get('manipulation', 0)} mid-manipulation frames; self {c['self']}, external {c['external']}, combined {c['combined']}), mean visible "
             f"fraction {m['mean_visible_fraction']:.2f}, {len(m['failed'])} given up, {m['wall_s']:.1f} s")

@@ -21,7 +21,7 @@ import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..data.npz import write_text
+from ..data.npz import write_json, write_text
 from . import paper, tables
 
 SUMMARY = "summary.md"
@@ -120,6 +120,43 @@ def fold_rows(g: str, r) -> list[list[str]]:
             rows.append([label, tables.interval(stat, "difference"), str(stat.get("n", "")), their,
                          verdict(stat, 0.0)])
     return rows
+
+
+# The claims a headline file holds: tables.RATIOS under these keys, then the fold task, then the DPM's own
+# errors and the dynamics' margin over no motion from perceived input (what a robot has).
+RATIO_KEYS = {"dynamics_gt": "gt", "dynamics_perceived": "perceived", "perception": "perception"}
+HEADLINE = "headline.json"
+
+
+def _interval(stat: dict | None, value: str) -> dict:
+    stat = stat or {}
+    return {value: stat.get(value), "ci95_lo": stat.get("ci95_lo"), "ci95_hi": stat.get("ci95_hi")}
+
+
+def headline(r) -> dict:
+    """One garment's headline claims as numbers (the DVC metrics of the study: reports/metrics/<g>/headline.json):
+    the summary's MSE ratios with their paired intervals, the fold task's successes and trials per system and
+    DDM + DPM's paired differences, the DPM's held-out MSE / EMD and no motion / DDM from perceived input.
+    A value the metric files lack is null, so the file's keys do not depend on what ran."""
+    ratios = {f"{a}_over_{b}_{RATIO_KEYS[key]}": _interval(tables.our_ratio(r, key, a, b), "ratio")
+              for _, key, a, b in tables.RATIOS}
+    ratios["no_motion_over_ddm_perceived"] = _interval(tables.our_ratio(r, "dynamics_perceived", "no_motion",
+                                                                        "ddm"), "ratio")
+    plan = r.plan or {}
+    variants, diffs = plan.get("table3_variants") or {}, plan.get("table3_differences") or {}
+    fold = {v: {k: (variants.get(v) or {}).get(k) for k in ("success", "trials")} for v in (FOLD, *BASELINE_SYSTEMS)}
+    fold.update({f"{FOLD}_minus_{v}": _interval(diffs.get(f"{FOLD}_minus_{v}"), "difference")
+                 for v in BASELINE_SYSTEMS})
+    dpm = ((r.perception or {}).get("methods") or {}).get("dpm") or {}
+    return {"ratios": ratios, "fold": fold,
+            "dpm": {k: (dpm.get(k) or {}).get("mean") for k in ("mse_mm2", "emd_mm")}}
+
+
+def write_headline(reports: Path, garment: str) -> Path:
+    """Write <reports>/metrics/<garment>/headline.json from that garment's metric files there."""
+    out = Path(reports) / "metrics" / garment / HEADLINE
+    write_json(out, headline(read_metrics(Path(reports), [garment])[garment]))
+    return out
 
 
 def render(results: dict) -> str:
