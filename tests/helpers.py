@@ -19,11 +19,20 @@ def _plain_prior():
 PLAIN_PRIOR = _plain_prior()
 
 
+def tool_env(**extra: str) -> dict:
+    """This process's environment with this venv's dvc and python first on PATH, plus extra variables."""
+    return dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}", **extra)
+
+
+def run_status(cmd, cwd, **extra: str) -> subprocess.CompletedProcess:
+    """Run a command under tool_env(**extra), whatever its exit status; its text output captured."""
+    # The timeout is far above any expected run: a loaded machine is slow, not wrong.
+    return subprocess.run(cmd, cwd=cwd, env=tool_env(**extra), capture_output=True, text=True, timeout=1800)
+
+
 def run(cmd, cwd) -> str:
     """Run a command (this venv's dvc and python first on PATH); its stdout + stderr; fails on non-zero exit."""
-    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}:{os.environ['PATH']}")
-    # The timeout is far above any expected run: a loaded machine is slow, not wrong.
-    r = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True, timeout=1800)
+    r = run_status(cmd, cwd)
     assert r.returncode == 0, r.stdout + r.stderr
     return r.stdout + r.stderr
 

@@ -172,11 +172,13 @@ def cmd_timings(args) -> int:
 
 
 def cmd_scaling(args) -> int:
-    """The data-scaling study (reports/scaling.md, figures/scaling.png) from the experiments' metrics."""
+    """The data-scaling study (reports/scaling.md, figures/scaling.png) from the named experiments' metrics
+    and their baseline commit's."""
     from .report.scaling import exp_show_json, spans, write_scaling
 
     params = load_params(args.params)
-    c = write_scaling(exp_show_json(args.exp_show), list(params.garments), Path(args.reports), "bash scripts/scaling")
+    c = write_scaling(exp_show_json(args.exp_show, args.baseline), list(params.garments), Path(args.reports),
+                      "bash scripts/scaling", args.baseline, args.experiments)
     print(f"scaling: {'; '.join(spans(c))} -> {Path(args.reports) / 'scaling.md'}")
     return 0
 

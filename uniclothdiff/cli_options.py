@@ -60,7 +60,12 @@ OPTIONS = {
     "timings": (opt("--reports", default="reports", help="reads timings/*.json; writes timings.md"),),
     "scaling": (
         opt("--params", default="params.yaml", help="params file (its garments)"),
-        opt("--exp-show", default=None, help="a saved `dvc exp show --json` output (else it is run)"),
+        opt("--baseline", required=True, metavar="COMMIT",
+            help="the experiments' baseline commit, fraction 1 (its sha, a prefix, or its name in dvc exp show)"),
+        opt("--experiment", required=True, action="append", dest="experiments", metavar="NAME",
+            help="an experiment of the study derived from the baseline, repeated (scripts/scaling: "
+                 "scale-<share>); the verb refuses if any is missing or failed"),
+        opt("--exp-show", default=None, help="a saved `dvc exp show --json` output (else it is run on --baseline)"),
         opt("--reports", default="reports", help="writes scaling.md and figures/scaling.png")),
     "provenance": (opt("code_hash", nargs="?", metavar="CODE_HASH", help="a report's or a bundle's code hash"),),
     "deploy": (

@@ -1,11 +1,12 @@
-"""The scaling collector on a small fake `dvc exp show --json` (DVC 3 layout) with known power laws."""
+"""The scaling collector on a small fake `dvc exp show --json` (DVC 3 layout) with known power laws: the
+experiments read back by name under their baseline commit, refused where one is missing or failed."""
 import json
 import subprocess
 import sys
 
 import pytest
 
-from uniclothdiff.report.scaling import collect, crossing, power_law, render, write_scaling
+from uniclothdiff.report.scaling import collect, crossing, power_law, render, select, write_scaling
 
 # Dynamics: DDM 4000 n^-0.5, Transformer 3000 n^-0.3, GNN 2000 n^-0.2 (n = training transitions).
 LAWS = {"ddm": (4000.0, -0.5), "transformer": (3000.0, -0.3), "gnn": (2000.0, -0.2),
@@ -35,29 +36,60 @@ def _state(rev: str, subset: float, name=None) -> dict:
                      "metrics": _metrics(subset), "deps": {}, "outs": {}}}
 
 
+BASE = "a" * 40
+SHARES = (0.125, 0.25, 0.5, 1.0)
+NAMES = [f"scale-{s}" for s in SHARES]
+
+
 def fake_exp_show() -> list:
-    baseline = _state("a" * 40, 1.0)
+    """The baseline (subset 1), its scale-<share> experiments, a failed one, one still queued and an
+    unrelated finished one at another size, all on the same commit; an older commit with its own scale-0.5."""
+    baseline = _state(BASE, 1.0)
     baseline["experiments"] = [{"name": f"scale-{s}", "executor": None,
                                 "revs": [_state(f"{k}" * 40, s, f"scale-{s}")]}
-                               for k, s in enumerate((0.125, 0.25, 0.5, 1.0))]
+                               for k, s in enumerate(SHARES)]
     failed = _state("f" * 40, 0.75, "broken")
     failed["error"] = {"msg": "stage failed", "type": "ReproductionError"}
-    baseline["experiments"].append({"name": "broken", "executor": None, "revs": [failed]})
+    queued = _state("e" * 40, 0.625, "waiting")
+    baseline["experiments"] += [{"name": "broken", "executor": None, "revs": [failed]},
+                                {"name": "waiting", "executor": {"state": "queued"}, "revs": [queued]},
+                                {"name": "unrelated", "executor": None, "revs": [_state("d" * 40, 0.375)]}]
+    older = _state("b" * 40, 1.0)
+    older["experiments"] = [{"name": "scale-0.5", "executor": None, "revs": [_state("c" * 40, 0.5, "scale-0.5")]}]
     workspace = _state("workspace", 1.0)
-    return [workspace, baseline]
+    return [workspace, baseline, older]
 
 
-def test_the_collector_reads_every_finished_experiment_once_per_training_size():
-    c = collect(fake_exp_show(), ["cloth"])
+def collected() -> dict:
+    return collect(select(fake_exp_show(), BASE, NAMES), ["cloth"])
+
+
+def test_the_collector_reads_the_baseline_and_the_named_experiments_once_per_training_size():
+    c = collected()
     ddm = c["cloth"]["dynamics"]["ddm"]
     assert [p.size for p in ddm] == [100, 200, 400, 800]  # the subset-1 experiment repeats the baseline's size
     assert ddm[0].experiment == "scale-0.125" and ddm[-1].experiment == "aaaaaaa"  # the baseline came first
-    assert all(p.size != 600 for p in ddm)  # the failed experiment is left out
+    assert all(p.size != 300 for p in ddm)  # an unrelated experiment on the same commit is not read
     assert [p.size for p in c["cloth"]["perception"]["template_fit"]] == [12, 25, 50, 100]
+    assert [n for n, _ in select(fake_exp_show(), "aaaa", ["scale-0.5"])] == ["aaaaaaa", "scale-0.5"]
+
+
+def test_an_expected_experiment_missing_or_failed_is_refused_in_one_line_naming_it():
+    with pytest.raises(ValueError) as err:
+        select(fake_exp_show(), BASE, ["scale-0.25", "broken", "scale-7", "waiting"])
+    msg = str(err.value)
+    assert "\n" not in msg and "scale-0.25" not in msg  # the finished one is not named
+    assert "broken failed (ReproductionError: stage failed)" in msg and "scale-7 missing" in msg
+    assert "waiting queued" in msg
+    with pytest.raises(ValueError, match="--baseline cccc is not a revision"):
+        select(fake_exp_show(), "cccc", NAMES)
+    # The older commit's scale-0.5 is its own: under it, the others are missing.
+    with pytest.raises(ValueError, match="scale-0.125 missing"):
+        select(fake_exp_show(), "b" * 40, NAMES)
 
 
 def test_the_fitted_power_laws_and_their_crossing_are_the_generating_ones():
-    c = collect(fake_exp_show(), ["cloth"])
+    c = collected()
     fits = {m: power_law(c["cloth"]["dynamics"][m]) for m in ("ddm", "transformer", "gnn")}
     for m, fit in fits.items():
         assert fit["a"] == pytest.approx(LAWS[m][0], rel=1e-6) and fit["b"] == pytest.approx(LAWS[m][1], abs=1e-9)
@@ -70,7 +102,7 @@ def test_the_fitted_power_laws_and_their_crossing_are_the_generating_ones():
 
 
 def test_the_table_states_points_fits_and_crossings():
-    md = render(collect(fake_exp_show(), ["cloth"]), "bash scripts/scaling")
+    md = render(collected(), "bash scripts/scaling")
     assert "## cloth: dynamics (training transitions)" in md and "`bash scripts/scaling`" in md
     assert "| 800 | 141 ± 14.1 | 404 ± 40.4 | 525 ± 52.5 |" in md  # 4000 800^-0.5, 3000 800^-0.3, 2000 800^-0.2
     assert "4000 n^(-0.50 ± 0.00)" in md
@@ -87,17 +119,24 @@ def test_the_verb_writes_table_and_figure_from_a_saved_json_and_refuses_other_js
     params = tmp_path / "params.yaml"
     params.write_text(yaml.safe_dump({**tiny_params_dict(), "garments": ["cloth"]}))
     run = lambda *a: subprocess.run([sys.executable, "-m", "uniclothdiff.cli", "scaling", "--params",  # noqa: E731
-                                     str(params), "--reports", str(tmp_path / "reports"), *a],
-                                    capture_output=True, text=True)
-    done = run("--exp-show", str(exp))
+                                     str(params), "--reports", str(tmp_path / "reports"), "--baseline", BASE,
+                                     *a], capture_output=True, text=True)
+    names = [a for n in NAMES for a in ("--experiment", n)]
+    done = run("--exp-show", str(exp), *names)
     assert done.returncode == 0, done.stderr
     assert "dynamics 4 training sizes (100 to 800); perception 4 training sizes (12 to 100)" in done.stdout
     assert (tmp_path / "reports" / "figures" / "scaling.png").stat().st_size > 10_000
     assert "## cloth: perception" in (tmp_path / "reports" / "scaling.md").read_text()
     bad = tmp_path / "bad.json"
     bad.write_text('{"not": "a list"}')
-    done = run("--exp-show", str(bad))
+    done = run("--exp-show", str(bad), *names)
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1 and "--exp-show" in done.stderr
+    # A failed expected experiment: one line naming it, and nothing written.
+    done = subprocess.run([sys.executable, "-m", "uniclothdiff.cli", "scaling", "--params", str(params),
+                           "--reports", str(tmp_path / "r3"), "--baseline", BASE, "--exp-show", str(exp), *names,
+                           "--experiment", "broken"], capture_output=True, text=True)
+    assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
+    assert "broken failed" in done.stderr and not (tmp_path / "r3").exists()
     with pytest.raises(ValueError, match="scripts/scaling"):
-        write_scaling([{"rev": "workspace", "data": {}}], ["cloth"], tmp_path / "r2", "x")
+        write_scaling([{"rev": BASE, "data": {"params": {}}}], ["cloth"], tmp_path / "r2", "x", BASE, [])
     assert not (tmp_path / "r2").exists()

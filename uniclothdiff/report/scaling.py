@@ -1,9 +1,10 @@
 """The data-scaling study: held-out MSE against training-set size, from `dvc exp show --json`.
 
-Each experiment of the scaling queue (`scripts/scaling`) reruns the study's trainings and evaluate on a
-fraction of the training data (`train_subset`; the held-out sets do not change). This module reads the
-experiments' metrics from the JSON that `dvc exp show --json` prints, and writes `reports/scaling.md`
-and `reports/figures/scaling.png`: per garment, the dynamics models (from ground-truth input) against
+Each experiment of the study (`scripts/scaling`: one `scale-<share>` per share) reruns the study's trainings
+and evaluate on a fraction of the training data (`train_subset`; the held-out sets do not change). This
+module reads the named experiments and their baseline commit (fraction 1) from the JSON that `dvc exp show
+--json` prints, refusing if any of them is missing or failed, and writes `reports/scaling.md` and
+`reports/figures/scaling.png`: per garment, the dynamics models (from ground-truth input) against
 training transitions and the perception models against training observations, each point the held-out
 mean with its 95% CI, and a power law MSE = a n^b fitted per method by least squares in log-log. Where
 two methods' fits cross, the table says at which training size (an extrapolation beyond the measured
@@ -40,18 +41,71 @@ class Point:
     ci95: float | None
 
 
-def _experiments(exp_show: list) -> list[tuple[str, dict]]:
-    """(name, data) of every finished experiment and baseline in `dvc exp show --json` output (DVC 3)."""
-    out = []
-    for entry in exp_show:
-        if entry.get("rev") == "workspace":
-            continue
-        if entry.get("data") and not entry.get("error"):
-            out.append((entry.get("name") or entry["rev"][:7], entry["data"]))
-        for rng in entry.get("experiments") or []:
-            for state in rng.get("revs") or []:
-                if state.get("data") and not state.get("error"):
-                    out.append((state.get("name") or rng.get("name") or state["rev"][:7], state["data"]))
+def _baseline(exp_show: list, baseline: str) -> dict:
+    """The entry of the baseline commit in `dvc exp show --json` output: its sha, a prefix of it, or the name
+    DVC shows for it (a branch or tag). Exactly one entry must match, so that no other commit's experiments
+    are read."""
+    found = [e for e in exp_show if baseline and e.get("rev") != "workspace"
+             and (str(e.get("rev", "")).startswith(baseline) or e.get("name") == baseline)]
+    if len(found) != 1:
+        where = "is not a revision of" if not found else f"matches {len(found)} revisions of"
+        raise ValueError(f"--baseline {baseline} {where} the dvc exp show output "
+                         f"(run dvc exp show --json --rev {baseline})")
+    if not found[0].get("data") or found[0].get("error"):
+        raise ValueError(f"--baseline {baseline}: dvc exp show has no results for it{_error(found[0])}")
+    return found[0]
+
+
+def _error(state: dict) -> str:
+    """What `dvc exp show` says went wrong with a revision, as " (type: message)"; "" where it says nothing."""
+    err = state.get("error") or {}
+    return f" ({err.get('type') or 'error'}: {' '.join(str(err.get('msg')).split())})" if err else ""
+
+
+def _runs(entry: dict) -> dict[str, list[tuple[str | None, dict]]]:
+    """{experiment name: [(executor state, ExpState), ...]} of the experiments derived from a baseline entry;
+    the state is None for a finished experiment outside DVC's queue."""
+    out: dict = {}
+    for rng in entry.get("experiments") or []:
+        head = (rng.get("revs") or [{}])[0]  # the experiment's last commit
+        name = rng.get("name") or head.get("name")
+        if name:
+            out.setdefault(name, []).append(((rng.get("executor") or {}).get("state"), head))
+    return out
+
+
+def _outcome(runs: list[tuple[str | None, dict]]) -> tuple[dict | None, str]:
+    """An experiment's one finished result (data, "") or (None, why not): missing, still queued or running,
+    failed (DVC's error), or finished more than once under this baseline."""
+    done = [s for state, s in runs if state in (None, "success") and s.get("data") and not s.get("error")]
+    if len(done) == 1:
+        return done[0]["data"], ""
+    if done:
+        return None, f"finished {len(done)} times"
+    if not runs:
+        return None, "missing"
+    state, s = runs[0]
+    return None, state if state in ("queued", "running") else f"failed{_error(s)}"
+
+
+def select(exp_show: list, baseline: str, names: list[str]) -> list[tuple[str, dict]]:
+    """(name, data) of the baseline commit (fraction 1; named by its short sha) and of each named experiment
+    derived from it, in that order, from `dvc exp show --json` output (DVC 3).
+
+    Read by name, not by training size: another experiment on the same commit is never picked up. Refuses
+    in one line naming every expected experiment that is missing, unfinished or failed."""
+    entry = _baseline(exp_show, baseline)
+    runs = _runs(entry)
+    out, bad = [(entry.get("name") or entry["rev"][:7], entry["data"])], []
+    for name in names:
+        data, why = _outcome(runs.get(name, []))
+        if data is None:
+            bad.append(f"{name} {why}")
+        else:
+            out.append((name, data))
+    if bad:
+        raise ValueError(f"--experiment: under baseline {entry['rev'][:7]} in dvc exp show: {'; '.join(bad)} "
+                         "(rerun bash scripts/scaling)")
     return out
 
 
@@ -60,14 +114,15 @@ def _file(data: dict, kind: str, path: str) -> dict | None:
     return ((data.get(kind) or {}).get(path) or {}).get("data")
 
 
-def collect(exp_show: list, garments: list[str]) -> dict:
-    """{garment: {family: {method: [Point, ...] sorted by size}}} from every experiment that has them.
+def collect(experiments: list[tuple[str, dict]], garments: list[str]) -> dict:
+    """{garment: {family: {method: [Point, ...] sorted by size}}} from the (name, data) of the experiments
+    (select) that have them.
 
     Experiments with the same training size (e.g. the baseline commit and an experiment at subset 1)
-    are kept once, the first in the JSON's order."""
+    are kept once, the first in the list's order."""
     out: dict = {g: {f[0]: {m: [] for m in f[2]} for f in FAMILIES} for g in garments}
     seen: set = set()
-    for name, data in _experiments(exp_show):
+    for name, data in experiments:
         params = _file(data, "params", "params.yaml") or {}
         subset = float(params.get("train_subset", 1.0))
         for g in garments:
@@ -198,25 +253,29 @@ def figure(collected: dict, path: Path) -> Path:
     return path
 
 
-def write_scaling(exp_show: list, garments: list[str], reports: Path, command: str) -> dict:
-    """Write reports/scaling.md and reports/figures/scaling.png; returns what was collected."""
-    collected = collect(exp_show, garments)
+def write_scaling(exp_show: list, garments: list[str], reports: Path, command: str, baseline: str,
+                  names: list[str]) -> dict:
+    """Write reports/scaling.md and reports/figures/scaling.png from the baseline commit and the named
+    experiments; returns what was collected. Writes nothing if any of them is missing or failed."""
+    collected = collect(select(exp_show, baseline, names), garments)
     if not any(pts for fam in collected.values() for series in fam.values() for pts in series.values()):
         raise ValueError("dvc exp show output has no experiment with training counts and evaluate metrics "
-                         "(run the scaling queue first: scripts/scaling)")
+                         "(run the scaling study first: scripts/scaling)")
+    table = render(collected, command)  # before any write: a failure here leaves both outputs as they were
     figure(collected, Path(reports) / "figures" / "scaling.png")
-    write_text(Path(reports) / "scaling.md", render(collected, command))
+    write_text(Path(reports) / "scaling.md", table)
     return collected
 
 
-def exp_show_json(path: str | None) -> list:
-    """The revisions of `dvc exp show --json`: read from a saved file, or from running it here."""
+def exp_show_json(path: str | None, baseline: str) -> list:
+    """The revisions of `dvc exp show --json`: read from a saved file, or from running it here on the
+    baseline commit (`--rev`), whose experiments are the study's."""
     import subprocess
 
     if path:
         text = Path(path).read_text()
     else:
-        done = subprocess.run(["dvc", "exp", "show", "--json"], capture_output=True, text=True)
+        done = subprocess.run(["dvc", "exp", "show", "--json", "--rev", baseline], capture_output=True, text=True)
         if done.returncode != 0:
             raise ValueError(f"dvc exp show --json failed: {done.stderr.strip().splitlines()[-1:]}")
         text = done.stdout
