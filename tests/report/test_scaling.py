@@ -137,6 +137,32 @@ def test_the_verb_writes_table_and_figure_from_a_saved_json_and_refuses_other_js
                            "--experiment", "broken"], capture_output=True, text=True)
     assert done.returncode == 2 and len(done.stderr.strip().splitlines()) == 1, done.stderr
     assert "broken failed" in done.stderr and not (tmp_path / "r3").exists()
-    with pytest.raises(ValueError, match="scripts/scaling"):
+    # A baseline whose commit lacks the detail files (here: no commit at all): one line naming both.
+    with pytest.raises(ValueError, match=f"experiment commit {BASE[:7]} has no reports/metrics/train_ddm"):
         write_scaling([{"rev": BASE, "data": {"params": {}}}], ["cloth"], tmp_path / "r2", "x", BASE, [])
     assert not (tmp_path / "r2").exists()
+
+
+def test_detail_files_that_dvc_does_not_list_are_read_from_each_experiments_commit(tmp_path, monkeypatch):
+    """The study's DVC metrics are the headline files only, so `dvc exp show` lists no train or evaluate
+    detail file: the collector reads them from each experiment's commit (they are git-tracked outputs)."""
+    git = lambda *a: subprocess.run(["git", *a], cwd=tmp_path, check=True, capture_output=True,  # noqa: E731
+                                    text=True).stdout.strip()
+    git("init", "-q")
+    revs = {}
+    for subset in (0.5, 1.0):
+        for path, content in _metrics(subset).items():
+            (tmp_path / path).parent.mkdir(parents=True, exist_ok=True)
+            (tmp_path / path).write_text(json.dumps(content["data"]))
+        git("add", "-A")
+        git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", f"subset {subset}")
+        revs[subset] = git("rev-parse", "HEAD")
+    base = _state(revs[1.0], 1.0)
+    base["data"]["metrics"] = {}
+    half = _state(revs[0.5], 0.5, "scale-0.5")
+    half["data"]["metrics"] = {}
+    base["experiments"] = [{"name": "scale-0.5", "executor": None, "revs": [half]}]
+    monkeypatch.chdir(tmp_path)
+    c = collect(select([base], revs[1.0], ["scale-0.5"]), ["cloth"])
+    assert [p.size for p in c["cloth"]["dynamics"]["ddm"]] == [400, 800]
+    assert c["cloth"]["perception"]["dpm"][0].mean == pytest.approx(9000.0 * 50 ** -0.4)

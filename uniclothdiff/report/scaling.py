@@ -79,7 +79,7 @@ def _outcome(runs: list[tuple[str | None, dict]]) -> tuple[dict | None, str]:
     failed (DVC's error), or finished more than once under this baseline."""
     done = [s for state, s in runs if state in (None, "success") and s.get("data") and not s.get("error")]
     if len(done) == 1:
-        return done[0]["data"], ""
+        return {**done[0]["data"], "rev": done[0].get("rev")}, ""
     if done:
         return None, f"finished {len(done)} times"
     if not runs:
@@ -96,7 +96,7 @@ def select(exp_show: list, baseline: str, names: list[str]) -> list[tuple[str, d
     in one line naming every expected experiment that is missing, unfinished or failed."""
     entry = _baseline(exp_show, baseline)
     runs = _runs(entry)
-    out, bad = [(entry.get("name") or entry["rev"][:7], entry["data"])], []
+    out, bad = [(entry.get("name") or entry["rev"][:7], {**entry["data"], "rev": entry.get("rev")})], []
     for name in names:
         data, why = _outcome(runs.get(name, []))
         if data is None:
@@ -114,6 +114,22 @@ def _file(data: dict, kind: str, path: str) -> dict | None:
     return ((data.get(kind) or {}).get(path) or {}).get("data")
 
 
+def _detail(data: dict, path: str) -> dict | None:
+    """A metric file of an experiment: from `dvc exp show` where it lists it, else from the experiment's
+    commit. The study's DVC metrics are the headline files only; the train and evaluate stages' detail files
+    are git-tracked outputs, committed with every experiment. A commit that lacks the file is an error naming
+    both, never a silently missing point."""
+    shown = _file(data, "metrics", path)
+    if shown is not None or not data.get("rev"):
+        return shown
+    import subprocess
+
+    done = subprocess.run(["git", "show", f"{data['rev']}:{path}"], capture_output=True, text=True)
+    if done.returncode != 0:
+        raise ValueError(f"experiment commit {data['rev'][:7]} has no {path} (did its evaluate and train stages run?)")
+    return json.loads(done.stdout)
+
+
 def collect(experiments: list[tuple[str, dict]], garments: list[str]) -> dict:
     """{garment: {family: {method: [Point, ...] sorted by size}}} from the (name, data) of the experiments
     (select) that have them.
@@ -127,8 +143,8 @@ def collect(experiments: list[tuple[str, dict]], garments: list[str]) -> dict:
         subset = float(params.get("train_subset", 1.0))
         for g in garments:
             for family, table, methods, train_file, count_key, _ in FAMILIES:
-                counts = _file(data, "metrics", f"reports/metrics/{train_file.format(g=g)}.json") or {}
-                metrics = _file(data, "metrics", f"reports/metrics/{g}/{table}.json") or {}
+                counts = _detail(data, f"reports/metrics/{train_file.format(g=g)}.json") or {}
+                metrics = _detail(data, f"reports/metrics/{g}/{table}.json") or {}
                 size = counts.get(count_key)
                 if not size or (g, family, size) in seen:
                     continue
