@@ -28,11 +28,12 @@ def test_a_long_sleeve_garment_runs_from_assets_to_the_report(finished_study):
     ran = stages_run(finished_study.first_repro)
     for stage in ("assets", f"simulate@{g}", f"fuse@{g}", f"train_dpm@{g}-diffusion", f"train_dpm@{g}-regression",
                   f"train_ddm@{g}-diffusion", f"train_ddm@{g}-regression", f"train_gnn@{g}",
-                  f"train_template_fit@{g}", f"evaluate@{g}", f"plan@{g}", "deploy", "report"):
+                  f"train_template_fit@{g}", f"evaluate@{g}", f"plan@{g}", f"headline@{g}", "deploy", "report"):
         assert stage in ran, stage
     metrics = project / "reports" / "metrics" / g
     assert json.loads((metrics / "dynamics_gt.json").read_text())["horizon"] >= 1
     assert (metrics / "plan.json").exists()
+    assert json.loads((metrics / "headline.json").read_text())["fold"]["ddm+dpm"]["trials"] >= 1
     assert f"| {g} |" in (project / "reports" / "tables.md").read_text()
     bundle = json.loads((project / "models" / "bundle" / "manifest.json").read_text())
     assert list(bundle["garments"]) == list(GARMENTS)
@@ -217,13 +218,15 @@ def test_changing_the_ddm_learning_rate_retrains_only_the_ddms(study_copy):
     assert _out_of_date(study_copy) == ddms | {"deploy", "report"}  # deploy and the report read the ddm section
     ran = stages_run(run(["dvc", "repro", "evaluate@cloth"], study_copy))
     assert ran == {"train_ddm@cloth-diffusion", "train_ddm@cloth-regression", "evaluate@cloth"}
-    assert _out_of_date(study_copy) == (ddms - ran) | (DOWNSTREAM - ran)
+    # headline@cloth reads evaluate@cloth's new metric files.
+    assert _out_of_date(study_copy) == (ddms - ran) | (DOWNSTREAM - ran) | {"headline@cloth"}
 
 
 def test_an_inference_knob_reruns_only_evaluation_planning_and_what_follows(study_copy):
     out = run(["dvc", "exp", "run", "-S", "ddm.commit=1", "evaluate@cloth"], study_copy)
     assert stages_run(out) == {"evaluate@cloth"}
-    assert _out_of_date(study_copy) == {"evaluate@long-sleeve", "plan@cloth", "plan@long-sleeve", "deploy", "report"}
+    assert _out_of_date(study_copy) == {"evaluate@long-sleeve", "plan@cloth", "plan@long-sleeve", "headline@cloth",
+                                        "deploy", "report"}
 
 
 def test_a_diffusion_recipe_change_retrains_no_regression_dpm(study_copy):
