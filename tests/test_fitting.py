@@ -325,7 +325,7 @@ def test_the_regression_variant_reads_its_own_loss_and_saves_no_diffusion_recipe
 
 def test_a_training_steps_flops_are_its_matmuls_forward_and_backward():
     """fitting.step_flops: for y = x W (no bias) on B items, forward 2*B*in*out and the weight's gradient as
-    many again (the input needs none), scaled to the batch when the dataset is smaller; the network and
+    many again (the input needs none), counted on one item and scaled to the batch; the network and
     torch's global RNG are untouched."""
     from uniclothdiff.train.fitting import step_flops
 
@@ -337,6 +337,6 @@ def test_a_training_steps_flops_are_its_matmuls_forward_and_backward():
 
     before, state = torch.random.get_rng_state(), {k: v.clone() for k, v in net.state_dict().items()}
     assert step_flops(net, data, loss, 4, seed=0) == 2 * (2 * 4 * 4 * 3)
-    assert step_flops(net, data, loss, 12, seed=0) == 2 * (2 * 12 * 4 * 3)  # 6 items, counted for 12
+    assert step_flops(net, data, loss, 12, seed=0) == 2 * (2 * 12 * 4 * 3)  # counted on one item, scaled
     assert torch.equal(torch.random.get_rng_state(), before) and net.weight.grad is None
     assert all(torch.equal(v, state[k]) for k, v in net.state_dict().items())

@@ -85,3 +85,23 @@ def test_a_checkpoint_that_lost_its_best_weights_is_not_resumed_silently(tmp_pat
     with pytest.raises(CheckpointError, match=BEST_FILE):
         train(h.make_model(), h.Regression(), h.mse, cfg, out, val_fn=Scores(), select="score")
     shutil.rmtree(out)
+
+
+def test_a_resume_under_another_selection_key_or_validation_cadence_is_refused(tmp_path, monkeypatch):
+    """What chooses the checkpoint is part of the run: a checkpoint selected by one key, or validated every
+    10 steps, does not resume a run that selects by another key or validates every 5."""
+    monkeypatch.chdir(tmp_path)
+    cfg = h.config(steps=40, checkpoint_every=10, val_every=10)
+    out = tmp_path / "out"
+    train(h.make_model(), h.Regression(), h.mse, cfg, out, val_fn=Scores(), stop_after=20, select="score")
+    with pytest.raises(CheckpointError, match="selected by 'score', this run by 'mse'"):
+        train(h.make_model(), h.Regression(), h.mse, cfg, out, val_fn=Scores(), select="mse")
+    with pytest.raises(CheckpointError, match="val_every: 10 -> 5"):
+        train(h.make_model(), h.Regression(), h.mse, h.config(steps=40, checkpoint_every=10, val_every=5), out,
+              val_fn=Scores(), select="score")
+    # Without a selection the cadence is free, as before.
+    plain = tmp_path / "plain"
+    train(h.make_model(), h.Regression(), h.mse, cfg, plain, val_fn=Scores(), stop_after=20)
+    res = train(h.make_model(), h.Regression(), h.mse, h.config(steps=40, checkpoint_every=10, val_every=5), plain,
+                val_fn=Scores())
+    assert res.resumed_from == 20

@@ -12,6 +12,7 @@ import numpy as np
 import torch
 
 from .episodes import read_episodes
+from .npz import read_manifest
 from .observations import read_observations
 
 
@@ -158,7 +159,13 @@ def perception_splits(fuse_dir, val_fraction: float, augment: PerceptionAugment,
     states = [o for o in obs if o.source == "perception"]
     moving = [o for o in obs if o.source == "manipulation" and o.split == "train"]
     train_idx, val_idx = split_train_val([o.index for o in states if o.split == "train"], val_fraction, train_subset)
-    ep_train, ep_val = split_train_val([o.index for o in moving], val_fraction, train_subset)
+    # Split on every training episode (the fuse manifest's list), not on those whose frames were fused: a
+    # dropped observation must not move the boundary between the dynamics models' training and validation.
+    episodes = read_manifest(fuse_dir, verify=False).get("train_episodes") if moving else []
+    if moving and episodes is None:
+        raise ValueError(f"{fuse_dir}/manifest.json lists no train_episodes (a fuse output from before "
+                         f"fuse.manipulation_frames: rerun the fuse stage)")
+    ep_train, ep_val = split_train_val(episodes, val_fraction, train_subset)
     train = PerceptionPairs([o for o in states if o.split == "train" and o.index in train_idx]
                             + [o for o in moving if o.index in ep_train], augment=augment)
     pick = lambda keep: PerceptionPairs(keep, train.stats) if keep else None  # noqa: E731

@@ -144,7 +144,10 @@ def fuse_garment(params, garment: str, template, sim_dir: Path, out_dir: Path) -
     results = flows.map_items(run_fuse_job, jobs, workers=compute.workers, dask_address=compute.dask_address,
                               retries=compute.retries, desc=f"fuse {garment}")
     manifest = {"garment": garment, "seed": params.seed, "observation_shards": [], "sha256": {}, "rejected": [],
-                "failed": [], "simulate_manifest_sha256": sha256_file(sim_dir / "manifest.json")}
+                "failed": [], "simulate_manifest_sha256": sha256_file(sim_dir / "manifest.json"),
+                # Every training episode, fused or not: the perception models split mid-manipulation frames
+                # by the dynamics models' episode split, which a dropped observation must not shift.
+                "train_episodes": sorted(e.index for e in read_episodes(sim_dir) if e.split == "train")}
     with publishing(out_dir, manifest) as tmp:
         counts = {"observations": 0, "perception": 0, "episode": 0, "manipulation": 0, "self": 0, "external": 0,
                   "combined": 0}

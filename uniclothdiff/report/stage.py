@@ -129,7 +129,8 @@ def render_tables(params, results: dict, figure_paths: dict, reports: Path, data
         "",
         "Every model trains with the same loop (AdamW, warm-up and cosine decay, EMA weights) and keeps the "
         "checkpoint its validation scores best: a dynamics model by the rollout protocol above (mean of its true- "
-        "and perceived-history MSE), a perception model by the held-out MSE of one estimate per validation item. "
+        "and perceived-history MSE), a perception model by the held-out MSE of one estimate per validation item "
+        "(at most 32, evenly spaced). "
         "Every dynamics model is supervised on the same `ddm.future` frames after each history. FLOPs: one step's "
         "forward and backward as torch's flop counter counts them (matrix products, convolutions, attention), "
         "times the steps. Wall times are in [timings.md](timings.md).",

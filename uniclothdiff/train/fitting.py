@@ -19,6 +19,7 @@ import torch
 
 from .. import seeds
 from ..data.cases import room
+from ..data.episodes import read_episodes
 from ..data.npz import sha256_file, write_json
 from ..models.shape import edge_ratios, outside_share
 from ..registry import KINDS, kind_module
@@ -58,7 +59,7 @@ def vertex_mse_m2(pred: np.ndarray, truth: np.ndarray) -> float:
 def validate(perception: bool, predictor, dataset, batch: int = 16, generator_seed: int = 0, max_items: int = 32,
              template=None) -> dict:
     """Held-out per-vertex MSE (m^2) of one prediction per item (DDIM for diffusion variants), over the
-    dataset's windows (for dynamics models: the DDM's ddm.future steps, whatever the model trains on); for
+    dataset's windows (for dynamics models: the DDM's ddm.future steps, which every dynamics model trains on); for
     perception with the template, also the share of the estimates' edges outside models/shape.EDGE_RATIO_RANGE
     of their rest length (edges_outside, a fraction).
 
@@ -94,12 +95,13 @@ def validate(perception: bool, predictor, dataset, batch: int = 16, generator_se
 
 def step_flops(net, dataset, loss_fn, batch_size: int, seed: int) -> int:
     """FLOPs of one training step (forward and backward of the loss on batch_size items) as torch's flop
-    counter counts them: matrix products, convolutions and attention, not elementwise work. On a copy of the
-    network, from the dataset's first items, with torch's global RNG left as it was."""
+    counter counts them: matrix products, convolutions and attention, not elementwise work; counted on the
+    dataset's first item and scaled to the batch. On a copy of the network, with torch's global RNG left as
+    it was."""
     from torch.utils.data import default_collate
     from torch.utils.flop_counter import FlopCounterMode
 
-    n = min(batch_size, len(dataset))
+    n = 1  # matmul FLOPs grow linearly with the items: one item, scaled (a paper-scale batch would not fit)
     model = copy.deepcopy(net).train()
     with torch.random.fork_rng(devices=[]), FlopCounterMode(display=False) as counter:
         loss_fn(model, default_collate([dataset[i] for i in range(n)]), torch.Generator().manual_seed(seed)).backward()
@@ -141,6 +143,14 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     config = model_config(params, kind, garment, variant, template, hand)
     net = initial_net(params, kind, garment, variant, template, train_ds.stats)
     predictor = make_predictor(net, train_ds.stats, config, params, template)
+    horizon = params.evaluate.horizon.get(garment)
+    rollout = (not record.perception and val_ds is not None and horizon is not None
+               and hasattr(module, "rollout_validation") and room(val_ds.episodes, predictor.history) >= 1)
+    if rollout:  # the evaluate stage's protocol on the validation episodes, at the test's horizon
+        horizon = module.evaluated_horizon(read_episodes(data_dir, split="test"), predictor.history, horizon)
+    # Every model keeps the checkpoint its validation scores best: the rollout protocol's mean over true and
+    # perceived histories where there is one, else the held-out MSE of one prediction per item.
+    select = None if not val_ds else "rollout_mse_m2" if rollout else "mse_m2"
     # Each variant reads its own recipe only (dvc.yaml lists dpm/ddm.<variant> for it), and no inference knob.
     unread = {"commit"} | (set(record.train_variants) - {variant})
     fingerprint = {"kind": kind, "params": mp.model_dump(mode="json", exclude=unread), "seed": params.seed,
@@ -148,18 +158,14 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
                    "data": sha256_file(Path(data_dir) / "manifest.json"), "code": code_fingerprint(),
                    "perception": None if perception is None else
                    [sha256_file(Path(perception.dpm_dir) / "model.safetensors"),
-                    sha256_file(Path(perception.fuse_dir) / "manifest.json"), params.ddm.perceived_share]}
+                    sha256_file(Path(perception.fuse_dir) / "manifest.json"), params.ddm.perceived_share],
+                   "selection": [select, horizon if rollout else None]}  # what chooses the saved checkpoint
     if int(os.environ.get("RANK", "0")) == 0:
         _fresh_checkpoints(work_dir, fingerprint)
     loss = predictor.loss
     if getattr(train_ds, "augment", None):  # the DPM's augmentation draws from the step's generator
         loss = lambda n, batch, gen: predictor.loss(n, train_ds.augment_batch(batch, gen), gen)  # noqa: E731
     wrap = lambda n: make_predictor(n, train_ds.stats, config)  # noqa: E731
-    horizon = params.evaluate.horizon.get(garment)
-    rollout = (not record.perception and val_ds is not None and horizon is not None
-               and hasattr(module, "rollout_validation") and room(val_ds.episodes, predictor.history) >= 1)
-    if rollout:  # the evaluate stage's protocol on the validation episodes, at the test's horizon
-        horizon = module.evaluated_horizon(test_ds.episodes if test_ds else [], predictor.history, horizon)
 
     def val_fn(model) -> dict:
         scores = validate(record.perception, wrap(model), val_ds, template=template)
@@ -168,9 +174,6 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
                 wrap(model), val_ds.episodes, val_estimates, horizon, None, params.seed).items()})
         return scores
 
-    # Every model keeps the checkpoint its validation scores best: the rollout protocol's mean over true and
-    # perceived histories where there is one, else the held-out MSE of one prediction per item.
-    select = None if not val_ds else "rollout_mse_m2" if rollout else "mse_m2"
     flops = step_flops(net, train_ds, loss, mp.batch_size, params.seed)
     result = train(net, train_ds, loss, train_config(mp, params.seed), work_dir, val_fn=val_fn if val_ds else None,
                    live_dir=live_dir, select=select)

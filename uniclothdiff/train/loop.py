@@ -45,7 +45,8 @@ __all__ = ["CheckpointError", "TrainConfig", "TrainResult", "batch_indices", "de
            "load_weights", "lr_factor", "micro_batch_size", "save_weights", "train"]
 
 PRECISIONS = ("auto", "fp32", "bf16")
-# Changing these between a run and its resume cannot change the weights.
+# Changing these between a run and its resume cannot change the weights (val_every can change which checkpoint
+# a selection keeps, so it is free only without one: _check_resume).
 _RESUME_FREE = ("checkpoint_every", "log_every", "val_every")
 
 LossFn = Callable[[torch.nn.Module, Mapping[str, Any], torch.Generator], torch.Tensor]
@@ -226,10 +227,10 @@ def _config_json(cfg: TrainConfig) -> dict:
     return json.loads(json.dumps(dataclasses.asdict(cfg)))
 
 
-def _check_resume(state: dict, cfg: TrainConfig, folder: Path) -> None:
+def _check_resume(state: dict, cfg: TrainConfig, folder: Path, select: str | None = None) -> None:
     old, new = state["config"], _config_json(cfg)
-    changed = [f"{k}: {old.get(k)!r} -> {new[k]!r}" for k in new
-               if k not in _RESUME_FREE and old.get(k) != new[k]]
+    free = set(_RESUME_FREE) - ({"val_every"} if select else set())  # a selection depends on what was validated
+    changed = [f"{k}: {old.get(k)!r} -> {new[k]!r}" for k in new if k not in free and old.get(k) != new[k]]
     if changed:
         raise CheckpointError(f"{folder} was written with another config ({'; '.join(changed)}); "
                               f"use a new out_dir or delete the checkpoint")
@@ -281,7 +282,7 @@ def _train(model, dataset, loss_fn, cfg, out_dir, val_fn, live_dir, device, stop
     found = ckpt.find_checkpoint(out_dir)
     state = ckpt.read_training_state(found) if found else None
     if state is not None:
-        _check_resume(state, cfg, found)
+        _check_resume(state, cfg, found, select)
         ckpt.load_training(found, state, model=raw, ema=ema.model, optimizer=opt, scheduler=sched)
     start = int(state["step"]) if state else 0
     if dd.world > 1 and not _all_same(start, device):

@@ -2,8 +2,10 @@
 
 A Selection follows one key of the loop's validation (lower is better). The loop offers it every
 validation's scores with the EMA model; the first strictly lowest finite value wins (the first of equals).
-The weights and their {"step", "value"} travel in the checkpoint (checkpoint.BEST_FILE and state["best"]),
-so that a resumed run selects exactly what an uninterrupted one does.
+The weights and their {"key", "step", "value"} travel in the checkpoint (checkpoint.BEST_FILE and
+state["best"]), so that a resumed run selects exactly what an uninterrupted one does; a checkpoint selected
+by another key is refused, and so is one validated at other steps (loop._check_resume: with a selection,
+val_every is no longer free to change).
 """
 from __future__ import annotations
 
@@ -22,7 +24,7 @@ class Selection:
 
     def __init__(self, key: str):
         self.key = key
-        self.best: dict | None = None  # {"step", "value"}
+        self.best: dict | None = None  # {"key", "step", "value"}
         self.weights: dict[str, torch.Tensor] | None = None
 
     @classmethod
@@ -32,6 +34,9 @@ class Selection:
             return None
         out = cls(key)
         if state is not None and state.get("best"):
+            if state["best"].get("key") != key:
+                raise ckpt.CheckpointError(f"{folder} selected by {state['best'].get('key')!r}, this run by {key!r}; "
+                                           f"delete the checkpoint to start afresh")
             out.best, out.weights = dict(state["best"]), ckpt.read_best(folder, state)
         return out
 
@@ -41,7 +46,7 @@ class Selection:
             raise KeyError(f"select = {self.key!r}: not among the validation's keys {sorted(scores)}")
         value = float(scores[self.key])
         if math.isfinite(value) and (self.best is None or value < self.best["value"]):
-            self.best = {"step": step, "value": value}
+            self.best = {"key": self.key, "step": step, "value": value}
             self.weights = {k: v.detach().clone() for k, v in model.state_dict().items()}
 
     def chosen(self, model: torch.nn.Module, source: Path) -> torch.nn.Module:
