@@ -74,9 +74,13 @@ def test_baselines_are_trained_and_evaluate_writes_every_table(finished_study):
             assert all(row[m]["mean"] >= 0 for m in ("mse_mm2", "cd_mm", "emd_mm"))
         lines = (project / "reports" / "plots" / "cloth" / f"{key}.csv").read_text().splitlines()
         assert lines[0].startswith("step,") and len(lines) == 1 + table["horizon"]
+    # The study's DVC metrics are the headline files (the detail files above are outputs, not metrics).
     shown = json.JSONDecoder().raw_decode(run(["dvc", "metrics", "show", "--json"], project))[0]
+    files = {f for rev in shown.values() for f in rev["data"]}
+    assert files == {f"reports/metrics/{g}/headline.json" for g in GARMENTS}
     text = json.dumps(shown)
-    for name in ("perception.json", "dynamics_gt.json", "dynamics_perceived.json", "template_fit", "analytical"):
+    for name in ("gnn_over_ddm_gt", "transformer_over_ddm_perceived", "template_fit_over_dpm_perception",
+                 "no_motion_over_ddm_perceived", "ddm+dpm_minus_gnn+dpm", "emd_mm"):
         assert name in text
     # (The plots of the T-shirt, not in this scratch study's garments, are reported missing after the JSON.)
     plots = json.JSONDecoder().raw_decode(run(["dvc", "plots", "show", "--json"], project))[0]

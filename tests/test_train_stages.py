@@ -19,7 +19,7 @@ STAGES = {"train_dpm@cloth-diffusion": "dpm-cloth-diffusion", "train_ddm@cloth-d
 
 def test_a_forced_repro_of_every_train_stage_from_scratch_gives_the_studys_outputs(finished_study, study_copy):
     before = {s: lock_outs(finished_study.root, s) for s in STAGES}
-    assert all(any(p.endswith("/plots") for p in outs) for outs in before.values())
+    assert all(any(p.startswith("reports/live/") for p in outs) for outs in before.values())  # dvclive, whole
     assert not (study_copy / ".checkpoints").exists()  # a clone starts without the study's checkpoints
     out = run(["dvc", "repro", "-f", "-s", *STAGES], study_copy)
     assert all(f"Running stage '{s}'" in out for s in STAGES)
