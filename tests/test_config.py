@@ -182,7 +182,27 @@ def test_mid_manipulation_frames_need_one_validation_split_of_the_episodes():
     them alike (one val_fraction), or a dynamics validation episode would have trained the DPM."""
     d = default_params_dict()
     d["dpm"]["val_fraction"] = 0.2
+    d["fuse"]["manipulation_frames"] = 2
     with pytest.raises(ConfigError, match=r"fuse.manipulation_frames = 2 needs one val_fraction.*dpm.val_fraction = 0.2"):
+        parse_params(d)
+    d["fuse"]["manipulation_frames"] = {"cloth": 0, "tshirt": 1}  # one garment's frames are enough to need it
+    with pytest.raises(ConfigError, match=r"needs one val_fraction"):
         parse_params(d)
     d["fuse"]["manipulation_frames"] = 0
     assert parse_params(d).dpm.val_fraction == 0.2
+
+
+def test_mid_manipulation_frames_are_one_count_or_one_per_garment():
+    d = default_params_dict()
+    d["fuse"]["manipulation_frames"] = {"cloth": 2, "tshirt": 0}
+    fuse = parse_params(d).fuse
+    assert (fuse.manipulation_frames_of("cloth"), fuse.manipulation_frames_of("tshirt")) == (2, 0)
+    d["fuse"]["manipulation_frames"] = 3
+    assert parse_params(d).fuse.manipulation_frames_of("tshirt") == 3
+    d["fuse"]["manipulation_frames"] = {"cloth": 2}
+    with pytest.raises(ConfigError, match=r"manipulation_frames has no entry for garment 'tshirt'"):
+        parse_params(d)
+    d["fuse"]["manipulation_frames"] = {"cloth": 2, "tshirt": 101}
+    with pytest.raises(ConfigError, match=r"manipulation_frames.tshirt = 101 must be in \[0, 100\]"):
+        parse_params(d)
+

@@ -67,7 +67,8 @@ class StudyParams(Section):
         # Mid-manipulation frames of the training episodes train the perception models; every model splits
         # those episodes into training and validation by its own val_fraction, so the fractions must agree,
         # or a dynamics model's validation episode would have trained the DPM that estimates its histories.
-        if self.fuse.manipulation_frames:
+        counts = {g: self.fuse.manipulation_frames_of(g) for g in self.garments}  # a dict names every garment
+        if any(counts.values()):
             fractions = {kind: getattr(self, kind).val_fraction for kind in KINDS}
             if len(set(fractions.values())) > 1:
                 held = ", ".join(f"{k}.val_fraction = {v}" for k, v in fractions.items())

@@ -50,8 +50,9 @@ class FuseParams(Section):
     points: int = Field(..., ge=16, le=200_000)
     occlusion: OcclusionMix
     dynamics_first_frames: int = Field(..., ge=0, le=100, description="frames fused at the start of each episode (perceived histories)")
-    manipulation_frames: int = Field(..., ge=0, le=100, description="frames fused inside each training episode, "
-                                     "after its first frames: states in mid-manipulation the DPM trains on")
+    manipulation_frames: int | dict[str, int] = Field(..., description="frames fused inside each training "
+                                                      "episode, after its first frames: states in mid-manipulation "
+                                                      "the DPM trains on (one count, or one per garment)")
     observations_per_shard: int = Field(..., ge=1, le=100_000)
     workspace_min_m: tuple[float, float, float]
     workspace_max_m: tuple[float, float, float]
@@ -63,4 +64,18 @@ class FuseParams(Section):
         check_range(self.azimuth_deg, -360.0, 720.0, "azimuth_deg")
         check_range(self.dropout, 0.0, 0.9, "dropout")
         check_box(self.workspace_min_m, self.workspace_max_m, "workspace_min_m", "workspace_max_m")
+        counts = self.manipulation_frames
+        for key, n in (counts.items() if isinstance(counts, dict) else [(None, counts)]):
+            name = "manipulation_frames" + ("" if key is None else f".{key}")
+            if isinstance(n, bool) or not 0 <= n <= 100:
+                raise ValueError(f"{name} = {n} must be in [0, 100]")
         return self
+
+    def manipulation_frames_of(self, garment: str) -> int:
+        """The garment's count of mid-manipulation frames (the one count, or its entry)."""
+        counts = self.manipulation_frames
+        if not isinstance(counts, dict):
+            return counts
+        if garment not in counts:
+            raise ValueError(f"fuse.manipulation_frames has no entry for garment {garment!r} (has: {sorted(counts)})")
+        return counts[garment]

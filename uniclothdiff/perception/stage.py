@@ -115,14 +115,13 @@ def manipulation_frames(n_frames: int, first_frames: int, count: int) -> list[in
     return sorted({first_frames + round(k * span / count) for k in range(1, count + 1)})
 
 
-def states_to_observe(sim_dir: Path, first_frames: int, manipulation: int = 0) -> list[State]:
+def states_to_observe(sim_dir: Path, episodes: list, first_frames: int, manipulation: int = 0) -> list[State]:
     """Every perception state, then the first frames of every dynamics episode (each with its split), then
     `manipulation` frames inside each training episode (source "manipulation": states in mid-manipulation
     for the DPM; none of the first frames, whose estimates make the dynamics models' perceived histories,
     and none of a held-out episode)."""
     states = [State(s.positions, s.rigid_geometry, "perception", s.index, -1, s.split)
               for s in read_perception_states(sim_dir)]
-    episodes = list(read_episodes(sim_dir))
     for ep in episodes:
         for f in range(min(first_frames, len(ep.positions))):
             states.append(State(ep.positions[f], ep.rigid_geometry[f], "episode", ep.index, f, ep.split))
@@ -137,7 +136,8 @@ def fuse_garment(params, garment: str, template, sim_dir: Path, out_dir: Path) -
     """Fuse one garment's simulated states into observation shards in out_dir; returns the manifest."""
     fp, compute = params.fuse, params.compute
     t0 = time.time()
-    states = states_to_observe(sim_dir, fp.dynamics_first_frames, fp.manipulation_frames)
+    episodes = list(read_episodes(sim_dir))
+    states = states_to_observe(sim_dir, episodes, fp.dynamics_first_frames, fp.manipulation_frames_of(garment))
     per = fp.observations_per_shard
     jobs = [FuseJob(np.asarray(template.faces), fp, params.seed, garment,
                     tuple(states[a:a + per])) for a in range(0, len(states), per)]
@@ -147,7 +147,7 @@ def fuse_garment(params, garment: str, template, sim_dir: Path, out_dir: Path) -
                 "failed": [], "simulate_manifest_sha256": sha256_file(sim_dir / "manifest.json"),
                 # Every training episode, fused or not: the perception models split mid-manipulation frames
                 # by the dynamics models' episode split, which a dropped observation must not shift.
-                "train_episodes": sorted(e.index for e in read_episodes(sim_dir) if e.split == "train")}
+                "train_episodes": sorted(e.index for e in episodes if e.split == "train")}
     with publishing(out_dir, manifest) as tmp:
         counts = {"observations": 0, "perception": 0, "episode": 0, "manipulation": 0, "self": 0, "external": 0,
                   "combined": 0}
