@@ -341,6 +341,7 @@ stages:
       - ddm.val_fraction
       - ddm.history_noise_m
       - ddm.perceived_share
+      - dpm.track_steps
       - evaluate.horizon
       - ddm.${item.variant}
       - dynamics_prior
@@ -425,6 +426,7 @@ stages:
         - dynamics_prior
         - ddm.future
         - ddm.perceived_share
+        - dpm.track_steps
         - evaluate.horizon
         - simulate.embodiment
         - simulate.hand_radius_m
@@ -579,6 +581,7 @@ stages:
         - evaluate
         - simulate
         - ddm.commit
+        - dpm.track_steps
       outs:  # the detail metric files (the study's DVC metrics are headline@<garment>'s)
         - reports/metrics/${item}/perception.json:
             cache: false
@@ -671,6 +674,7 @@ stages:
         - simulate
         - fuse
         - ddm.commit
+        - dpm.track_steps
       outs:  # the detail metric files (the study's DVC metrics are headline@<garment>'s)
         - reports/metrics/${item}/plan.json:
             cache: false
@@ -759,6 +763,7 @@ stages:
       - garments
       - simulate
       - fuse
+      - dpm
       - plan
       - ddm
       - deploy

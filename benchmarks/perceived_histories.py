@@ -58,7 +58,8 @@ def main() -> None:
     history = max(p.history for p in dynamics.values())
     episodes = _pick(list(read_episodes(data / "simulate" / g, split="test")), ev.max_items)
     cases, _ = make_cases(episodes, history, ev.horizon[g])
-    estimated = perceived_histories(dpm, list(read_observations(data / "fuse" / g, split="test")), cases, seed)
+    estimated = perceived_histories(dpm, list(read_observations(data / "fuse" / g, split="test")), cases, seed,
+                                    params.dpm.track_steps)
     truth = np.stack([c.episode.positions[:c.start + 1] for c in cases])
     variants = {"raw": estimated, "last estimate repeated": repeated_last(estimated),
                 "true last state repeated": repeated_last(truth)}

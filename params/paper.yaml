@@ -100,6 +100,7 @@ dpm:                      # Diffusion Perception Model (and its regression ablat
               prediction: eps, weighting: uniform}
   regression: {loss: mse}   # the regression variant's (mse or l1)
   shape: {edge_weight: 0.0}   # the paper's loss has no shape term
+  track_steps: 0           # the paper estimates every frame alone (params.yaml tracks: decisions.md#tracked-estimates)
   augment: {rotate_z: false, jitter_m: 0.0, resample: false}   # training split only
   steps: 100000
   batch_size: 2048

@@ -103,6 +103,7 @@ dpm:                      # Diffusion Perception Model (and its regression ablat
               prediction: x0, weighting: uniform}   # eps | x0 | v; uniform | min_snr (x0: val MSE 2325 vs eps 5465 mm2)
   regression: {loss: mse}   # the regression variant's (mse or l1)
   shape: {edge_weight: 0.0}   # both variants: weight of the edge-strain term (models/shape.py); 1 costs 22-85% validation MSE (docs/decisions.md#dpm-shape)
+  track_steps: 2           # DDIM steps of a frame's estimate tracked from the frame before's (0: each alone; decisions.md#tracked-estimates)
   augment: {rotate_z: true, jitter_m: 0.002, resample: true}   # training split only; rotate_z turns within
                             # +-min(yaw_range_deg, 180/k - yaw_range_deg) for a k-fold symmetric template
   steps: 900               # repro: 2x the default

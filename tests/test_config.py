@@ -206,3 +206,15 @@ def test_mid_manipulation_frames_are_one_count_or_one_per_garment():
     with pytest.raises(ConfigError, match=r"manipulation_frames.tshirt = 101 must be in \[0, 100\]"):
         parse_params(d)
 
+
+def test_track_steps_run_fewer_sampler_steps_than_an_estimate_made_alone():
+    d = default_params_dict()
+    d["dpm"]["track_steps"] = d["dpm"]["diffusion"]["sample_steps"]
+    with pytest.raises(ConfigError, match=r"track_steps = 10 must be < diffusion.sample_steps = 10") as err:
+        parse_params(d)
+    assert "\n" not in str(err.value)
+    d["dpm"]["track_steps"] = -1
+    with pytest.raises(ConfigError, match=r"track_steps"):
+        parse_params(d)
+    d["dpm"]["track_steps"] = 0
+    assert parse_params(d).dpm.track_steps == 0

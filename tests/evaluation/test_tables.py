@@ -123,11 +123,11 @@ def test_perceived_histories_need_the_fused_first_frames_of_every_case():
     cases, _ = make_cases(eps, 2, 3)
     obs = [_observation(e.index, rng, "episode", f) for e in eps for f in range(2)]
     lookup = {o.points.tobytes(): o.positions for o in obs}
-    est = perceived_histories(_Shifted(lookup, 0.0), obs, cases, seed=0)
+    est = perceived_histories(_Shifted(lookup, 0.0), obs, cases, seed=0, track_steps=0)
     assert est.shape == (2, 2, V, 3)
     np.testing.assert_allclose(est[1, 0], obs[2].positions)
     with pytest.raises(ValueError, match="dynamics_first_frames >= 2"):
-        perceived_histories(_Shifted(lookup, 0.0), obs[:3], cases, seed=0)
+        perceived_histories(_Shifted(lookup, 0.0), obs[:3], cases, seed=0, track_steps=0)
 
 
 def test_scoring_many_items_on_every_core_gives_the_one_by_one_scores():

@@ -38,13 +38,14 @@ def linear_eps_fn(seed=0):
     return lambda x_t, t: x_t @ w.T.to(x_t.dtype) + b.to(x_t.dtype) * (t.to(x_t.dtype) / 1000).unsqueeze(-1)
 
 
-def expected_sample_std(schedule, timesteps, eta):
+def expected_sample_std(schedule, timesteps, eta, start_var=1.0):
     """Exact output std of DDIM with the Gaussian oracle: each step is affine in x_t plus independent noise.
 
     Coarse deterministic DDIM shrinks the variance of narrow data (Cauchy-Schwarz), so the target is
-    this recursion rather than S itself; it tends to S as the step count grows.
+    this recursion rather than S itself; it tends to S as the step count grows. start_var: the variance of
+    x at the first timestep (1 for pure noise).
     """
-    var = 1.0
+    var = start_var
     for i, t in enumerate(timesteps):
         t_prev = timesteps[i + 1] if i + 1 < len(timesteps) else -1
         a = schedule.alphas_cumprod[t].item()

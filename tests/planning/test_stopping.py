@@ -76,16 +76,24 @@ class World:
         self.grasp_vertex, self.grasped = -1, None
 
 
-def run_toy(monkeypatch, model, goal, stall_replans=3, scripted=8):
-    """run_trial on a toy model and world that the perception sees exactly (no simulator, no renderer)."""
+def run_toy(monkeypatch, model, goal, stall_replans=3, scripted=8, track_steps=0, looks=None):
+    """run_trial on a toy model and world that the perception sees exactly (no simulator, no renderer);
+    looks, a list, receives each estimate call's (guess, track_steps, estimate)."""
     params = parse_params(tiny_params_dict())
     params = params.model_copy(update={"plan": params.plan.model_copy(update={
-        "stall_replans": stall_replans, "success_emd_mm": 45.0, "step_budget_factor": 2.0})})
+        "stall_replans": stall_replans, "success_emd_mm": 45.0, "step_budget_factor": 2.0}),
+        "dpm": params.dpm.model_copy(update={"track_steps": track_steps})})
+
+    def estimate(perception, points, seed, guess=None, track_steps=0):
+        if looks is not None:
+            looks.append((None if guess is None else guess.copy(), track_steps, points.copy()))
+        return points
+
     world = World(model, GRID)
     monkeypatch.setattr(trials, "trial_goal", lambda *a: (goal, scripted, False))
     monkeypatch.setattr(trials, "initial_scene", lambda *a: world)
     monkeypatch.setattr(trials, "observe", lambda rng, x, *a: {"points": x.copy()})
-    monkeypatch.setattr(trials, "estimate", lambda perception, points, seed: points)
+    monkeypatch.setattr(trials, "estimate", estimate)
     template = SimpleNamespace(n_vertices=len(GRID), faces=np.zeros((0, 3), int))
     spec = trials.TrialSpec("pull", 0, "self", "ddm", "dpm")
     return trials.run_trial(spec, "cloth", template, params, None, model, config()), world
@@ -103,6 +111,15 @@ def test_a_trial_where_nothing_beats_staying_ends_as_a_stall_after_n_replans(mon
     r, world = run_toy(monkeypatch, Lift(), GRID + [0.08, 0.0, 0.0], stall_replans=4)
     assert r["stop"] == "stall" and r["steps"] == 4 and not r["success"]
     assert world.moves == 0 and r["emd_per_step_mm"] == [pytest.approx(80.0)] * 5  # held: nothing moved
+
+
+def test_every_estimate_after_the_first_is_tracked_from_the_one_before(monkeypatch):
+    looks = []
+    r, world = run_toy(monkeypatch, Shift(), GRID + [0.08, 0.0, 0.0], track_steps=1, looks=looks)
+    assert len(looks) == r["steps"] + 1 >= 3 and looks[0][0] is None and {k for _, k, _ in looks} == {1}
+    for (_, _, before), (guess, _, now) in zip(looks, looks[1:]):
+        np.testing.assert_array_equal(guess, before)  # each guess is the estimate just before
+        assert not np.array_equal(now, before)  # of a garment that moved since
 
 
 def test_the_stop_reasons_come_in_order():

@@ -24,7 +24,7 @@ def test_the_manifest_lists_every_file_with_its_hash_and_the_code_and_params_has
     assert m["code_sha256"] == code_fingerprint() and len(m["params_sha256"]) == 64 and m["garments"] == ["cloth"]
     assert "commit" not in m and "dirty" not in m
     params = json.loads((bundle_dir / "params.json").read_text())
-    assert set(params) == {"seed", "garments", "simulate", "fuse", "plan", "ddm", "deploy"}
+    assert set(params) == {"seed", "garments", "simulate", "fuse", "dpm", "plan", "ddm", "deploy"}
     assert params["plan"]["samples"] == study.params.plan.samples
     b = load_bundle(bundle_dir)
     assert b.bundle_id == m["bundle_id"] and b.plan == study.params.plan and b.deploy == study.params.deploy

@@ -65,3 +65,29 @@ def test_the_serving_thread_hands_freed_memory_back_once_the_queue_runs_dry(engi
     finally:
         stop.set()
         worker.join()
+
+
+def test_a_history_of_clouds_is_tracked_oldest_first_at_the_bundles_track_steps(engine, study, monkeypatch):
+    """Each cloud of the history is estimated from the state before it (a mesh state is its own guess), the
+    current observation from the last of them, the goal alone; all at the bundle's dpm.track_steps."""
+    import uniclothdiff.serve.engine as E
+
+    from dataclasses import replace
+
+    calls, real = [], E.dpm_estimate
+    engine = E.Engine(replace(engine.bundle, dpm=engine.bundle.dpm.model_copy(update={"track_steps": 2})))
+
+    def spy(dpm, pts, seed, guess=None, track_steps=0):
+        out = real(dpm, pts, seed, guess, track_steps)
+        calls.append((None if guess is None else np.asarray(guess).copy(), track_steps, out))
+        return out
+
+    monkeypatch.setattr(E, "dpm_estimate", spy)
+    body = {"garment": "cloth", "observation": {"points": study.cloud}, "goal": {"points": study.cloud},
+            "history": [{"points": study.cloud}, {"mesh": study.now}, {"points": study.cloud}], "align": False}
+    _plan(engine, body)
+    (g0, k0, e0), (g1, k1, e1), (g2, k2, e2), (g3, k3, _) = calls  # history 1 and 3, then current, then goal
+    assert g0 is None and {k0, k1, k2, k3} == {2}
+    np.testing.assert_array_equal(g1, study.now)  # the mesh before it
+    np.testing.assert_allclose(g2, e1)  # the current observation tracks the last history estimate
+    assert g3 is None  # the goal is no frame of the sequence

@@ -38,9 +38,10 @@ def _pick(items: list, max_items: int) -> list:
     return [items[i] for i in np.linspace(0, len(items) - 1, max_items).astype(int)]
 
 
-def perceived_histories(dpm, observations, cases, seed: int) -> np.ndarray:
-    """DPM estimates (B, start+1, V, 3) of each case's first frames, from the fused episode observations."""
-    return episode_estimates(dpm, observations, [c.episode for c in cases], cases[0].start + 1, seed)
+def perceived_histories(dpm, observations, cases, seed: int, track_steps: int) -> np.ndarray:
+    """DPM estimates (B, start+1, V, 3) of each case's first frames, from the fused episode observations
+    (tracked from frame to frame with track_steps > 0: dpm.track_steps)."""
+    return episode_estimates(dpm, observations, [c.episode for c in cases], cases[0].start + 1, seed, track_steps)
 
 
 def _curves_csv(curves: dict) -> str:
@@ -106,7 +107,7 @@ def evaluate_garment(params, garment: str, template, sim_dir: Path, fuse_dir: Pa
     grasp, actions = case_arrays(cases)
     tables, curves = {}, {}
     gt_hist = np.stack([c.episode.positions[:c.start + 1] for c in cases])
-    est_hist = perceived_histories(perception["dpm"], observations, cases, seed)
+    est_hist = perceived_histories(perception["dpm"], observations, cases, seed, params.dpm.track_steps)
     for key, hist in (("dynamics_gt", gt_hist), ("dynamics_perceived", est_hist)):
         rollouts = {name: model(hist, grasp, actions) for name, model in models.items()}
         if key == "dynamics_perceived":

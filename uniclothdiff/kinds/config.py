@@ -20,6 +20,16 @@ class ModelTrainParams(TrainParams):
 class DPMParams(ModelTrainParams):
     augment: AugmentParams
     shape: ShapeParams
+    track_steps: int = Field(..., ge=0, description="sampler steps of an estimate tracked from the one of the "
+                             "frame before (perceived histories, closed-loop trials, the service); 0: every "
+                             "frame estimated alone")
+
+    @model_validator(mode="after")
+    def _track_fits(self):
+        if self.track_steps >= self.diffusion.sample_steps:
+            raise ValueError(f"track_steps = {self.track_steps} must be < diffusion.sample_steps = "
+                             f"{self.diffusion.sample_steps} (0 estimates every frame alone)")
+        return self
 
 
 class DDMParams(ModelTrainParams):

@@ -1,8 +1,8 @@
 """What the dynamics kinds (ddm, gnn) take from perception: the DPM's estimates of the episodes' first frames.
 
 The fuse stage observes the first fuse.dynamics_first_frames frames of every episode. The DPM (the
-garment's diffusion model, trained on perception states only, so these frames are new to it) estimates
-them; the estimates of the training episodes minus the truth are the pool of error histories that
+garment's diffusion model, which never trains on these frames) estimates them as a robot would, each
+tracked from the one before at dpm.track_steps; the estimates of the training episodes minus the truth are the pool of error histories that
 perceived-input training draws from (data/perceived.py), and those of the validation episodes are the
 perceived half of the validation: the evaluate stage's protocol (every episode rolled out from frame H-1
 over the test's horizon, from the true and from the perceived history) on the validation split.
@@ -13,22 +13,22 @@ import numpy as np
 
 from ..data.cases import case_arrays, make_cases, room
 from ..data.perceived import PerceivedErrors
-from ..models.predictors import estimates
+from ..models.predictors import sequence_estimates
 from ..models.rollouts import LearnedDynamics, no_motion
 
 
-def episode_estimates(dpm, observations, episodes, frames: int, seed: int) -> np.ndarray:
+def episode_estimates(dpm, observations, episodes, frames: int, seed: int, track_steps: int) -> np.ndarray:
     """DPM estimates (E, frames, V, 3) of the first `frames` frames of each episode, from the fused episode
-    observations (one generator of the seed over the clouds in episode, then frame order)."""
+    observations: each frame alone (track_steps 0) or tracked from the episode's estimate of the frame
+    before (dpm.track_steps; models/predictors.sequence_estimates)."""
     episodes = list(episodes)
     by_key = {(o.index, o.frame): o for o in observations if o.source == "episode"}
     missing = [(e.index, f) for e in episodes for f in range(frames) if (e.index, f) not in by_key]
     if missing:
         raise ValueError(f"fuse output lacks episode {missing[0][0]} frame {missing[0][1]}: perceived histories "
                          f"need fuse.dynamics_first_frames >= {frames}")
-    clouds = np.stack([by_key[(e.index, f)].points for e in episodes for f in range(frames)])
-    est = estimates(dpm, clouds, samples=1, seed=seed)[0]
-    return est.reshape(len(episodes), frames, *est.shape[1:])
+    clouds = np.stack([[by_key[(e.index, f)].points for f in range(frames)] for e in episodes])
+    return sequence_estimates(dpm, clouds, seed, track_steps)
 
 
 def error_histories(estimated: np.ndarray, episodes) -> np.ndarray:
@@ -42,7 +42,7 @@ def use_perceived(params, history: int, dpm, observations, train_ds, val_ds) -> 
     windows draw from the training episodes' errors for a share ddm.perceived_share of their histories
     (data/perceived.py); returns the validation episodes' estimates (None without validation episodes)."""
     episodes = list(train_ds.episodes) + (list(val_ds.episodes) if val_ds else [])
-    est = episode_estimates(dpm, observations, episodes, history, params.seed)
+    est = episode_estimates(dpm, observations, episodes, history, params.seed, params.dpm.track_steps)
     n = len(train_ds.episodes)
     train_ds.use_perceived(PerceivedErrors(error_histories(est[:n], train_ds.episodes), params.ddm.perceived_share,
                                            params.dynamics_prior.height))

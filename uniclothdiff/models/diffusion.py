@@ -236,15 +236,33 @@ def ddpm_sample(eps_fn: EpsFn, schedule: NoiseSchedule, shape, generator: torch.
 @torch.no_grad()
 def ddim_sample(eps_fn: EpsFn, schedule: NoiseSchedule, shape, steps: int = 10, eta: float = 0.0,
                 generator: torch.Generator | None = None, device=None, clip_x0: float | None = None,
-                x_T: torch.Tensor | None = None) -> torch.Tensor:
-    """DDIM sampling over ``steps`` evenly spaced timesteps; eta = 0 deterministic, eta = 1 over all steps is DDPM."""
+                x_T: torch.Tensor | None = None, last: int | None = None) -> torch.Tensor:
+    """DDIM sampling over ``steps`` evenly spaced timesteps; eta = 0 deterministic, eta = 1 over all steps is DDPM.
+
+    last: run only the last ``last`` of those steps, from x_T taken as a sample at the first of them
+    (ddim_timesteps(...)[-last]; warm_start makes one from a guess); None runs them all.
+    """
     if not 0.0 <= eta <= 1.0:
         raise ValueError(f"eta must be in [0, 1], got {eta}")
     x, device = _init_x(shape, generator, device, x_T)
     ts = ddim_timesteps(schedule.steps, steps)
+    if last is not None:
+        if not 1 <= last <= len(ts) or x_T is None:
+            raise ValueError(f"last = {last}: must be in [1, {len(ts)}] with a given x_T")
+        ts = ts[-last:]
     for i, t in enumerate(ts):
         t_prev = ts[i + 1] if i + 1 < len(ts) else -1
         stochastic = eta > 0 and t_prev >= 0
         noise = torch.randn(x.shape, generator=generator, device=device, dtype=x.dtype) if stochastic else None
         x = ddim_step(eps_fn, schedule, x, t, t_prev, eta, noise, clip_x0)
     return x
+
+
+def warm_start(schedule: NoiseSchedule, guess: torch.Tensor, steps: int, last: int,
+               generator: torch.Generator | None = None) -> torch.Tensor:
+    """x_t for ddim_sample(..., x_T=..., last=last): the guess (an estimate of x0, such as the previous
+    frame's) noised to the first timestep of the last `last` DDIM steps (SDEdit, Meng et al. 2022): the
+    sampler keeps the guess's coarse shape and redraws its detail from the condition."""
+    t = ddim_timesteps(schedule.steps, steps)[-last]
+    noise = torch.randn(guess.shape, generator=generator, device=guess.device, dtype=guess.dtype)
+    return schedule.q_sample(guess, torch.full((guess.shape[0],), t, device=guess.device), noise)

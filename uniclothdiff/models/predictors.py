@@ -16,7 +16,7 @@ import torch
 from ..data.datasets import DynamicsPrior, DynamicsStats, PerceptionStats, grasp_masks, history_centre
 from .config import DiffusionParams
 from .diffusion import (PREDICTIONS, NoiseSchedule, as_eps_fn, ddim_sample, ddpm_sample, diffusion_loss,
-                        weighted_mean)
+                        warm_start, weighted_mean)
 
 # Elementwise losses of the regression variant (params: dpm/ddm.regression.loss), averaged by weighted_mean.
 REGRESSION_LOSSES = {"mse": lambda out, target: (out - target) ** 2, "l1": lambda out, target: (out - target).abs()}
@@ -80,17 +80,26 @@ class Diffusion:
         return diffusion_loss(model_fn, self.schedule, x0, generator, self.prediction, self.weighting,
                               x0_penalty=penalty, weight=weight)
 
-    def sample(self, model_fn, shape, sample_steps, eta, generator, device, clip_x0):
-        return _sample(as_eps_fn(model_fn, self.schedule, self.prediction), self.schedule, shape,
-                       sample_steps or self.sample_steps, self.eta if eta is None else eta, generator, device,
-                       clip_x0)
+    def sample(self, model_fn, shape, sample_steps, eta, generator, device, clip_x0, guess=None, last=None):
+        """Samples of the given shape; with a guess (an x0 of that shape) and last, the last `last` DDIM
+        steps from the guess noised to the first of them (diffusion.warm_start)."""
+        eps_fn = as_eps_fn(model_fn, self.schedule, self.prediction)
+        steps, eta = sample_steps or self.sample_steps, self.eta if eta is None else eta
+        if guess is None:
+            return _sample(eps_fn, self.schedule, shape, steps, eta, generator, device, clip_x0)
+        x_t = warm_start(self.schedule, guess, steps, last, generator)
+        return ddim_sample(eps_fn, self.schedule, shape, steps=steps, eta=eta, generator=generator, device=device,
+                           clip_x0=clip_x0, x_T=x_t, last=last)
 
-    def predict(self, denoiser, shape, samples, sample_steps, eta, generator, device, clip_x0):
+    def predict(self, denoiser, shape, samples, sample_steps, eta, generator, device, clip_x0, guess=None,
+                last=None):
         """(samples, *shape) draws; denoiser(copies) is the network as a function of (x, t) for that many
-        copies of the batch."""
+        copies of the batch; guess (*shape), if given, warm-starts every sample's last `last` steps."""
         b = shape[0]
+        if guess is not None:
+            guess = guess.repeat(samples, *([1] * (guess.dim() - 1)))
         return self.sample(denoiser(samples), (samples * b, *shape[1:]), sample_steps, eta, generator, device,
-                           clip_x0).unflatten(0, (samples, b))
+                           clip_x0, guess, last).unflatten(0, (samples, b))
 
 
 class Regression:
@@ -110,8 +119,9 @@ class Regression:
         out = model_fn(torch.zeros_like(target), target.new_zeros(len(target)))
         return weighted_mean(self.fn(out, target), weight) + (0.0 if penalty is None else penalty(out).mean())
 
-    def predict(self, denoiser, shape, samples, sample_steps, eta, generator, device, clip_x0):
-        """(1, *shape): the one prediction."""
+    def predict(self, denoiser, shape, samples, sample_steps, eta, generator, device, clip_x0, guess=None,
+                last=None):
+        """(1, *shape): the one prediction (a guess has no sampler to start: it is not used)."""
         return denoiser(1)(torch.zeros(shape, device=device), torch.zeros(shape[0], device=device))[None]
 
 
@@ -146,24 +156,44 @@ class PerceptionPredictor:
 
     @torch.no_grad()
     def predict(self, points_world: torch.Tensor, samples: int = 1, generator=None, sample_steps=None,
-                eta=None) -> torch.Tensor:
-        """Mesh vertices (S, B, V, 3) in metres for fused clouds (B, N, 3) in metres (S = 1 for regression)."""
+                eta=None, guess: torch.Tensor | None = None, track_steps: int = 0) -> torch.Tensor:
+        """Mesh vertices (S, B, V, 3) in metres for fused clouds (B, N, 3) in metres (S = 1 for regression).
+
+        guess (B, V, 3) in metres (an estimate of the same garment a moment before) and track_steps > 0: the
+        diffusion variant runs only its last track_steps sampler steps, from the guess noised to the first
+        of them, so that the estimate keeps the guess's coarse shape (diffusion.warm_start); without them,
+        or for the regression variant, the estimate is made from the cloud alone.
+        """
         self.net.eval()
         centre = points_world.mean(dim=1, keepdim=True)
         pts = (points_world - centre) / self.stats.pos_scale
         b, v = pts.shape[0], self.net.tokenizer.patch_of_vertex.shape[0]
         denoiser = lambda copies: (lambda x, t, rep=pts.repeat(copies, 1, 1): self.net(x, t, rep))  # noqa: E731
-        out = self.objective.predict(denoiser, (b, v, 3), samples, sample_steps, eta, generator, pts.device, CLIP_X0)
+        start = dict(guess=(guess.to(pts) - centre) / self.stats.pos_scale, last=track_steps) \
+            if guess is not None and track_steps else {}
+        out = self.objective.predict(denoiser, (b, v, 3), samples, sample_steps, eta, generator, pts.device, CLIP_X0,
+                                     **start)
         return out * self.stats.pos_scale + centre[None]
 
 
+def _tracked(predictor, guess, track_steps: int) -> dict:
+    """predict's keywords for a warm start from guess (world, (B, V, 3) array or None): none where there is
+    no guess, no tracking, or no sampler to start (regression, template fit)."""
+    if guess is None or not track_steps or not getattr(predictor, "stochastic", False):
+        return {}
+    return {"guess": torch.as_tensor(np.asarray(guess, np.float32)), "track_steps": track_steps}
+
+
 @torch.no_grad()
-def estimate(perception, observation_points: np.ndarray, seed: int) -> np.ndarray:
+def estimate(perception, observation_points: np.ndarray, seed: int, guess: np.ndarray | None = None,
+             track_steps: int = 0) -> np.ndarray:
     """One mesh estimate (V, 3) of a fused cloud (first sample for a diffusion model), as the closed-loop
-    trials and the service make it."""
+    trials and the service make it; with guess (V, 3), the previous estimate of the same garment, and
+    track_steps > 0, tracked from it (PerceptionPredictor.predict)."""
     g = torch.Generator().manual_seed(seed)
     points = torch.from_numpy(observation_points[None].astype(np.float32))
-    return perception.predict(points, generator=g)[0, 0].numpy()
+    start = _tracked(perception, None if guess is None else guess[None], track_steps)
+    return perception.predict(points, generator=g, **start)[0, 0].numpy()
 
 
 @torch.no_grad()
@@ -175,6 +205,33 @@ def estimates(predictor, clouds: np.ndarray, samples: int = 1, seed: int = 0, ba
     out = [predictor.predict(torch.from_numpy(np.ascontiguousarray(clouds[a:a + batch])), samples=s,
                              generator=g).numpy() for a in range(0, len(clouds), batch)]
     return np.concatenate(out, axis=1)
+
+
+@torch.no_grad()
+def sequence_estimates(predictor, clouds: np.ndarray, seed: int = 0, track_steps: int = 0,
+                       batch: int = 16) -> np.ndarray:
+    """Mesh estimates (E, F, V, 3) of E sequences of F fused clouds (E, F, P, 3), in metres: the frames of an
+    episode as a robot sees them, one sample each.
+
+    track_steps 0 (or a model with no sampler): every cloud estimated alone, exactly estimates() of the
+    clouds in sequence, then frame, order. track_steps > 0: each sequence's first frame alone, every later
+    frame tracked from the sequence's estimate of the frame before (PerceptionPredictor.predict), so that
+    consecutive estimates share their error and the velocity between them is the garment's; one generator
+    of the seed over frames in order, sequences in order within a frame.
+    """
+    e, f = clouds.shape[:2]
+    if not track_steps or not predictor.stochastic:
+        flat = estimates(predictor, clouds.reshape(e * f, *clouds.shape[2:]), 1, seed, batch)[0]
+        return flat.reshape(e, f, *flat.shape[1:])
+    g = torch.Generator().manual_seed(seed)
+    frames, prev = [], None
+    for k in range(f):
+        parts = [predictor.predict(torch.from_numpy(np.ascontiguousarray(clouds[a:a + batch, k])), generator=g,
+                                   **_tracked(predictor, None if prev is None else prev[a:a + batch], track_steps)
+                                   )[0].numpy() for a in range(0, e, batch)]
+        prev = np.concatenate(parts)
+        frames.append(prev)
+    return np.stack(frames, axis=1)
 
 
 class DynamicsPredictor:

@@ -3,7 +3,8 @@
 A trial's initial state is a seeded flat drop on the table; its goal is made by running the
 task's scripted moves from that same state (planning/tasks.py). Each step renders and fuses an
 observation of the true state (the fuse stage's sensor model, with the trial's occlusion
-setting), estimates the mesh with the perception model, replans from the last H estimates and
+setting), estimates the mesh with the perception model (tracked from its last estimate at
+`dpm.track_steps`, as the perceived histories are made), replans from the last H estimates and
 executes the first action; it keeps the held vertex until its estimate is within
 `plan.regrasp_m` of its goal, then samples a new grasp. A replan that chose the hold (planner.py)
 executes no move: the end effector stays, with whatever it holds.
@@ -100,9 +101,10 @@ def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynam
     planner = Planner(dynamics, planner_config, template.n_vertices)
     faces = np.asarray(template.faces)
 
-    def look() -> np.ndarray:
+    def look(guess=None) -> np.ndarray:
+        """An estimate of the scene now, tracked from the last one (guess) at dpm.track_steps."""
         obs = observe(rng, scene.x, faces, scene.world.geometry(), params.fuse, spec.occlusion)
-        return estimate(perception, obs["points"], int(rng.integers(2**31)))
+        return estimate(perception, obs["points"], int(rng.integers(2**31)), guess, params.dpm.track_steps)
 
     h = dynamics.history
     est = [look()] * h
@@ -124,7 +126,7 @@ def run_trial(spec: TrialSpec, garment: str, template, params, perception, dynam
             scene.apply_action(plan.grasp, plan.actions[0], sim.substeps)
         steps += 1
         curve.append(emd_mm(scene.x, goal, pp.emd_points))
-        est.append(look())
+        est.append(look(est[-1]))
         if record:
             states.append(scene.x.astype(np.float32))
             grasps.append(plan.grasp)

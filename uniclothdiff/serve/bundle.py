@@ -5,7 +5,7 @@ Layout (models/bundle/ by default)::
     manifest.json                 format, bundle id, code hash (the package source's sha256), params hash,
                                   sha256 + size of every file
     params.json                   the params sections the service uses (seed, garments, simulate, fuse,
-                                  plan, ddm, deploy), exactly as validated at build time
+                                  dpm, plan, ddm, deploy), exactly as validated at build time
     <garment>/template.npz        the garment template (no pickles)
     <garment>/dpm/model.{json,safetensors}   the DPM (diffusion) weights, config and normalisation stats
     <garment>/ddm/model.{json,safetensors}   the DDM (diffusion) weights, config and normalisation stats
@@ -32,7 +32,7 @@ from ..registry import DEPLOYED, deployed_models
 
 FORMAT = "uniclothdiff-bundle/1"
 MODEL_FILES = ("model.json", "model.safetensors")
-PARAM_SECTIONS = ("seed", "garments", "simulate", "fuse", "plan", "ddm", "deploy")
+PARAM_SECTIONS = ("seed", "garments", "simulate", "fuse", "dpm", "plan", "ddm", "deploy")
 MANIFEST = "manifest.json"
 
 
@@ -189,6 +189,7 @@ class Bundle:
     seed: int
     simulate: object
     fuse: object
+    dpm: object
     plan: object
     ddm: object
     deploy: object
@@ -202,7 +203,7 @@ class Bundle:
 def _sections(folder: Path) -> dict:
     from pydantic import ValidationError
 
-    from ..config import DDMParams, DeployParams, FuseParams, PlanParams, SimulateParams
+    from ..config import DDMParams, DeployParams, DPMParams, FuseParams, PlanParams, SimulateParams
 
     try:
         data = json.loads((folder / "params.json").read_text())
@@ -210,8 +211,8 @@ def _sections(folder: Path) -> dict:
         raise BundleError(f"{folder / 'params.json'}: not valid JSON ({type(err).__name__})") from None
     if not isinstance(data, dict):
         raise BundleError(f"{folder / 'params.json'}: not a JSON object of params sections")
-    classes = {"simulate": SimulateParams, "fuse": FuseParams, "plan": PlanParams, "ddm": DDMParams,
-               "deploy": DeployParams}
+    classes = {"simulate": SimulateParams, "fuse": FuseParams, "dpm": DPMParams, "plan": PlanParams,
+               "ddm": DDMParams, "deploy": DeployParams}
     out = {"seed": data.get("seed"), "garments": data.get("garments")}
     if not isinstance(out["seed"], int) or not isinstance(out["garments"], list) or not out["garments"]:
         raise BundleError(f"{folder / 'params.json'}: seed and garments are missing or malformed")
@@ -252,7 +253,8 @@ def load_bundle(folder: Path) -> Bundle:
             raise BundleError(f"{folder / g / 'ddm'}: predicts {models['ddm'].future} steps, fewer than ddm.commit = "
                               f"{s['ddm'].commit}")
         garments[g] = GarmentModels(template, models["dpm"], models["ddm"])
-    return Bundle(folder, manifest, s["seed"], s["simulate"], s["fuse"], s["plan"], s["ddm"], s["deploy"], garments)
+    return Bundle(folder, manifest, s["seed"], s["simulate"], s["fuse"], s["dpm"], s["plan"], s["ddm"], s["deploy"],
+                  garments)
 
 
 def bundle_size(manifest: dict) -> tuple[int, int]:

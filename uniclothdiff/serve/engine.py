@@ -9,7 +9,8 @@ saw): a count after the grid is not something the published schema can state, an
 nothing its schema accepts (contract.py).
 
 Plan: the current state (a cloud's estimate or a given mesh), earlier observations if any (the
-oldest repeated to fill the DDM's history, as the trials do at their start) and the goal go through
+oldest repeated to fill the DDM's history, as the trials do at their start; each cloud's estimate
+tracked from the state before it at dpm.track_steps, as the trials track theirs) and the goal go through
 the CEM / MPPI planner with the DDM, at the bundle's plan params or the request's budget. A held
 vertex is kept until its estimate is within plan.regrasp_m of its goal (the trials' rule).
 
@@ -142,12 +143,14 @@ class Engine:
 
     # ------------------------------------------------------------------ estimate
 
-    def _cloud_to_mesh(self, garment: str, points: np.ndarray, seed: int, index: int, align: bool):
-        """(vertices (V, 3), resampled cloud, distinct points, alignment info | None) of one cloud."""
+    def _cloud_to_mesh(self, garment: str, points: np.ndarray, seed: int, index: int, align: bool, guess=None):
+        """(vertices (V, 3), resampled cloud, distinct points, alignment info | None) of one cloud; guess, the
+        state of the observation before it, tracks the estimate at the bundle's dpm.track_steps."""
         fp = self.bundle.fuse
         rng = np.random.default_rng(seeds.serving(seed, garment, "resample", index))
         pts, info = augment_points(rng, points, (0.0, 0.0), 0.0, fp.voxel_m, fp.points)
-        vertices = dpm_estimate(self.bundle.garments[garment].dpm, pts, seeds.serving(seed, garment, "dpm", index))
+        vertices = dpm_estimate(self.bundle.garments[garment].dpm, pts, seeds.serving(seed, garment, "dpm", index),
+                                guess, self.bundle.dpm.track_steps)
         vertices = np.asarray(vertices, dtype=np.float64)
         if not np.isfinite(vertices).all():
             raise RuntimeError(f"DPM of {garment} gave non-finite vertices")
@@ -209,10 +212,10 @@ class Engine:
         """POST /v1/plan."""
         return self._run(self._plan, req)
 
-    def _state(self, garment, state, seed, index, align):
+    def _state(self, garment, state, seed, index, align, guess=None):
         if state.mesh is not None:
             return state.mesh, None
-        vertices, _, _, aligned = self._cloud_to_mesh(garment, state.points, seed, index, align)
+        vertices, _, _, aligned = self._cloud_to_mesh(garment, state.points, seed, index, align, guess)
         return vertices, aligned
 
     def _plan(self, req: PlanRequest, queued: float) -> PlanResponse:
@@ -220,9 +223,12 @@ class Engine:
         b, g = self.bundle, req.garment
         models, pp = b.garments[g], b.plan
         seed = b.seed if req.seed is None else req.seed
-        current, aligned = self._state(g, req.observation, seed, 0, req.align)
+        earlier, guess = [], None  # oldest first, each observation's estimate tracked from the one before
+        for k, s in enumerate(req.history):
+            guess = self._state(g, s, seed, 2 + k, req.align, guess)[0]
+            earlier.append(guess)
+        current, aligned = self._state(g, req.observation, seed, 0, req.align, guess)
         goal, _ = self._state(g, req.goal, seed, 1, req.align)
-        earlier = [self._state(g, s, seed, 2 + k, req.align)[0] for k, s in enumerate(req.history)]
         h = models.history
         frames = (earlier + [current])[-h:]
         history = np.stack([frames[0]] * (h - len(frames)) + frames)

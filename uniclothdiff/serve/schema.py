@@ -240,7 +240,8 @@ class PlanRequest(_Request):
     garment: Garment
     observation: State = Field(..., description="the current state")
     history: list[State] = Field(default_factory=list, max_length=64,
-                                 description="earlier observations, oldest first (optional)")
+                                 description="earlier observations, oldest first (optional); each cloud is "
+                                             "estimated from the state before it, the current one from the last")
     goal: State = Field(..., description="the goal state")
     embodiment: Literal["gripper", "hand"] | None = Field(None, description="the grasp the garment's DDM was "
                                                                          "trained for (default: that one)")

@@ -101,11 +101,11 @@ def step_flops(net, dataset, loss_fn, batch_size: int, seed: int) -> int:
     from torch.utils.data import default_collate
     from torch.utils.flop_counter import FlopCounterMode
 
-    n = 1  # matmul FLOPs grow linearly with the items: one item, scaled (a paper-scale batch would not fit)
+    # Matmul FLOPs grow linearly with the items: one item, scaled (a paper-scale batch would not fit).
     model = copy.deepcopy(net).train()
     with torch.random.fork_rng(devices=[]), FlopCounterMode(display=False) as counter:
-        loss_fn(model, default_collate([dataset[i] for i in range(n)]), torch.Generator().manual_seed(seed)).backward()
-    return int(round(counter.get_total_flops() * batch_size / n))
+        loss_fn(model, default_collate([dataset[0]]), torch.Generator().manual_seed(seed)).backward()
+    return int(round(counter.get_total_flops() * batch_size))
 
 
 def _fresh_checkpoints(work: Path, fingerprint: dict) -> None:
@@ -152,13 +152,14 @@ def fit(params, kind: str, garment: str, variant: str, template, data_dir: Path,
     # perceived histories where there is one, else the held-out MSE of one prediction per item.
     select = None if not val_ds else "rollout_mse_m2" if rollout else "mse_m2"
     # Each variant reads its own recipe only (dvc.yaml lists dpm/ddm.<variant> for it), and no inference knob.
-    unread = {"commit"} | (set(record.train_variants) - {variant})
+    unread = {"commit", "track_steps"} | (set(record.train_variants) - {variant})
     fingerprint = {"kind": kind, "params": mp.model_dump(mode="json", exclude=unread), "seed": params.seed,
                    "variant": variant, "net": config["net"],
                    "data": sha256_file(Path(data_dir) / "manifest.json"), "code": code_fingerprint(),
                    "perception": None if perception is None else
                    [sha256_file(Path(perception.dpm_dir) / "model.safetensors"),
-                    sha256_file(Path(perception.fuse_dir) / "manifest.json"), params.ddm.perceived_share],
+                    sha256_file(Path(perception.fuse_dir) / "manifest.json"), params.ddm.perceived_share,
+                    params.dpm.track_steps],
                    "selection": [select, horizon if rollout else None]}  # what chooses the saved checkpoint
     if int(os.environ.get("RANK", "0")) == 0:
         _fresh_checkpoints(work_dir, fingerprint)
