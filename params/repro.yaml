@@ -79,7 +79,7 @@ fuse:
   points: 2048            # the paper: 10000
   occlusion: {self: 0.4, external: 0.3, combined: 0.3}
   dynamics_first_frames: 3
-  manipulation_frames: {cloth: 2, tshirt: 0}   # per garment, frames inside each training episode the perception models also train on (0 for the T-shirt: decisions.md#manipulation-frames)
+  manipulation_frames: {cloth: 2, tshirt: 0}   # per garment, frames inside each training episode the perception models also train on (0 for the T-shirt: decisions.md#manipulation-frames-per-garment)
   observations_per_shard: 100
   workspace_min_m: [-0.6, -0.4, -0.02]
   workspace_max_m: [0.6, 0.4, 0.8]

@@ -58,7 +58,8 @@ def tiny_params_dict() -> dict:
     for kind in ("dpm", "ddm"):
         d[kind]["net"] = {"preset": "tiny", "overrides": {}}
         d[kind]["diffusion"].update(steps=10, sample_steps=2)
-    d["dpm"]["track_steps"] = 1  # of the 2 sampler steps: the tiny study's histories and trials are tracked
+    d["dpm"]["diffusion"]["sample_steps"] = 3
+    d["dpm"]["track_steps"] = 2  # of the DPM's 3 sampler steps: the tiny study's histories and trials are tracked
     d["ddm"].update(history=2, future=2, commit=2)
     d["gnn"].update(particles=16, hidden=16, message_steps=2, history=2)
     d["template_fit"].update(hidden=16, layers=2, groups=8, group_size=8)

@@ -1,5 +1,6 @@
 """Bad params: a one-line error naming the key, the value and what is allowed; nothing written."""
 import copy
+import re
 
 import pytest
 import yaml
@@ -202,19 +203,31 @@ def test_mid_manipulation_frames_are_one_count_or_one_per_garment():
     d["fuse"]["manipulation_frames"] = {"cloth": 2}
     with pytest.raises(ConfigError, match=r"manipulation_frames has no entry for garment 'tshirt'"):
         parse_params(d)
-    d["fuse"]["manipulation_frames"] = {"cloth": 2, "tshirt": 101}
-    with pytest.raises(ConfigError, match=r"manipulation_frames.tshirt = 101 must be in \[0, 100\]"):
-        parse_params(d)
+    for bad, named in (({"cloth": 2, "tshirt": 101}, "manipulation_frames.tshirt = 101"),
+                       ({"cloth": 2.5, "tshirt": 0}, "manipulation_frames.cloth = 2.5"),
+                       (True, "manipulation_frames = True")):
+        d["fuse"]["manipulation_frames"] = bad
+        with pytest.raises(ConfigError, match=re.escape(named) + r" must be an integer in \[0, 100\]") as err:
+            parse_params(d)
+        assert "\n" not in str(err.value)
 
 
-def test_track_steps_run_fewer_sampler_steps_than_an_estimate_made_alone():
+def test_track_steps_run_fewer_sampler_steps_than_an_estimate_made_alone_and_at_least_two():
+    """The sampler runs min(sample_steps, steps) steps and its last is at t = 0: one tracked step would keep
+    the previous estimate whatever the cloud."""
     d = default_params_dict()
-    d["dpm"]["track_steps"] = d["dpm"]["diffusion"]["sample_steps"]
-    with pytest.raises(ConfigError, match=r"track_steps = 10 must be < diffusion.sample_steps = 10") as err:
+    for k in (1, 10):
+        d["dpm"]["track_steps"] = k
+        with pytest.raises(ConfigError, match=rf"track_steps = {k} must be 0 or in \[2, 9\]") as err:
+            parse_params(d)
+        assert "\n" not in str(err.value)
+    d["dpm"]["diffusion"].update(steps=4, sample_steps=10)  # the sampler runs 4
+    d["dpm"]["track_steps"] = 4
+    with pytest.raises(ConfigError, match=r"track_steps = 4 must be 0 or in \[2, 3\]"):
         parse_params(d)
-    assert "\n" not in str(err.value)
     d["dpm"]["track_steps"] = -1
     with pytest.raises(ConfigError, match=r"track_steps"):
         parse_params(d)
-    d["dpm"]["track_steps"] = 0
-    assert parse_params(d).dpm.track_steps == 0
+    for k in (0, 3):
+        d["dpm"]["track_steps"] = k
+        assert parse_params(d).dpm.track_steps == k

@@ -48,6 +48,9 @@ def test_a_warm_start_needs_its_start_and_a_step_count_in_range():
     for last, x_t in ((0, x), (11, x), (3, None)):
         with pytest.raises(ValueError, match="last = "):
             ddim_sample(gaussian_oracle(sched), sched, x.shape, steps=10, x_T=x_t, last=last)
+    for last in (0, 11):  # refused before any noise is drawn
+        with pytest.raises(ValueError, match=rf"last = {last}: must be in \[1, 10\]"):
+            warm_start(sched, x, 10, last)
 
 
 @pytest.fixture(scope="module")
@@ -64,11 +67,15 @@ def _clouds(e=3, f=4, p=64):
 
 
 def test_untracked_sequences_are_the_estimates_of_their_clouds_in_order(dpm):
+    """track_steps 0: the clouds estimated alone, in sequence then frame order (one generator over them)."""
     clouds = _clouds()
     seq = sequence_estimates(dpm, clouds, seed=3, track_steps=0)
-    flat = estimates(dpm, clouds.reshape(-1, *clouds.shape[2:]), samples=1, seed=3)[0]
+    listed = np.stack([clouds[e, f] for e in range(3) for f in range(4)])
+    flat = estimates(dpm, listed, samples=1, seed=3)[0]
     assert seq.shape == (3, 4, flat.shape[1], 3)
-    np.testing.assert_array_equal(seq.reshape(flat.shape), flat)
+    for e in range(3):
+        for f in range(4):
+            np.testing.assert_array_equal(seq[e, f], flat[4 * e + f])
 
 
 def test_tracked_estimates_of_a_still_garment_change_less_from_frame_to_frame(dpm):
@@ -84,9 +91,23 @@ def test_tracked_estimates_of_a_still_garment_change_less_from_frame_to_frame(dp
 
 
 def test_one_estimate_tracks_its_guess_only_when_asked(dpm):
-    cloud = _clouds(1, 1)[0, 0]
+    """Away from the origin too: the guess is put in the cloud-centred frame the sampler works in."""
+    cloud = _clouds(1, 1)[0, 0] + np.float32([0.3, 0.2, 0.1])
     alone = estimate(dpm, cloud, seed=5)
     guess = alone + 0.01
     np.testing.assert_array_equal(estimate(dpm, cloud, seed=5, guess=guess, track_steps=0), alone)
     tracked = estimate(dpm, cloud, seed=5, guess=guess, track_steps=2)
-    assert np.mean(np.sum((tracked - guess) ** 2, -1)) < np.mean(np.sum((alone - guess) ** 2, -1))
+    near = np.mean(np.sum((tracked - guess) ** 2, -1))
+    assert near < np.mean(np.sum((alone - guess) ** 2, -1))  # pulled towards the guess
+    assert near < 1e-3 < 0.01 * np.sum(cloud.mean(0) ** 2)  # within 3 cm: no centroid lost or counted twice
+
+
+def test_every_sample_of_every_cloud_starts_from_its_own_guess(dpm):
+    """Several samples of a batch of clouds: sample s of cloud b is warm-started from guess b."""
+    clouds = torch.from_numpy(_clouds(2, 1)[:, 0])
+    alone = dpm.predict(clouds, samples=1, generator=torch.Generator().manual_seed(0))[0]
+    guess = torch.stack([alone[0] + 0.02, alone[1] - 0.02])
+    out = dpm.predict(clouds, samples=3, generator=torch.Generator().manual_seed(1), guess=guess, track_steps=2)
+    assert out.shape == (3, 2, *alone.shape[1:])
+    d = ((out[:, :, None] - guess[None, None]) ** 2).sum(-1).mean(-1)  # (sample, cloud, guess)
+    assert (d[:, 0, 0] < d[:, 0, 1]).all() and (d[:, 1, 1] < d[:, 1, 0]).all()

@@ -72,22 +72,24 @@ def test_a_history_of_clouds_is_tracked_oldest_first_at_the_bundles_track_steps(
     current observation from the last of them, the goal alone; all at the bundle's dpm.track_steps."""
     import uniclothdiff.serve.engine as E
 
-    from dataclasses import replace
-
+    k = engine.bundle.dpm.track_steps
+    assert k >= 2  # the tiny bundle tracks (tests/helpers.py)
     calls, real = [], E.dpm_estimate
-    engine = E.Engine(replace(engine.bundle, dpm=engine.bundle.dpm.model_copy(update={"track_steps": 2})))
 
     def spy(dpm, pts, seed, guess=None, track_steps=0):
         out = real(dpm, pts, seed, guess, track_steps)
-        calls.append((None if guess is None else np.asarray(guess).copy(), track_steps, out))
+        calls.append((pts.mean(0), None if guess is None else np.asarray(guess).copy(), track_steps, out))
         return out
 
     monkeypatch.setattr(E, "dpm_estimate", spy)
+    shift = np.array([0.01, 0.0, 0.0])
+    older, newer = np.asarray(study.cloud) - shift, np.asarray(study.cloud) + shift
     body = {"garment": "cloth", "observation": {"points": study.cloud}, "goal": {"points": study.cloud},
-            "history": [{"points": study.cloud}, {"mesh": study.now}, {"points": study.cloud}], "align": False}
+            "history": [{"points": older}, {"mesh": study.now}, {"points": newer}], "align": False}
     _plan(engine, body)
-    (g0, k0, e0), (g1, k1, e1), (g2, k2, e2), (g3, k3, _) = calls  # history 1 and 3, then current, then goal
-    assert g0 is None and {k0, k1, k2, k3} == {2}
+    (c0, g0, k0, _), (c1, g1, k1, e1), (_, g2, k2, _), (_, g3, k3, _) = calls  # history, current, goal
+    assert c0[0] < c1[0]  # the oldest cloud first
+    assert g0 is None and {k0, k1, k2, k3} == {k}
     np.testing.assert_array_equal(g1, study.now)  # the mesh before it
     np.testing.assert_allclose(g2, e1)  # the current observation tracks the last history estimate
     assert g3 is None  # the goal is no frame of the sequence

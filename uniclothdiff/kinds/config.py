@@ -26,9 +26,12 @@ class DPMParams(ModelTrainParams):
 
     @model_validator(mode="after")
     def _track_fits(self):
-        if self.track_steps >= self.diffusion.sample_steps:
-            raise ValueError(f"track_steps = {self.track_steps} must be < diffusion.sample_steps = "
-                             f"{self.diffusion.sample_steps} (0 estimates every frame alone)")
+        # The sampler runs min(sample_steps, steps) steps, the last at t = 0: one tracked step would start
+        # there and return the guess, never looking at the new cloud.
+        k, runs = self.track_steps, min(self.diffusion.sample_steps, self.diffusion.steps)
+        if k and not 2 <= k < runs:
+            raise ValueError(f"track_steps = {k} must be 0 or in [2, {runs - 1}] (below the sampler's "
+                             f"{runs} steps; 1 would start at t = 0 and keep the previous estimate)")
         return self
 
 

@@ -263,6 +263,9 @@ def warm_start(schedule: NoiseSchedule, guess: torch.Tensor, steps: int, last: i
     """x_t for ddim_sample(..., x_T=..., last=last): the guess (an estimate of x0, such as the previous
     frame's) noised to the first timestep of the last `last` DDIM steps (SDEdit, Meng et al. 2022): the
     sampler keeps the guess's coarse shape and redraws its detail from the condition."""
-    t = ddim_timesteps(schedule.steps, steps)[-last]
+    ts = ddim_timesteps(schedule.steps, steps)
+    if not 1 <= last <= len(ts):
+        raise ValueError(f"last = {last}: must be in [1, {len(ts)}]")
+    t = ts[-last]
     noise = torch.randn(guess.shape, generator=generator, device=guess.device, dtype=guess.dtype)
     return schedule.q_sample(guess, torch.full((guess.shape[0],), t, device=guess.device), noise)

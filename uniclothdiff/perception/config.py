@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import ConfigDict, Field, model_validator
+from pydantic import ConfigDict, Field, field_validator, model_validator
 
 from ..section import Section, check_box, check_range
 
@@ -53,6 +53,18 @@ class FuseParams(Section):
     manipulation_frames: int | dict[str, int] = Field(..., description="frames fused inside each training "
                                                       "episode, after its first frames: states in mid-manipulation "
                                                       "the DPM trains on (one count, or one per garment)")
+
+    @field_validator("manipulation_frames", mode="before")
+    @classmethod
+    def _counts(cls, value):
+        # Checked here, before pydantic's int | dict union, whose errors name its branches, not the garment.
+        items = value.items() if isinstance(value, dict) else [(None, value)]
+        for key, n in items:
+            name = "manipulation_frames" + ("" if key is None else f".{key}")
+            if not isinstance(key, (str, type(None))) or isinstance(n, bool) or not isinstance(n, int) \
+                    or not 0 <= n <= 100:
+                raise ValueError(f"{name} = {n!r} must be an integer in [0, 100] (one count, or one per garment)")
+        return value
     observations_per_shard: int = Field(..., ge=1, le=100_000)
     workspace_min_m: tuple[float, float, float]
     workspace_max_m: tuple[float, float, float]
@@ -64,11 +76,6 @@ class FuseParams(Section):
         check_range(self.azimuth_deg, -360.0, 720.0, "azimuth_deg")
         check_range(self.dropout, 0.0, 0.9, "dropout")
         check_box(self.workspace_min_m, self.workspace_max_m, "workspace_min_m", "workspace_max_m")
-        counts = self.manipulation_frames
-        for key, n in (counts.items() if isinstance(counts, dict) else [(None, counts)]):
-            name = "manipulation_frames" + ("" if key is None else f".{key}")
-            if isinstance(n, bool) or not 0 <= n <= 100:
-                raise ValueError(f"{name} = {n} must be in [0, 100]")
         return self
 
     def manipulation_frames_of(self, garment: str) -> int:

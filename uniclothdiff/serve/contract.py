@@ -158,7 +158,9 @@ def request_schemas(lim: Limits) -> dict:
             "observation": state,
             "goal": state,
             "history": {"type": "array", "items": state, "maxItems": lim.max_history, "default": [],
-                        "description": "earlier observations, oldest first, at most deploy.max_history"},
+                        "description": "earlier observations, oldest first, at most deploy.max_history; each cloud "
+                                       "is estimated from the state before it and the current one from the last, "
+                                       "so every entry counts, not only the DDM's history"},
             "embodiment": _optional({"type": "string", "enum": [gl.embodiment]},
                                     f"the grasp {g}'s DDM was trained for (null: that one)"),
             "held_vertex": _optional({"type": "integer", "minimum": 0, "maximum": gl.n_vertices - 1},
